@@ -1,0 +1,1 @@
+"""The visual label checker (see trumans_vision.check.run_check)."""

@@ -1,0 +1,66 @@
+"""The ``trumans-vision`` command line: a thin layer of typed commands over library calls.
+
+Each command lives in ``trumans_vision/cli/<name>.py`` and defines ``add_arguments(parser)`` and
+``run(args) -> int``; the module docstring's first line is its help. Known errors (bad input, missing
+or corrupt files) print one line and exit 2; ``--debug`` shows the traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import importlib.util
+import sys
+
+from .. import __version__
+
+COMMANDS = ("demo", "synth", "render", "check", "train", "eval", "models", "info")
+
+_KNOWN_ERRORS = (ValueError, TypeError, FileNotFoundError, FileExistsError, NotADirectoryError,
+                 IsADirectoryError, PermissionError, KeyError, OSError)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="trumans-vision",
+        description="TRUMANS frames and labels without Blender: synthesise, render, load, check, train.",
+    )
+    parser.add_argument("--version", action="version", version=f"trumans-vision {__version__}")
+    parser.add_argument("--debug", action="store_true", help="show the full traceback on errors")
+    sub = parser.add_subparsers(dest="command", metavar="COMMAND")
+    for name in COMMANDS:
+        modname = f"{__name__}.{name}"
+        if importlib.util.find_spec(modname) is None:
+            continue
+        mod = importlib.import_module(modname)
+        help_line = (mod.__doc__ or name).strip().splitlines()[0]
+        p = sub.add_parser(name, help=help_line, description=(mod.__doc__ or "").strip())
+        mod.add_arguments(p)
+        p.set_defaults(_run=mod.run)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``trumans-vision`` console script; returns the exit code."""
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    if getattr(args, "_run", None) is None:
+        parser.print_help()
+        return 0 if args.command is None else 2
+    try:
+        return int(args._run(args) or 0)
+    except KeyboardInterrupt:
+        print("trumans-vision: interrupted", file=sys.stderr)
+        return 130
+    except _KNOWN_ERRORS as e:
+        if args.debug:
+            raise
+        msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
+        if isinstance(e, KeyError):
+            msg = f"missing key {msg}"
+        print(f"trumans-vision {args.command}: error: {msg}", file=sys.stderr)
+        return 2
+
+
+if __name__ == "__main__":  # pragma: no cover
+    sys.exit(main())

@@ -1,0 +1,100 @@
+"""EXR (through OpenImageIO) and 16-bit PNG (through OpenCV) reading and writing.
+
+Depth maps are EXR float32 (or float16) with lossless compression; segmentation ids are 16-bit PNG.
+Writes go through :func:`~trumans_vision.io.atomic.atomic_write`.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from .._checks import DataError
+from .atomic import atomic_write
+
+__all__ = ["read_exr", "write_exr", "read_png16", "write_png16"]
+
+_EXR_COMPRESSION = "zip"  # lossless for half and float
+
+
+def write_exr(path: str | Path, array: np.ndarray, *, half: bool = False,
+              channel_names: list[str] | None = None) -> Path:
+    """Write ``array`` (H, W) or (H, W, C) with C in 1..4 as an EXR, losslessly compressed.
+
+    ``half=True`` stores float16. Values are written bit-exactly (float32 stays float32).
+    """
+    import OpenImageIO as oiio
+
+    array = np.asarray(array)
+    if array.ndim == 2:
+        array = array[:, :, None]
+    if array.ndim != 3 or not 1 <= array.shape[2] <= 4:
+        raise ValueError(f"array: expected shape (H, W) or (H, W, C) with C in 1..4, got {array.shape}")
+    dtype = np.float16 if half else np.float32
+    array = np.ascontiguousarray(array.astype(dtype, copy=False))
+    h, w, c = array.shape
+    spec = oiio.ImageSpec(w, h, c, oiio.HALF if half else oiio.FLOAT)
+    names = channel_names or (["Y"] if c == 1 else ["R", "G", "B", "A"][:c])
+    spec.channelnames = tuple(names)
+    spec.attribute("compression", _EXR_COMPRESSION)
+    path = Path(path)
+    with atomic_write(path) as tmp:
+        out = oiio.ImageOutput.create(str(tmp))
+        if out is None or not out.open(str(tmp), spec):
+            raise OSError(f"{path}: cannot write EXR ({oiio.geterror()})")
+        ok = out.write_image(array)
+        out.close()
+        if not ok:
+            raise OSError(f"{path}: cannot write EXR ({oiio.geterror()})")
+    return path
+
+
+def read_exr(path: str | Path) -> np.ndarray:
+    """Read an EXR into (H, W, C) float32 (float16 files are widened exactly)."""
+    import OpenImageIO as oiio
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: EXR file not found")
+    inp = oiio.ImageInput.open(str(path))
+    if inp is None:
+        raise DataError(f"{path}: not a readable EXR ({oiio.geterror()})")
+    try:
+        data = inp.read_image(oiio.FLOAT)
+    finally:
+        inp.close()
+    if data is None:
+        raise DataError(f"{path}: truncated or corrupt EXR ({oiio.geterror()})")
+    data = np.asarray(data, dtype=np.float32)
+    if data.ndim == 2:
+        data = data[:, :, None]
+    return data
+
+
+def write_png16(path: str | Path, array: np.ndarray) -> Path:
+    """Write a (H, W) integer array with values in [0, 65535] as a 16-bit single-channel PNG."""
+    array = np.asarray(array)
+    if array.ndim != 2:
+        raise ValueError(f"array: expected shape (H, W), got {array.shape}")
+    if array.size and (array.min() < 0 or array.max() > 65535):
+        raise ValueError(f"array: values must lie in [0, 65535], got [{array.min()}, {array.max()}]")
+    path = Path(path)
+    with atomic_write(path) as tmp:
+        if not cv2.imwrite(str(tmp), array.astype(np.uint16)):
+            raise OSError(f"{path}: cannot write PNG")
+    return path
+
+
+def read_png16(path: str | Path) -> np.ndarray:
+    """Read a 16-bit (or 8-bit) single-channel PNG into (H, W) uint16."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: PNG file not found")
+    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
+    if img is None:
+        raise DataError(f"{path}: not a readable PNG")
+    if img.ndim != 2:
+        raise DataError(f"{path}: expected a single-channel PNG, got {img.shape[2]} channels")
+    return img.astype(np.uint16, copy=False)
