@@ -1,0 +1,9 @@
+"""Training: exact-ratio mixing, reference estimators, recipes, train and eval loops.
+
+Import as ``trumans_vision.train``. Only the sampler is imported eagerly; the rest lives in submodules
+(``trumans_vision.train.models``, ``.recipe``, ``.loop``, ``.eval``) and pulls torch in when used.
+"""
+
+from trumans_vision.train.mixing import RatioBatchSampler, largest_remainder, parse_ratios
+
+__all__ = ["RatioBatchSampler", "largest_remainder", "parse_ratios"]
