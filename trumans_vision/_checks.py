@@ -34,23 +34,24 @@ def check_shape(name: str, x, spec: Sequence[int | str | None], *, ndim_options:
         raise TypeError(f"{name}: expected a tensor or array of shape {_shape_str(spec)}, got {type(x).__name__}")
     shape = tuple(x.shape)
     spec = list(spec)
+    want_str = _shape_str(spec).replace("'...'", "...")
     if spec and spec[0] == "...":
         spec = spec[1:]
         if len(shape) < len(spec):
-            raise ValueError(f"{name}: expected shape (..., {_shape_str(spec)[1:]}, got {shape}")
+            raise ValueError(f"{name}: expected shape {want_str}, got {shape}")
         shape = shape[len(shape) - len(spec):]
     if len(shape) != len(spec):
-        raise ValueError(f"{name}: expected shape {_shape_str(spec)}, got {tuple(x.shape)}")
+        raise ValueError(f"{name}: expected shape {want_str}, got {tuple(x.shape)}")
     named: dict[str, int] = {}
     for got, want in zip(shape, spec):
         if want is None:
             continue
         if isinstance(want, str):
             if want in named and named[want] != got:
-                raise ValueError(f"{name}: expected shape {_shape_str(spec)} with equal {want}, got {tuple(x.shape)}")
+                raise ValueError(f"{name}: expected shape {want_str} with equal {want}, got {tuple(x.shape)}")
             named[want] = got
         elif got != want:
-            raise ValueError(f"{name}: expected shape {_shape_str(spec)}, got {tuple(x.shape)}")
+            raise ValueError(f"{name}: expected shape {want_str}, got {tuple(x.shape)}")
     return named
 
 

@@ -66,9 +66,13 @@ def zero_body(body_model: str = "smplx", gender: str = "neutral") -> dict:
     return body
 
 
-def _f32(x, shape=None) -> torch.Tensor:
+def _f32(x, shape=None, name: str = "value") -> torch.Tensor:
     t = torch.as_tensor(x, dtype=torch.float32)
-    return t.reshape(shape) if shape is not None else t
+    if shape is None:
+        return t
+    if t.numel() != int(torch.tensor(shape).prod()):
+        raise ValueError(f"sample[{name!r}]: expected shape {tuple(shape)}, got {tuple(t.shape)}")
+    return t.reshape(shape)
 
 
 def make_sample(
@@ -102,20 +106,20 @@ def make_sample(
     if body is not None:
         for k, shape in BODY_SHAPES[body_model].items():
             if k in body and body[k] is not None:
-                full_body[k] = _f32(body[k], shape)
+                full_body[k] = _f32(body[k], shape, f"body.{k}")
     sample = {
         "image": image,
-        "depth": torch.zeros(1, h, w) if depth is None else _f32(depth, (1, h, w)),
+        "depth": torch.zeros(1, h, w) if depth is None else _f32(depth, (1, h, w), "depth"),
         "segmentation": torch.zeros(h, w, dtype=torch.int32)
         if segmentation is None
         else torch.as_tensor(segmentation).to(torch.int32),
-        "K": _f32(K, (3, 3)),
-        "world_to_cam": _f32(world_to_cam, (4, 4)),
+        "K": _f32(K, (3, 3), "K"),
+        "world_to_cam": _f32(world_to_cam, (4, 4), "world_to_cam"),
         "body": full_body,
-        "contact": torch.zeros(nv) if contact is None else _f32(contact, (nv,)),
+        "contact": torch.zeros(nv) if contact is None else _f32(contact, (nv,), "contact"),
         "contact_valid": torch.tensor(contact is not None),
-        "keypoints2d": torch.zeros(18, 3) if keypoints2d is None else _f32(keypoints2d, (18, 3)),
-        "bbox": _f32(bbox, (4,)),
+        "keypoints2d": torch.zeros(18, 3) if keypoints2d is None else _f32(keypoints2d, (18, 3), "keypoints2d"),
+        "bbox": _f32(bbox, (4,), "bbox"),
         "meta": {
             "dataset": dataset,
             "sequence": sequence,
@@ -144,7 +148,8 @@ def _tensor(sample: Mapping, key: str, shape: tuple, dtype: torch.dtype, where: 
     _expect(isinstance(x, torch.Tensor), name, "a tensor", type(x).__name__)
     _expect(x.dtype == dtype, name, f"dtype {str(dtype)[6:]}", str(x.dtype)[6:])
     ok = len(x.shape) == len(shape) and all(s is None or s == g for s, g in zip(shape, x.shape))
-    _expect(ok, name, "shape (" + ", ".join("*" if s is None else str(s) for s in shape) + ")", tuple(x.shape))
+    want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+    _expect(ok, name, f"shape {want}", tuple(x.shape))
     return x
 
 

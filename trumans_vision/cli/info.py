@@ -20,6 +20,10 @@ def run(args: argparse.Namespace) -> int:
         print(f"trumans-vision {__version__}  python {platform.python_version()}  torch {torch.__version__}"
               f"  cuda {'yes' if torch.cuda.is_available() else 'no'}")
         return 0
+    from pathlib import Path
+
+    if not Path(args.root).is_dir():
+        raise FileNotFoundError(f"{args.root}: release folder not found")
     from ..loaders.trumans import release_report  # provided by the TRUMANS release reader
 
     return release_report(args.root)

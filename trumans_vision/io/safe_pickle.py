@@ -36,6 +36,7 @@ _NUMPY_GLOBALS = {
     ("__builtin__", "set"),
     ("__builtin__", "frozenset"),
     ("codecs", "encode"),  # numpy >= 1.x pickles bytes under protocol 2 through codecs.encode(str, 'latin1')
+    ("_codecs", "encode"),
 }
 # numpy dtype classes pickled by newer numpy (numpy.dtypes.Float32DType, ...)
 _NUMPY_DTYPE_MODULES = ("numpy.dtypes",)
@@ -54,7 +55,7 @@ class _RestrictedUnpickler(pickle.Unpickler):
     def find_class(self, module: str, name: str):
         key = (module, name)
         if key in _NUMPY_GLOBALS or key in self._extra or module in _NUMPY_DTYPE_MODULES:
-            if key == ("codecs", "encode"):
+            if name == "encode":
                 import codecs
 
                 def _encode(obj, encoding="latin1"):
