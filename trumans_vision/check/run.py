@@ -1,0 +1,335 @@
+"""The checker's driver: score every sample, draw its pictures, rank the frames, write the report."""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable, Iterable
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from . import scores as S
+from .bodies import COCO18_FROM_BODY, BodyCache, body_views, pose_body, render_depth
+
+__all__ = ["FrameResult", "Report", "run_check", "check_sample"]
+
+
+@dataclass
+class FrameResult:
+    """Scores, raw measurements, notes and pictures of one checked frame."""
+
+    key: str
+    dataset: str
+    sequence: str
+    frame: int
+    view: str
+    scores: dict = field(default_factory=dict)  # name -> float in [0, 1] or None (not measurable)
+    raw: dict = field(default_factory=dict)  # name -> raw measurement (see SCORES[name].raw_unit)
+    notes: list = field(default_factory=list)
+    pictures: dict = field(default_factory=dict)  # picture name -> path relative to the report folder
+    instances: list = field(default_factory=list)  # [{"id", "name", "class", "colour"}]
+
+    @property
+    def flagged(self) -> list[str]:
+        """Names of the scores below their threshold."""
+        return [k for k, v in self.scores.items() if v is not None and v < S.SCORES[k].threshold]
+
+    @property
+    def margin(self) -> float:
+        """min over measured scores of (score - threshold): negative when flagged; frames sort by it."""
+        m = [v - S.SCORES[k].threshold for k, v in self.scores.items() if v is not None]
+        return min(m) if m else math.inf
+
+    @property
+    def title(self) -> str:
+        v = f" / {self.view}" if self.view else ""
+        return f"{self.dataset} {self.sequence} #{self.frame}{v}"
+
+
+@dataclass
+class Report:
+    """The checker's result: every frame's scores, worst first, and where the report was written."""
+
+    out_dir: Path
+    frames: list[FrameResult]
+    index_html: Path | None = None
+    scores_json: Path | None = None
+
+    def worst(self, score: str | None = None, n: int | None = None) -> list[FrameResult]:
+        """Frames sorted worst first, by one score (frames without it last) or by the overall margin."""
+        if score is None:
+            out = sorted(self.frames, key=lambda f: f.margin)
+        else:
+            def key(f):
+                v = f.scores.get(score)
+                return (v is None, v if v is not None else 0.0)
+            out = sorted(self.frames, key=key)
+        return out[:n] if n is not None else out
+
+    def rank(self, key: str, score: str) -> int:
+        """0-based rank of frame ``key`` among the frames sorted worst first by ``score``."""
+        return [f.key for f in self.worst(score)].index(key)
+
+    def below(self, value: float) -> list[tuple[str, str, float]]:
+        """(frame key, score name, value) for every score of every frame below ``value``."""
+        return [(f.key, k, v) for f in self.frames for k, v in f.scores.items() if v is not None and v < value]
+
+    def flagged(self) -> list[FrameResult]:
+        return [f for f in self.worst() if f.flagged]
+
+
+def _human_ids(instances_json: str) -> tuple[list[int], list[dict]]:
+    from .overlays import instance_colour
+
+    try:
+        table = json.loads(instances_json or "{}")
+    except json.JSONDecodeError:
+        table = {}
+    ids, legend = [], []
+    for k, v in sorted(table.items(), key=lambda kv: int(kv[0]) if str(kv[0]).lstrip("-").isdigit() else 0):
+        try:
+            i = int(k)
+        except ValueError:
+            continue
+        v = v if isinstance(v, dict) else {"name": str(v), "class": ""}
+        legend.append({"id": i, "name": str(v.get("name", "")), "class": str(v.get("class", "")),
+                       "colour": "#{:02x}{:02x}{:02x}".format(*instance_colour(i))})
+        if str(v.get("class", "")).lower() in ("human", "person"):
+            ids.append(i)
+    return ids, legend
+
+
+def _finite(sample) -> bool:
+    parts = [sample.get("K"), sample.get("world_to_cam")]
+    body = sample.get("body") or {}
+    parts += [v for k, v in body.items() if k not in ("body_model", "gender")]
+    for p in parts:
+        if p is None:
+            continue
+        if not bool(torch.isfinite(torch.as_tensor(p, dtype=torch.float64)).all()):
+            return False
+    return True
+
+
+def _flag(x) -> bool:
+    return bool(torch.as_tensor(x).item()) if x is not None else False
+
+
+def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | None = None,
+                 bad_frames: Callable[[dict], bool] | None = None, floor: str | None = "auto",
+                 pictures: bool = True) -> tuple[FrameResult, np.ndarray]:
+    """Score one sample (and draw its pictures under ``out_dir/frames`` when ``pictures``).
+
+    Returns the :class:`FrameResult` (without the colour score, which needs the whole set) and the
+    frame's colour features (6,) for :func:`trumans_vision.check.scores.colour_scores`.
+    """
+    from trumans_vision.sample import validate_sample
+
+    meta = sample.get("meta", {}) or {}
+    res = FrameResult(key=key, dataset=str(meta.get("dataset", "")), sequence=str(meta.get("sequence", "")),
+                      frame=int(meta.get("frame", -1)), view=str(meta.get("view", "")))
+    try:
+        validate_sample(sample)
+        res.scores["schema"] = 1.0
+    except ValueError as e:
+        res.scores["schema"] = 0.0
+        res.notes.append(f"schema: {e}")
+    finite = _finite(sample)
+    res.scores["finite"] = 1.0 if finite else 0.0
+    if not finite:
+        res.notes.append("non-finite values in the body parameters, K or world_to_cam")
+    bad = None
+    if "bad_frame" in sample:
+        bad = _flag(sample["bad_frame"])
+    elif bad_frames is not None:
+        bad = bool(bad_frames(meta))
+    if bad is not None:
+        res.scores["bad_frame"] = 0.0 if bad else 1.0
+        if bad:
+            res.notes.append("listed in bad_frames (broken motion capture)")
+
+    image = torch.as_tensor(sample["image"])
+    h, w = int(image.shape[-2]), int(image.shape[-1])
+    img = image.numpy()
+    K = torch.as_tensor(sample["K"], dtype=torch.float64).numpy()
+    w2c = torch.as_tensor(sample["world_to_cam"], dtype=torch.float64).numpy()
+    has_seg = _flag(sample.get("has_segmentation"))
+    has_depth = _flag(sample.get("has_depth"))
+    has_contact = _flag(sample.get("has_contact")) and _flag(sample.get("contact_valid", True))
+    has_kp = _flag(sample.get("has_keypoints2d"))
+    seg = torch.as_tensor(sample["segmentation"]).numpy() if has_seg else None
+    depth = torch.as_tensor(sample["depth"], dtype=torch.float32).numpy()[0] if has_depth else None
+    human_ids, res.instances = _human_ids(meta.get("instances", "{}"))
+    human = np.isin(seg, human_ids) if (seg is not None and human_ids) else None
+    if seg is not None and not human_ids:
+        res.notes.append("segmentation has no instance of class 'human'")
+    kp = torch.as_tensor(sample["keypoints2d"], dtype=torch.float64).numpy() if has_kp else None
+
+    posed = None
+    if _flag(sample.get("has_body")) and finite:
+        posed = pose_body(sample["body"], cache)
+        if not np.isfinite(posed.vertices).all() or (posed.vertices[:, 2] <= 0.01).mean() > 0.5:
+            res.notes.append("the posed body lies behind the camera")
+    body_depth = np.zeros((h, w), np.float32)
+    body_mask = np.zeros((h, w), bool)
+    if posed is not None and finite:
+        body_depth, _ = render_depth(posed.vertices, posed.faces, K, (h, w))
+        body_mask = body_depth > 0
+
+    # --- body against the image's labels
+    if posed is not None:
+        if human is not None:
+            ignore = S.occluded_pixels(body_depth, depth, human) if depth is not None else None
+            res.scores["silhouette_iou"], res.raw["silhouette_iou"] = S.silhouette_iou(body_mask, human, ignore)
+        if depth is not None:
+            res.scores["depth_agreement"], res.raw["depth_agreement"] = S.depth_agreement(body_depth, depth, human)
+        joints2d = None
+        if kp is not None:
+            sel = COCO18_FROM_BODY >= 0
+            joints2d = (posed.joints[COCO18_FROM_BODY[sel]].astype(np.float64), kp[sel])
+        res.scores["intrinsics_fit"], res.raw["intrinsics_fit"] = S.intrinsics_fit(
+            posed.vertices.astype(np.float64), K, (h, w), human_mask=human, joints2d=joints2d)
+        world_body = sample.get("world_body")
+        if world_body is not None:
+            wposed = pose_body(world_body, cache)
+            res.scores["camera_consistency"], res.raw["camera_consistency"] = S.camera_consistency(
+                posed.vertices, wposed.vertices, w2c)
+
+    # --- contact labels
+    floor_known = floor == "y0" or (floor == "auto" and res.dataset.startswith("trumans"))
+    contact = None
+    if posed is not None and has_contact:
+        contact = torch.as_tensor(sample["contact"], dtype=torch.float32).numpy()
+        lab = contact > 0.5
+        v = posed.vertices.astype(np.float64)
+        floor_d = None
+        if floor_known:
+            c2w = np.linalg.inv(w2c)
+            floor_d = (v @ c2w[:3, :3].T + c2w[:3, 3])[:, 1]  # world y-up, floor at y = 0
+        surf = np.zeros((0, 3))
+        if depth is not None:
+            free = depth > 0
+            free &= ~human if human is not None else ~_dilate(body_mask, 3)
+            vv, uu = np.nonzero(free)
+            step = max(1, int(np.ceil(len(uu) / 40000)))
+            uu, vv = uu[::step], vv[::step]
+            z = depth[vv, uu]
+            surf = np.stack([(uu + 0.5 - K[0, 2]) / K[0, 0] * z, (vv + 0.5 - K[1, 2]) / K[1, 1] * z, z], 1)
+        res.scores["contact_support"], res.raw["contact_support"] = S.contact_support(
+            v[lab], surf, floor_distance=None if floor_d is None else floor_d[lab])
+        adj = cache.adjacency(posed.body_model, posed.faces, len(v))
+        res.scores["contact_coherence"], res.raw["contact_coherence"] = S.contact_coherence(contact, adj)
+        if floor_d is not None:
+            soles = cache.sole_vertices(posed.body_model)
+            res.scores["contact_floor"], res.raw["contact_floor"] = S.floor_contact(contact, soles, floor_d[soles])
+    feats = S.colour_features(img, human if human is not None else (body_mask if body_mask.any() else None))
+
+    if pictures and out_dir is not None:
+        _draw(res, out_dir, img, posed, body_mask, body_depth, depth, seg, kp, K, contact)
+    return res, feats
+
+
+def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
+    import cv2
+
+    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
+    return cv2.dilate(mask.astype(np.uint8), k).astype(bool)
+
+
+def _draw(res: FrameResult, out_dir: Path, img, posed, body_mask, body_depth, depth, seg, kp, K, contact) -> None:
+    from . import overlays as O
+
+    rgb = O.to_hwc(img)
+    fdir = Path(out_dir) / "frames"
+    rel = f"frames/{res.key}"
+
+    def put(name, pic):
+        O.write_png(fdir / f"{res.key}_{name}.png", pic)
+        res.pictures[name] = f"{rel}_{name}.png"
+
+    uv = None
+    if posed is not None:
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = posed.joints.astype(np.float64) @ K.T
+            uv = q[:, :2] / q[:, 2:3]
+    body = O.body_overlay(rgb, body_mask, uv, posed.parents if posed is not None else None, kp)
+    put("body", body)
+    put("thumb", O.thumbnail(body, 160))
+    if contact is not None and posed is not None:
+        lab = contact > 0.5
+        v = posed.vertices[lab].astype(np.float64)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            q = v @ K.T
+            cuv = q[:, :2] / q[:, 2:3]
+        h, w = body_depth.shape
+        ij = np.floor(cuv).astype(np.int64) if len(cuv) else np.zeros((0, 2), np.int64)
+        inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+        vis = np.zeros(len(v), bool)
+        ii = np.nonzero(inside)[0]
+        vis[ii] = v[ii, 2] <= body_depth[ij[ii, 1], ij[ii, 0]] + 0.02
+        front, back = body_views(posed, contact, size=max(160, min(320, rgb.shape[0])))
+        put("contact", O.hstack([O.contact_overlay(rgb, cuv, vis), front, back], height=rgb.shape[0]))
+    if seg is not None:
+        put("segmentation", O.segmentation_overlay(rgb, seg))
+    if depth is not None or body_mask.any():
+        dmap, rmap = O.depth_panels(depth, body_depth)
+        put("depth", O.hstack([dmap, rmap]))
+
+
+def run_check(samples: Iterable[dict], out_dir: str | Path, *, bad_frames=None, model_path=None,
+              device: str = "cpu", pictures: bool = True, floor: str | None = "auto", progress: bool = True,
+              total: int | None = None, title: str = "trumans-vision label check", write: bool = True) -> Report:
+    """Check every sample of ``samples`` and write the HTML report under ``out_dir``.
+
+    samples: any iterable of schema dicts (:mod:`trumans_vision.sample`); a sample may also carry
+    ``bad_frame`` (bool) and ``world_body`` (a body dict in the world frame, posed and moved by
+    ``world_to_cam`` to check the in-camera body). bad_frames: a set of ``(sequence, frame)`` pairs or
+    a callable ``meta -> bool``. floor: ``"auto"`` (world y = 0 for TRUMANS datasets), ``"y0"`` or None.
+    Returns a :class:`Report`; ``out_dir/index.html`` opens from the file system.
+
+    Example::
+
+        report = run_check(TrumansFrames(root), "check_out")
+        print(report.worst(n=5))
+    """
+    from tqdm.auto import tqdm
+
+    out_dir = Path(out_dir)
+    if bad_frames is not None and not callable(bad_frames):
+        listed = {(str(s), int(f)) for s, f in bad_frames}
+
+        def bad_frames(meta, _listed=listed):
+            return (str(meta.get("sequence", "")), int(meta.get("frame", -1))) in _listed
+    cache = BodyCache(model_path=model_path, device=device)
+    frames, feats = [], []
+    for i, sample in enumerate(tqdm(samples, total=total, disable=not progress, desc="check", unit="frame")):
+        r, f = check_sample(sample, f"{i:06d}", cache, out_dir=out_dir, bad_frames=bad_frames, floor=floor,
+                            pictures=pictures and write)
+        frames.append(r)
+        feats.append(f)
+    by_ds: dict[str, list[int]] = {}
+    for i, r in enumerate(frames):
+        by_ds.setdefault(r.dataset, []).append(i)
+    for idx in by_ds.values():
+        if len(idx) < 3:
+            continue  # no population to compare against
+        sc, _ = S.colour_scores(np.stack([feats[i] for i in idx]))
+        for i, s in zip(idx, sc):
+            frames[i].scores["colour"] = float(s)
+            frames[i].raw["colour"] = float(s)
+    report = Report(out_dir=out_dir, frames=frames)
+    if write:
+        from .report import write_report
+
+        write_report(report, title=title)
+    return report
+
+
+def frame_dict(r: FrameResult) -> dict:
+    d = asdict(r)
+    d["flagged"] = r.flagged
+    d["margin"] = None if math.isinf(r.margin) else r.margin
+    return d

@@ -1,0 +1,307 @@
+"""Per-frame consistency scores of the label checker: pure functions over arrays.
+
+Every score is a float in [0, 1] where 1 is "consistent" and a frame is *flagged* on a score when
+its value falls below that score's threshold (see :data:`SCORES`). ``None`` means "not measurable
+on this frame" (e.g. no segmentation). Each function also returns the raw measurement it is built
+from (an IoU, a residual in metres, a fitted focal scale), which the report shows next to it.
+
+All images here are numpy arrays: masks (H, W) bool, depth (H, W) float32 metres along camera z
+(0 = no surface), points (N, 3) float metres in the OpenCV camera frame of the sample.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "ScoreSpec", "SCORES", "silhouette_iou", "depth_agreement", "intrinsics_fit", "contact_support",
+    "contact_coherence", "floor_contact", "colour_scores", "colour_features", "camera_consistency",
+    "distance_score", "vertex_adjacency", "splat_mask",
+]
+
+
+@dataclass(frozen=True)
+class ScoreSpec:
+    """What a score measures, its threshold (flagged below) and the unit of its raw measurement."""
+
+    name: str
+    title: str
+    measures: str
+    threshold: float
+    raw_unit: str = ""
+
+
+SCORES: dict[str, ScoreSpec] = {s.name: s for s in (
+    ScoreSpec("schema", "Schema", "1 if the sample passes validate_sample, else 0 (the message is in the notes)",
+              0.5),
+    ScoreSpec("finite", "Finite parameters",
+              "1 if every body parameter, K and world_to_cam is finite, else 0", 0.5),
+    ScoreSpec("bad_frame", "Not in bad_frames",
+              "0 if the frame is listed in the release's bad_frames (broken motion capture), else 1", 0.5),
+    ScoreSpec("silhouette_iou", "Silhouette IoU",
+              "IoU of the posed body rendered under K against the human segment; pixels where another "
+              "instance lies in front of the body (observed depth nearer) are left out", 0.7, "IoU"),
+    ScoreSpec("depth_agreement", "Depth on the body",
+              "fraction of rendered body pixels whose observed depth is within 5 cm of the rendered body "
+              "depth (pixels hidden by a nearer non-human surface are left out); raw = median |residual|",
+              0.8, "m"),
+    ScoreSpec("intrinsics_fit", "Intrinsics fit",
+              "how far the focal scale s* that best aligns the projected body with the human segment (or "
+              "the 2D keypoints) is from 1: 1 - |log s*| / (2 log 1.1), so s* = 1.1 scores 0.5; raw = s*",
+              0.5, "scale"),
+    ScoreSpec("camera_consistency", "In-camera vs world",
+              "TRUMANS: mean vertex distance between the in-camera pickle's body and the world body moved "
+              "by the recovered camera; 1 - d / 4 cm, so 2 cm scores 0.5; raw = d", 0.5, "m"),
+    ScoreSpec("contact_support", "Contact near a surface",
+              "fraction of contact-labelled vertices within 10 cm of an observed non-human surface (depth "
+              "unprojected) or of the floor; raw = number of labelled vertices", 0.5, "vertices"),
+    ScoreSpec("contact_coherence", "Contact coherence",
+              "mean fraction of a labelled vertex's mesh neighbours that are labelled too (labels from "
+              "distances form patches; shuffled labels do not), shrunk towards 1 for few labels", 0.4),
+    ScoreSpec("contact_floor", "Feet on the floor labelled",
+              "fraction of foot-sole vertices within 1 cm of the floor (TRUMANS: world y = 0) that carry "
+              "a contact label; raw = number of such vertices", 0.5, "vertices"),
+    ScoreSpec("colour", "Colour channel order",
+              "d_swap / (d_plain + d_swap): distances of the frame's channel means (image and human "
+              "region) to the dataset's median, as given and with channels permuted (worst permutation); "
+              "below 0.5 a permuted frame looks more typical than the frame as given", 0.4),
+)}
+
+
+def distance_score(d: float, tol: float) -> float:
+    """Map a distance ``d`` to [0, 1]: 1 at 0, 0.5 at ``tol``, 0 from ``2 tol`` on."""
+    return float(np.clip(1.0 - d / (2.0 * tol), 0.0, 1.0))
+
+
+def silhouette_iou(body_mask: np.ndarray, human_mask: np.ndarray, ignore: np.ndarray | None = None):
+    """IoU of two (H, W) bool masks over the pixels not in ``ignore``; returns (score, raw) or (None, None)."""
+    keep = ~ignore if ignore is not None else np.ones_like(body_mask, dtype=bool)
+    a, b = body_mask & keep, human_mask & keep
+    union = np.count_nonzero(a | b)
+    if union == 0:
+        return None, None
+    iou = np.count_nonzero(a & b) / union
+    return float(iou), float(iou)
+
+
+def occluded_pixels(body_depth: np.ndarray, observed_depth: np.ndarray, human_mask: np.ndarray | None,
+                    tol: float = 0.05) -> np.ndarray:
+    """(H, W) bool: rendered body pixels where a nearer surface that is not the person hides the body."""
+    nearer = (observed_depth > 0) & (body_depth > 0) & (observed_depth < body_depth - tol)
+    if human_mask is not None:
+        nearer &= ~human_mask
+    return nearer
+
+
+def depth_agreement(body_depth: np.ndarray, observed_depth: np.ndarray, human_mask: np.ndarray | None = None,
+                    tol: float = 0.05):
+    """Agreement of the observed depth with the rendered body depth on the rendered body.
+
+    body_depth, observed_depth: (H, W) float32 metres, 0 = none. Returns (score, median |residual| m)
+    or (None, None) when the body covers no pixel with observed depth.
+    """
+    on = (body_depth > 0) & (observed_depth > 0) & ~occluded_pixels(body_depth, observed_depth, human_mask, tol)
+    if not on.any():
+        return None, None
+    res = np.abs(observed_depth[on] - body_depth[on])
+    return float(np.mean(res < tol)), float(np.median(res))
+
+
+def splat_mask(uv: np.ndarray, z: np.ndarray, image_size: tuple[int, int], radius: int = 1) -> np.ndarray:
+    """(H, W) bool mask of projected points ``uv`` (N, 2) continuous pixels with z > 0, dilated by ``radius``."""
+    import cv2
+
+    h, w = image_size
+    m = np.zeros((h, w), np.uint8)
+    ok = (z > 0) & np.isfinite(uv).all(1)
+    ij = np.floor(uv[ok]).astype(np.int64)
+    inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+    ij = ij[inside]
+    m[ij[:, 1], ij[:, 0]] = 1
+    if radius > 0:
+        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+        m = cv2.morphologyEx(cv2.dilate(m, k), cv2.MORPH_CLOSE, k)
+    return m.astype(bool)
+
+
+def _scaled_K(K: np.ndarray, s: float, about_origin: bool) -> np.ndarray:
+    Ks = K.astype(np.float64).copy()
+    if about_origin:
+        Ks[:2] *= s
+    else:
+        Ks[0, 0] *= s
+        Ks[1, 1] *= s
+    return Ks
+
+
+def _project(points: np.ndarray, K: np.ndarray) -> np.ndarray:
+    q = points @ K.T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return q[:, :2] / q[:, 2:3]
+
+
+DEFAULT_SCALES = tuple(float(s) for s in np.exp(np.linspace(np.log(0.7), np.log(1.4), 29)))
+
+
+def intrinsics_fit(vertices: np.ndarray, K: np.ndarray, image_size: tuple[int, int], *,
+                   human_mask: np.ndarray | None = None, joints2d: tuple[np.ndarray, np.ndarray] | None = None,
+                   scales=DEFAULT_SCALES, work_size: int = 160, min_gain: float = 0.02):
+    """Fit a focal scale ``s*`` so the body under ``K`` scaled by ``s*`` best matches the observation.
+
+    vertices: (V, 3) camera frame m; K: (3, 3); image_size (H, W). The observation is ``human_mask``
+    (H, W) bool (matched by IoU of splatted vertices at ``work_size`` pixels on the long side) or
+    ``joints2d = (joints_cam (J, 3) m, keypoints (J, 3) pixels + confidence)`` (matched by mean
+    reprojection error relative to the person's size). Two families are tried: focal lengths scaled
+    about the principal point, and the whole K scaled about the image origin. A scale is only
+    preferred over 1 when it improves the match by ``min_gain``. Returns (score, s*) or (None, None).
+    """
+    h, w = image_size
+    f = work_size / max(h, w)
+    if human_mask is not None:
+        import cv2
+
+        if not human_mask.any():
+            return None, None
+        hs, ws = max(1, round(h * f)), max(1, round(w * f))
+        target = cv2.resize(human_mask.astype(np.float32), (ws, hs), interpolation=cv2.INTER_AREA) > 0.5
+        S = np.diag([ws / w, hs / h, 1.0])
+        radius = max(1, round(1.5 * (len(vertices) / 10475) ** -0.5))
+
+        def match(Ks):
+            m = splat_mask(_project(vertices, S @ Ks), vertices[:, 2], (hs, ws), radius=radius)
+            return silhouette_iou(m, target)[0] or 0.0
+    elif joints2d is not None:
+        jc, kp = joints2d
+        conf = kp[:, 2]
+        if (conf > 0).sum() < 4:
+            return None, None
+        size = np.ptp(kp[conf > 0, :2], axis=0).max() + 1e-6
+
+        def match(Ks):
+            err = np.linalg.norm(_project(jc, Ks) - kp[:, :2], axis=1)
+            err = np.where(np.isfinite(err), err, 1e6)
+            return 1.0 - float((err * conf).sum() / conf.sum() / size)
+    else:
+        return None, None
+    base = match(K.astype(np.float64))
+    best_s, best = 1.0, base
+    for about_origin, s in itertools.product((False, True), scales):
+        v = match(_scaled_K(K, s, about_origin))
+        if v > best:
+            best_s, best = s, v
+    if best - base < min_gain:
+        best_s = 1.0
+    score = float(np.clip(1.0 - abs(np.log(best_s)) / (2 * np.log(1.1)), 0.0, 1.0))
+    return score, float(best_s)
+
+
+def contact_support(contact_points: np.ndarray, surface_points: np.ndarray, *, floor_distance: np.ndarray | None = None,
+                    tol: float = 0.10):
+    """Fraction of labelled vertices (N, 3) within ``tol`` m of a surface point (M, 3) or of the floor.
+
+    ``floor_distance`` (N,) gives each labelled vertex's distance to the floor plane when one is known.
+    Returns (score, N) or (None, 0) when nothing is labelled or no surface is known.
+    """
+    n = len(contact_points)
+    if n == 0 or (len(surface_points) == 0 and floor_distance is None):
+        return None, n
+    near = np.zeros(n, bool)
+    if len(surface_points):
+        from scipy.spatial import cKDTree
+
+        d, _ = cKDTree(surface_points).query(contact_points, k=1, distance_upper_bound=tol)
+        near |= np.isfinite(d)
+    if floor_distance is not None:
+        near |= np.abs(floor_distance) < tol
+    return float(near.mean()), n
+
+
+def vertex_adjacency(faces: np.ndarray, num_vertices: int):
+    """Vertex-vertex adjacency of a triangle mesh as a scipy CSR matrix (V, V) of 0/1."""
+    import scipy.sparse as sp
+
+    f = np.asarray(faces, np.int64)
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
+    a = sp.coo_matrix((np.ones_like(i, dtype=np.float32), (i, j)), shape=(num_vertices, num_vertices)).tocsr()
+    a.data[:] = 1.0
+    return a
+
+
+def contact_coherence(labels: np.ndarray, adjacency, prior_count: float = 5.0):
+    """Spatial coherence of per-vertex 0/1 ``labels`` (V,) on a mesh ``adjacency`` (V, V).
+
+    For each labelled vertex, the fraction of its neighbours also labelled; the mean over labelled
+    vertices, shrunk towards 1 by ``prior_count`` pseudo-vertices (few labels are weak evidence).
+    Returns (score, mean fraction) or (None, None) with no labels.
+    """
+    lab = np.asarray(labels) > 0.5
+    n = int(lab.sum())
+    if n == 0:
+        return None, None
+    deg = np.asarray(adjacency.sum(1)).ravel()
+    nb = np.asarray(adjacency @ lab.astype(np.float32)).ravel()
+    frac = nb[lab] / np.maximum(deg[lab], 1)
+    raw = float(frac.mean())
+    return float((raw * n + prior_count) / (n + prior_count)), raw
+
+
+def floor_contact(labels: np.ndarray, sole_ids: np.ndarray, sole_floor_distance: np.ndarray, tol: float = 0.01):
+    """Fraction of sole vertices within ``tol`` m of the floor that are labelled; (score, count) or (None, 0)."""
+    on = np.abs(sole_floor_distance) < tol
+    n = int(on.sum())
+    if n == 0:
+        return None, 0
+    return float((np.asarray(labels)[sole_ids[on]] > 0.5).mean()), n
+
+
+def colour_features(image: np.ndarray, human_mask: np.ndarray | None = None) -> np.ndarray:
+    """(6,) float: channel means in [0, 1] of the (3, H, W) uint8 image and of its human region.
+
+    The human part repeats the whole-image means when there is no human mask.
+    """
+    img = image.reshape(3, -1).astype(np.float64) / 255.0
+    whole = img.mean(1)
+    if human_mask is not None and human_mask.any():
+        hum = img[:, human_mask.reshape(-1)].mean(1)
+    else:
+        hum = whole
+    return np.concatenate([whole, hum])
+
+
+_PERMS = [p for p in itertools.permutations(range(3)) if p != (0, 1, 2)]
+
+
+def colour_scores(features: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Score each frame's channel order against the set's median colour statistics.
+
+    features: (N, 6) from :func:`colour_features` (frames of one dataset). For each frame, ``d0`` is
+    its distance to the median feature and ``d_p`` the distance with the channels permuted by ``p``;
+    the score is ``min_p d_p / (d0 + d_p)``: near 1 when the frame is typical as given, near 0 when a
+    permuted frame is typical. Returns (scores (N,), index of the worst permutation (N,)).
+    """
+    f = np.asarray(features, np.float64)
+    med = np.median(f, axis=0)
+    d0 = np.linalg.norm(f - med, axis=1)
+    ratios = []
+    for p in _PERMS:
+        idx = list(p) + [3 + i for i in p]
+        dp = np.linalg.norm(f[:, idx] - med, axis=1)
+        ratios.append(dp / np.maximum(d0 + dp, 1e-9))
+    r = np.stack(ratios, 1)
+    return r.min(1), r.argmin(1)
+
+
+def camera_consistency(vertices_cam: np.ndarray, vertices_world: np.ndarray, world_to_cam: np.ndarray,
+                       tol: float = 0.02):
+    """Mean distance (m) between ``vertices_cam`` (V, 3) and ``vertices_world`` (V, 3) moved by world_to_cam."""
+    T = np.asarray(world_to_cam, np.float64)
+    moved = vertices_world @ T[:3, :3].T + T[:3, 3]
+    d = float(np.linalg.norm(moved - vertices_cam, axis=1).mean())
+    if not np.isfinite(d):
+        return 0.0, d
+    return distance_score(d, tol), d
+
