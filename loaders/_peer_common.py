@@ -1,0 +1,218 @@
+"""Helpers shared by the 3DPW, RICH and DAMON loaders (private).
+
+Pixel convention: the peer datasets' intrinsics and OpenPose keypoints use OpenCV's convention (the
+centre of pixel (0, 0) is at (0, 0)); the project puts pixel centres at integer + 0.5. The loaders add
+:data:`PIXEL_OFFSET` to ``cx``, ``cy`` and to keypoint coordinates so a projected point and the pixel it
+was annotated on agree in the project's continuous pixel coordinates.
+"""
+
+from __future__ import annotations
+
+import functools
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from trumans_vision._checks import DataError
+
+PIXEL_OFFSET = 0.5
+GENDER_NAMES = {"m": "male", "f": "female", "male": "male", "female": "female", "neutral": "neutral",
+                "n": "neutral"}
+
+
+# ---------------------------------------------------------------------------------------------------
+# files and values
+# ---------------------------------------------------------------------------------------------------
+def read_rgb(path: str | Path) -> torch.Tensor:
+    """Read an image file (JPG/PNG/BMP) as (3, H, W) uint8 RGB; a missing file names the path."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: image not found")
+    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    if img is None:
+        raise DataError(f"{path}: not a readable image")
+    return torch.from_numpy(np.ascontiguousarray(img[:, :, ::-1].transpose(2, 0, 1)))
+
+
+def read_mask(path: str | Path) -> np.ndarray:
+    """Read a single-channel mask image as (H, W) uint8."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: mask image not found")
+    m = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
+    if m is None:
+        raise DataError(f"{path}: not a readable image")
+    return m
+
+
+def require(data: Mapping, key: str, where: str):
+    """``data[key]`` or a DataError naming the file and the key."""
+    if not isinstance(data, Mapping):
+        raise DataError(f"{where}: expected a dict, got {type(data).__name__}")
+    if key not in data:
+        raise DataError(f"{where}: missing key {key!r}")
+    return data[key]
+
+
+def array(value, where: str, key: str, shape: tuple, dtype=np.float64) -> np.ndarray:
+    """``value`` as an array of ``shape`` (None = any size, -1 flattens first); errors name file and key."""
+    try:
+        arr = np.asarray(value, dtype=dtype)
+    except (TypeError, ValueError):
+        raise DataError(f"{where}: key {key!r}: expected numbers, got {type(value).__name__}") from None
+    if len(shape) == 1 and shape[0] is not None:  # accept (1, n) and (n,) alike
+        if arr.size == shape[0]:
+            arr = arr.reshape(shape)
+    ok = arr.ndim == len(shape) and all(s is None or s == g for s, g in zip(shape, arr.shape))
+    if not ok:
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ")"
+        raise DataError(f"{where}: key {key!r}: expected shape {want}, got {tuple(arr.shape)}")
+    if np.issubdtype(arr.dtype, np.floating) and not np.all(np.isfinite(arr)):
+        raise DataError(f"{where}: key {key!r}: holds NaN or inf")
+    return arr
+
+
+def confine(root: Path, rel: str, where: str) -> Path:
+    """``root / rel`` if it stays inside ``root`` (lexically: no ``..`` escape, no absolute path)."""
+    if not isinstance(rel, str):
+        raise DataError(f"{where}: expected a relative path string, got {type(rel).__name__}")
+    root_n = os.path.normpath(os.path.abspath(root))
+    joined = os.path.normpath(os.path.join(root_n, rel))
+    if os.path.isabs(rel) or os.path.commonpath([root_n, joined]) != root_n:
+        raise DataError(f"{where}: path {rel!r} leaves the dataset root {root_n}; refused")
+    return Path(joined)
+
+
+def dataset_K(K_file, scale: float = 1.0) -> np.ndarray:
+    """Dataset intrinsics (OpenCV pixel convention, for the original resolution) -> project K.
+
+    ``scale`` is image_size_on_disk / calibrated_size (e.g. 0.25 for 4x downsampled images).
+    """
+    K = np.array(K_file, dtype=np.float64).reshape(3, 3)
+    K[0, 2] += PIXEL_OFFSET
+    K[1, 2] += PIXEL_OFFSET
+    K[:2] *= scale
+    return K
+
+
+# ---------------------------------------------------------------------------------------------------
+# boxes
+# ---------------------------------------------------------------------------------------------------
+def bbox_from_points(uv, image_hw, *, pad: float = 0.0) -> np.ndarray:
+    """xyxy box around pixel points (N, 2), grown by ``pad`` x its size on each side, clipped to the image.
+
+    Falls back to the full image when there are no points.
+    """
+    h, w = image_hw
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    uv = uv[np.all(np.isfinite(uv), axis=1)]
+    if len(uv) == 0:
+        return np.array([0.0, 0.0, w, h], dtype=np.float32)
+    lo, hi = uv.min(0), uv.max(0)
+    size = hi - lo
+    lo, hi = lo - pad * size, hi + pad * size
+    box = np.array([max(lo[0], 0.0), max(lo[1], 0.0), min(hi[0], w), min(hi[1], h)])
+    if box[2] <= box[0] or box[3] <= box[1]:  # entirely outside the image
+        return np.array([0.0, 0.0, w, h], dtype=np.float32)
+    return box.astype(np.float32)
+
+
+def keypoints_bbox(kp, image_hw, pad: float = 0.15) -> np.ndarray:
+    """Box around COCO-18 keypoints (18, 3) with confidence > 0."""
+    kp = np.asarray(kp).reshape(-1, 3)
+    return bbox_from_points(kp[kp[:, 2] > 0, :2], image_hw, pad=pad)
+
+
+# ---------------------------------------------------------------------------------------------------
+# body models (created lazily, once per process / DataLoader worker)
+# ---------------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=16)
+def body_model(kind: str, gender: str = "neutral", model_path: str | None = None):
+    """A CPU :class:`trumans_vision.body.BodyModel`, cached per (kind, gender, path)."""
+    from trumans_vision.body import BodyModel
+
+    return BodyModel(kind, gender=gender, model_path=model_path)
+
+
+def _batch(body: Mapping) -> dict:
+    return {k: torch.as_tensor(np.asarray(v), dtype=torch.float32).reshape(1, -1)
+            for k, v in body.items() if k not in ("body_model", "gender")}
+
+
+def rest_pelvis(kind: str, gender: str, betas, model_path: str | None = None) -> np.ndarray:
+    """Rest-pose pelvis (3,) in metres for ``betas`` (10,): the point the root rotation acts about."""
+    bm = body_model(kind, gender, model_path)
+    with torch.no_grad():
+        j = bm.rest_joints(torch.as_tensor(np.asarray(betas), dtype=torch.float32).reshape(1, -1))
+    return j[0, 0].double().numpy()
+
+
+def pose_body(kind: str, gender: str, body: Mapping, model_path: str | None = None):
+    """Posed (vertices (V, 3), joints (J, 3)) float64 numpy for one body dict (smplx argument names)."""
+    bm = body_model(kind, gender, model_path)
+    with torch.no_grad():
+        out = bm(_batch(body))
+    return out.vertices[0].double().numpy(), out.joints[0].double().numpy()
+
+
+def body_to_camera(body: dict, T, pelvis_rest) -> dict:
+    """Move a body dict into a camera frame ``X_cam = T[:3, :3] X + T[:3, 3]`` (about the rest pelvis)."""
+    from trumans_vision.geometry import move_body_to_camera
+
+    go, tr = move_body_to_camera(torch.as_tensor(body["global_orient"], dtype=torch.float64).reshape(3),
+                                 torch.as_tensor(body["transl"], dtype=torch.float64).reshape(3),
+                                 torch.as_tensor(np.asarray(T), dtype=torch.float64),
+                                 torch.as_tensor(np.asarray(pelvis_rest), dtype=torch.float64))
+    out = dict(body)
+    out["global_orient"] = go.numpy()
+    out["transl"] = tr.numpy()
+    return out
+
+
+def convert_body(body: dict, source: str, target: str, gender: str, model_path: str | None = None) -> dict:
+    """APPROXIMATE SMPL <-> SMPL-X parameter conversion (no fitting).
+
+    Joints 0-21 (global orientation and 21 body joints) are shared by both models and copied; SMPL's
+    hand joints 22-23 and SMPL-X's jaw, eyes and fingers are set to zero; betas are copied (the two
+    shape spaces are NOT the same); ``transl`` is set so the posed pelvis stays exactly where it was.
+    Use it to batch a dataset with another topology, not as ground truth for shape or hands.
+    """
+    if source == target:
+        return dict(body)
+    betas = np.asarray(body["betas"], dtype=np.float64).reshape(-1)[:10]
+    pelvis = rest_pelvis(source, gender, betas, model_path) + np.asarray(body["transl"]).reshape(3)
+    bp = np.asarray(body["body_pose"], dtype=np.float64).reshape(-1)[: 21 * 3]
+    out = {"global_orient": np.asarray(body["global_orient"]).reshape(3), "betas": betas}
+    if target == "smpl":
+        out["body_pose"] = np.concatenate([bp, np.zeros(6)])
+    else:
+        out["body_pose"] = bp
+        for k, n in (("left_hand_pose", 45), ("right_hand_pose", 45), ("jaw_pose", 3), ("expression", 10)):
+            out[k] = np.zeros(n)
+    out["transl"] = pelvis - rest_pelvis(target, gender, betas, model_path)
+    return out
+
+
+def contact_on(labels, source: str, target: str, model_path: str | None = None) -> np.ndarray:
+    """Per-vertex 0/1 labels on ``source`` -> float32 0/1 on ``target`` (binarised at 0.5)."""
+    labels = (np.asarray(labels, dtype=np.float64).reshape(-1) >= 0.5).astype(np.float32)
+    if source == target:
+        return labels
+    from trumans_vision.contact.transfer import VertexTransfer
+
+    return VertexTransfer.between(source, target, model_path).labels(labels)
+
+
+def project_np(points_cam, K) -> np.ndarray:
+    """Camera-frame points (N, 3) -> continuous pixels (N, 2) (points behind the camera -> NaN)."""
+    p = np.asarray(points_cam, dtype=np.float64)
+    z = p[:, 2:3]
+    uvw = p @ np.asarray(K, dtype=np.float64).T
+    with np.errstate(divide="ignore", invalid="ignore"):
+        uv = uvw[:, :2] / uvw[:, 2:3]
+    uv[(z[:, 0] <= 1e-6)] = np.nan
+    return uv

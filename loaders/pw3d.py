@@ -1,0 +1,185 @@
+"""3DPW (mesh estimation) in the shared sample schema."""
+
+from __future__ import annotations
+
+import collections
+from pathlib import Path
+
+import numpy as np
+
+from trumans_vision._checks import DataError, check_choice
+from trumans_vision.sample import make_sample
+
+from ._peer_common import (
+    GENDER_NAMES,
+    PIXEL_OFFSET,
+    array,
+    bbox_from_points,
+    body_to_camera,
+    convert_body,
+    dataset_K,
+    keypoints_bbox,
+    pose_body,
+    project_np,
+    read_rgb,
+    require,
+    rest_pelvis,
+)
+
+__all__ = ["PW3D", "load_sequence", "SPLITS"]
+
+SPLITS = {"train": "train", "val": "validation", "validation": "validation", "test": "test"}
+KEYS = ("sequence", "betas", "poses", "trans", "poses_60Hz", "trans_60Hz", "betas_clothed",
+        "v_template_clothed", "genders", "texture_maps", "poses2d", "jointPositions", "img_frame_ids",
+        "cam_poses", "campose_valid", "cam_intrinsics")
+_NEEDED = ("betas", "poses", "trans", "genders", "poses2d", "cam_poses", "campose_valid", "cam_intrinsics")
+
+
+def load_sequence(path: str | Path) -> dict:
+    """Read one 3DPW sequence pickle (Python 2, latin1) with the restricted unpickler and check it.
+
+    Returns numpy arrays per actor p: ``poses`` (N, 72), ``trans`` (N, 3), ``betas`` (10,), ``gender``
+    ("male"/"female"), ``poses2d`` (N, 3, 18), ``campose_valid`` (N,) bool; shared ``cam_poses``
+    (N, 4, 4) world-to-camera and ``cam_intrinsics`` (3, 3). Errors name the file and the key.
+    """
+    from trumans_vision.io import safe_load_pickle
+
+    path = Path(path)
+    where = str(path)
+    raw = safe_load_pickle(path, encoding="latin1")
+    for key in _NEEDED:
+        require(raw, key, where)
+    poses = raw["poses"]
+    if not isinstance(poses, (list, tuple)) or not poses:
+        raise DataError(f"{where}: key 'poses': expected a list with one (N, 72) array per actor")
+    n_act = len(poses)
+    cam_poses = array(raw["cam_poses"], where, "cam_poses", (None, 4, 4))
+    n = cam_poses.shape[0]
+    out = {"cam_poses": cam_poses, "cam_intrinsics": array(raw["cam_intrinsics"], where, "cam_intrinsics", (3, 3)),
+           "actors": []}
+    for key in ("trans", "betas", "genders", "poses2d", "campose_valid"):
+        v = raw[key]
+        if not isinstance(v, (list, tuple, np.ndarray)) or len(v) != n_act:
+            raise DataError(f"{where}: key {key!r}: expected one entry per actor ({n_act}), got "
+                            f"{len(v) if hasattr(v, '__len__') else type(v).__name__}")
+    for p in range(n_act):
+        g = raw["genders"][p]
+        g = g.decode("latin1") if isinstance(g, bytes) else str(g)
+        if g not in GENDER_NAMES:
+            raise DataError(f"{where}: key 'genders' actor {p}: expected 'm' or 'f', got {g!r}")
+        betas = np.asarray(raw["betas"][p], dtype=np.float64).reshape(-1)
+        if betas.size < 10:
+            raise DataError(f"{where}: key 'betas' actor {p}: expected at least 10 values, got {betas.size}")
+        out["actors"].append({
+            "poses": array(poses[p], where, f"poses[{p}]", (n, 72)),
+            "trans": array(raw["trans"][p], where, f"trans[{p}]", (n, 3)),
+            "betas": betas[:10],
+            "gender": GENDER_NAMES[g],
+            "poses2d": array(raw["poses2d"][p], where, f"poses2d[{p}]", (n, 3, 18)),
+            "campose_valid": array(raw["campose_valid"][p], where, f"campose_valid[{p}]", (n,)).astype(bool),
+        })
+    return out
+
+
+class PW3D:
+    """3DPW: one sample per (sequence, actor, frame), SMPL body in the camera frame.
+
+    Expected tree (the official release)::
+
+        root/
+          sequenceFiles/{train,validation,test}/<seq>.pkl     Python-2 pickles (read with latin1,
+                                                              restricted unpickler: arrays only)
+          imageFiles/<seq>/image_{frame:05d}.jpg
+
+    Per sample: ``image``; ``K`` (the sequence's ``cam_intrinsics``, cx/cy + 0.5 into the project's
+    pixel-centre convention); ``world_to_cam`` = ``cam_poses[frame]``; ``body`` = SMPL with the actor's
+    10 betas and gender, ``global_orient`` and ``transl`` moved into the camera frame about the rest
+    pelvis (``transl_cam = R (J0 + transl) + t - J0``); ``keypoints2d`` = ``poses2d`` (OpenPose COCO-18,
+    + 0.5 px); ``has_body`` = ``campose_valid``; ``has_keypoints2d`` = the 2D pose is not all zeros;
+    ``bbox`` = projected vertices (or padded keypoints without a valid camera pose); no contact.
+    ``meta.view`` is ``"actor<p>"`` (3DPW has one camera per sequence).
+
+    ``body_model="smplx"`` converts the SMPL parameters APPROXIMATELY (shared joints copied, pelvis
+    kept; see ``_peer_common.convert_body``) so the samples batch with SMPL-X datasets.
+    ``valid_only=True`` keeps frames with a valid camera pose and a detected 2D pose (the
+    ``3dpw-official`` protocol). ``transform`` is applied to each sample dict.
+
+    Example::
+
+        ds = PW3D("/data/3DPW", "test", valid_only=True)
+        s = ds[0]; s["body"]["body_pose"].shape   # (69,)
+    """
+
+    def __init__(self, root, split: str = "train", *, transform=None, body_model: str = "smpl",
+                 valid_only: bool = False, model_path=None):
+        check_choice("split", split, tuple(SPLITS))
+        check_choice("body_model", body_model, ("smpl", "smplx"))
+        self.root = Path(root)
+        self.split = split
+        self.transform = transform
+        self.body_model = body_model
+        self.model_path = None if model_path is None else str(model_path)
+        folder = self.root / "sequenceFiles" / SPLITS[split]
+        if not folder.is_dir():
+            raise FileNotFoundError(f"{folder}: 3DPW sequence folder not found")
+        self.files = sorted(folder.glob("*.pkl"))
+        if not self.files:
+            raise FileNotFoundError(f"{folder}: no 3DPW sequence pickles (*.pkl)")
+        self._seqs: list[dict] = []
+        index = []
+        for s, f in enumerate(self.files):
+            seq = load_sequence(f)  # small arrays only are kept
+            seq["name"] = f.stem
+            self._seqs.append(seq)
+            for p, act in enumerate(seq["actors"]):
+                valid = act["campose_valid"] & np.any(act["poses2d"] != 0, axis=(1, 2))
+                frames = np.nonzero(valid)[0] if valid_only else np.arange(len(valid))
+                index.extend((s, p, int(i)) for i in frames)
+        self._index = np.asarray(index, dtype=np.int64).reshape(-1, 3)
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def image_path(self, index: int) -> Path:
+        s, _, i = self._index[index]
+        return self.root / "imageFiles" / self._seqs[s]["name"] / f"image_{int(i):05d}.jpg"
+
+    def __getitem__(self, index: int) -> dict:
+        if not -len(self) <= index < len(self):
+            raise IndexError(f"index {index} out of range for {len(self)} samples")
+        s, p, i = (int(x) for x in self._index[index])
+        seq, act = self._seqs[s], self._seqs[s]["actors"][p]
+        image = read_rgb(self.image_path(index))
+        hw = tuple(image.shape[1:])
+        K = dataset_K(seq["cam_intrinsics"])
+        T = seq["cam_poses"][i]
+        gender = act["gender"]
+        world = {"global_orient": act["poses"][i, :3], "body_pose": act["poses"][i, 3:], "betas": act["betas"],
+                 "transl": act["trans"][i]}
+        body = body_to_camera(world, T, rest_pelvis("smpl", gender, act["betas"], self.model_path))
+        kp = act["poses2d"][i].T.copy()  # (18, 3)
+        has_kp = bool(np.any(kp != 0))
+        kp[:, :2] = np.where(kp[:, 2:3] > 0, kp[:, :2] + PIXEL_OFFSET, kp[:, :2])
+        valid_cam = bool(act["campose_valid"][i])
+        if valid_cam:
+            verts, _ = pose_body("smpl", gender, body, self.model_path)
+            bbox = bbox_from_points(project_np(verts, K), hw)
+        else:
+            bbox = keypoints_bbox(kp, hw) if has_kp else bbox_from_points([], hw)
+        if self.body_model != "smpl":
+            body = convert_body(body, "smpl", self.body_model, gender, self.model_path)
+        body["gender"] = gender
+        sample = make_sample(image=image, K=K, world_to_cam=T, body=body, bbox=bbox, dataset="3dpw",
+                             sequence=seq["name"], frame=i, view=f"actor{p}", body_model=self.body_model,
+                             keypoints2d=kp if has_kp else None)
+        if not valid_cam:
+            import torch
+
+            sample["has_body"] = torch.tensor(False)
+        return self.transform(sample) if self.transform is not None else sample
+
+    def __repr__(self) -> str:
+        n_seq = len(self.files)
+        acts = collections.Counter(len(s["actors"]) for s in self._seqs)
+        return (f"PW3D(root={str(self.root)!r}, split={self.split!r}, samples={len(self)}, sequences={n_seq}, "
+                f"actors per sequence={dict(acts)}, body_model={self.body_model!r})")

@@ -1,0 +1,378 @@
+"""Sample transforms that keep every label consistent with the image (built on kornia).
+
+Each operation takes one sample dict (as a loader returns it) or a collated batch (tensors with a
+leading batch dimension, on any device) and returns a new dict; the classes only hold arguments and
+randomness and call the functions::
+
+    t = Compose([CropAroundBox((256, 256), scale=1.2, scale_jitter=0.2), ColorJitter(0.3, 0.3, 0.3),
+                 RandomHorizontalFlip(0.5)])
+    ds = PW3D(root, "train", transform=t)            # per sample, in DataLoader workers
+    batch = t(batch_on_gpu)                          # or batched, on the GPU
+
+Conventions: pixel centres at integer + 0.5 (``u = fx x / z + cx``); a horizontal flip maps
+``u -> W - u``, which is the camera-frame mirror ``x -> -x``: ``K`` gets ``cx -> W - cx`` (skew negated),
+``world_to_cam -> diag(-1, 1, 1, 1) @ world_to_cam`` (a reflection, det -1, so world points still
+project onto the flipped image), the body's joints swap left/right (``joint_flip_map``) and each joint's
+axis-angle is mirrored ``(x, y, z) -> (x, -y, -z)``, ``transl -> M (J0 + transl) - J0`` (J0 = rest pelvis,
+so the posed pelvis is mirrored exactly), contact is permuted with the vertex ``flip_map``,
+COCO-18 keypoints swap left/right, depth and segmentation are flipped.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from collections.abc import Callable, Sequence
+
+import torch
+
+__all__ = [
+    "COCO18_FLIP", "hflip", "flip_body", "crop_resize", "crop_box", "color_jitter",
+    "RandomHorizontalFlip", "CropAroundBox", "Resize", "ColorJitter", "Compose",
+]
+
+# OpenPose COCO-18: 0 nose, 1 neck, 2-4 right arm, 5-7 left arm, 8-10 right leg, 11-13 left leg,
+# 14/15 right/left eye, 16/17 right/left ear.
+COCO18_FLIP = (0, 1, 5, 6, 7, 2, 3, 4, 11, 12, 13, 8, 9, 10, 15, 14, 17, 16)
+_MIRROR = (1.0, -1.0, -1.0)
+_SPATIAL = ("image", "depth", "segmentation")
+
+
+# ---------------------------------------------------------------------------------------------------
+# batching helpers: every function works on a batch; a single sample is wrapped into a batch of one
+# ---------------------------------------------------------------------------------------------------
+def _add_batch(x):
+    if isinstance(x, torch.Tensor):
+        return x.unsqueeze(0)
+    if isinstance(x, dict):
+        return {k: _add_batch(v) for k, v in x.items()}
+    return [x]
+
+
+def _remove_batch(x):
+    if isinstance(x, torch.Tensor):
+        return x[0]
+    if isinstance(x, dict):
+        return {k: _remove_batch(v) for k, v in x.items()}
+    return x[0]
+
+
+def _batched(fn):
+    @functools.wraps(fn)
+    def wrapper(sample, *args, **kwargs):
+        single = sample["image"].ndim == 3
+        b = _add_batch(sample) if single else sample
+        out = fn(b, *args, **kwargs)
+        return _remove_batch(out) if single else out
+
+    return wrapper
+
+
+def _extra_masks(sample: dict) -> list[str]:
+    """Keys of ``sample["extra"]`` holding per-pixel maps (names ending in ``_mask``)."""
+    extra = sample.get("extra")
+    if not isinstance(extra, dict):
+        return []
+    return [k for k, v in extra.items() if k.endswith("_mask") and isinstance(v, torch.Tensor)]
+
+
+def _one(values, what: str) -> str:
+    vals = set(values) if isinstance(values, (list, tuple)) else {values}
+    if len(vals) != 1:
+        raise ValueError(f"{what}: a batch must hold one body topology, got {sorted(vals)}")
+    return vals.pop()
+
+
+# ---------------------------------------------------------------------------------------------------
+# flip
+# ---------------------------------------------------------------------------------------------------
+@functools.lru_cache(maxsize=8)
+def _maps(kind: str, device: str):
+    from trumans_vision.body import flip_map, joint_flip_map
+
+    return (torch.as_tensor(flip_map(kind), dtype=torch.int64, device=device),
+            torch.as_tensor(joint_flip_map(kind), dtype=torch.int64, device=device))
+
+
+@functools.lru_cache(maxsize=16)
+def _body_model(kind: str, gender: str, device: str, model_path: str | None):
+    from trumans_vision.body import BodyModel
+
+    return BodyModel(kind, gender=gender, model_path=model_path, device=device)
+
+
+def _rest_pelvis(kind: str, genders: Sequence[str], betas: torch.Tensor, model_path) -> torch.Tensor:
+    out = torch.empty(betas.shape[0], 3, dtype=betas.dtype, device=betas.device)
+    genders = list(genders)
+    for g in sorted(set(genders)):
+        idx = torch.tensor([i for i, x in enumerate(genders) if x == g], device=betas.device)
+        bm = _body_model(kind, g, str(betas.device), model_path)
+        with torch.no_grad():
+            out[idx] = bm.rest_joints(betas[idx].float())[:, 0].to(betas.dtype)
+    return out
+
+
+def flip_body(body: dict, *, model_path=None) -> dict:
+    """Mirror a batched body dict (camera frame) across the camera's x = 0 plane.
+
+    body: smplx-named tensors (B, n) plus ``body_model`` / ``gender`` (lists of str). Joints swap
+    left/right through ``joint_flip_map``, every joint's axis-angle becomes ``(x, -y, -z)``,
+    ``transl -> M (J0 + transl) - J0`` with ``M = diag(-1, 1, 1)`` and J0 the rest pelvis for the betas.
+    Flipping twice returns the input (to float rounding).
+    """
+    kind = _one(body["body_model"], "body.body_model")
+    go = body["global_orient"]
+    b, dev = go.shape[0], go.device
+    _, jmap = _maps(kind, str(dev))
+    mirror = torch.tensor(_MIRROR, dtype=go.dtype, device=dev)
+    if kind == "smpl":
+        full = torch.cat([go, body["body_pose"]], -1).reshape(b, 24, 3)
+    else:
+        zeros = go.new_zeros(b, 6)
+        full = torch.cat([go, body["body_pose"], body["jaw_pose"], zeros, body["left_hand_pose"],
+                          body["right_hand_pose"]], -1).reshape(b, 55, 3)
+    full = full[:, jmap] * mirror
+    out = dict(body)
+    out["global_orient"] = full[:, 0]
+    if kind == "smpl":
+        out["body_pose"] = full[:, 1:24].reshape(b, 69)
+    else:
+        out["body_pose"] = full[:, 1:22].reshape(b, 63)
+        out["jaw_pose"] = full[:, 22]
+        out["left_hand_pose"] = full[:, 25:40].reshape(b, 45)
+        out["right_hand_pose"] = full[:, 40:55].reshape(b, 45)
+    genders = body["gender"] if isinstance(body["gender"], (list, tuple)) else [body["gender"]] * b
+    j0 = _rest_pelvis(kind, genders, body["betas"], model_path)
+    out["transl"] = (j0 + body["transl"]) * torch.tensor((-1.0, 1.0, 1.0), dtype=go.dtype, device=dev) - j0
+    return out
+
+
+def _select(mask: torch.Tensor, a, b):
+    """Per-sample choice between two batched structures: ``a`` where mask else ``b``."""
+    if isinstance(a, torch.Tensor):
+        m = mask.reshape(-1, *([1] * (a.ndim - 1)))
+        return torch.where(m, a, b)
+    if isinstance(a, dict):
+        return {k: _select(mask, a[k], b[k]) for k in a}
+    return a
+
+
+@_batched
+def hflip(sample: dict, which: torch.Tensor | None = None, *, model_path=None) -> dict:
+    """Flip a sample (or a batch; ``which`` (B,) bool picks the samples to flip, default all).
+
+    See the module docstring for what each key becomes.
+    """
+    img = sample["image"]
+    b, w = img.shape[0], img.shape[-1]
+    dev = img.device
+    out = dict(sample)
+    for k in _SPATIAL:
+        out[k] = sample[k].flip(-1)
+    if _extra_masks(sample):
+        out["extra"] = dict(sample["extra"])
+        for k in _extra_masks(sample):
+            out["extra"][k] = sample["extra"][k].flip(-1)
+    K = sample["K"].clone()
+    K[:, 0, 2] = w - K[:, 0, 2]
+    K[:, 0, 1] = -K[:, 0, 1]
+    out["K"] = K
+    M = torch.diag(torch.tensor((-1.0, 1.0, 1.0, 1.0), dtype=sample["world_to_cam"].dtype, device=dev))
+    out["world_to_cam"] = M @ sample["world_to_cam"]
+    kp = sample["keypoints2d"].clone()
+    seen = kp[..., 2] > 0
+    kp[..., 0] = torch.where(seen, w - kp[..., 0], kp[..., 0])
+    out["keypoints2d"] = kp[:, list(COCO18_FLIP)]
+    bb = sample["bbox"]
+    out["bbox"] = torch.stack([w - bb[:, 2], bb[:, 1], w - bb[:, 0], bb[:, 3]], -1)
+    kind = _one(sample["body"]["body_model"], "body.body_model")
+    vmap, _ = _maps(kind, str(dev))
+    out["contact"] = sample["contact"][:, vmap]
+    out["body"] = flip_body(sample["body"], model_path=model_path)
+    if which is not None:
+        which = torch.as_tensor(which, dtype=torch.bool, device=dev).reshape(b)
+        out = {k: _select(which, out[k], sample[k]) if k != "meta" else sample[k] for k in out}
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------
+# crop and resize
+# ---------------------------------------------------------------------------------------------------
+def crop_box(bbox: torch.Tensor, size: tuple[int, int], scale: float = 1.2, scale_jitter: float = 0.0,
+             shift_jitter: float = 0.0, generator: torch.Generator | None = None) -> torch.Tensor:
+    """Crop boxes (..., 4) xyxy around person boxes (..., 4) with the output's aspect ratio.
+
+    The box is centred on the person box (shifted by up to ``shift_jitter`` x its size), its shorter
+    side is ``max(w, h) * scale * (1 + u * scale_jitter)`` with ``u`` uniform in [-1, 1].
+    """
+    out_h, out_w = size
+    bb = bbox.to(torch.float32)
+    c = (bb[..., :2] + bb[..., 2:]) / 2
+    wh = (bb[..., 2:] - bb[..., :2]).clamp_min(1.0)
+    side = wh.max(-1).values * scale
+    if scale_jitter or shift_jitter:
+        u = torch.rand(*bb.shape[:-1], 3, generator=generator).to(bb.device) * 2 - 1
+        side = side * (1 + scale_jitter * u[..., 0])
+        c = c + shift_jitter * wh * u[..., 1:]
+    if out_w >= out_h:
+        half = torch.stack([side * out_w / out_h, side], -1) / 2
+    else:
+        half = torch.stack([side, side * out_h / out_w], -1) / 2
+    return torch.cat([c - half, c + half], -1)
+
+
+@_batched
+def crop_resize(sample: dict, box: torch.Tensor, size: tuple[int, int], *, antialias: bool = True) -> dict:
+    """Crop ``box`` (B, 4) xyxy (continuous pixels, may leave the image: zero padding) and resize to
+    ``size`` = (H, W). Image bilinear (Gaussian pre-blur when shrinking by more than 2x); depth,
+    segmentation and ``extra`` masks nearest; ``K``, ``bbox`` and keypoints follow exactly
+    (``u' = (u - x0) * W / (x1 - x0)``); 3D labels are unchanged.
+    """
+    from kornia.filters import gaussian_blur2d
+    from kornia.geometry.transform import warp_affine
+
+    img = sample["image"]
+    b, dev = img.shape[0], img.device
+    box = torch.as_tensor(box, dtype=torch.float32, device=dev).reshape(b, 4)
+    out_h, out_w = int(size[0]), int(size[1])
+    sx = out_w / (box[:, 2] - box[:, 0])
+    sy = out_h / (box[:, 3] - box[:, 1])
+    # continuous map u' = (u - x0) sx; pixel-index map (centres at integers) for kornia
+    A = torch.zeros(b, 2, 3, device=dev)
+    A[:, 0, 0], A[:, 1, 1] = sx, sy
+    A[:, 0, 2] = (0.5 - box[:, 0]) * sx - 0.5
+    A[:, 1, 2] = (0.5 - box[:, 1]) * sy - 0.5
+    x = img.float()
+    shrink = torch.minimum(sx, sy)
+    if antialias and bool((shrink < 0.5).any()):
+        sigma = (0.5 / shrink.clamp(max=1.0) - 0.5).clamp_min(1e-3)
+        ks = 2 * int(math.ceil(3 * float(sigma.max()))) + 1
+        x = gaussian_blur2d(x, (ks, ks), torch.stack([sigma, sigma], -1))
+    out = dict(sample)
+    out["image"] = warp_affine(x, A, (out_h, out_w), mode="bilinear", padding_mode="zeros",
+                               align_corners=True).round().clamp(0, 255).to(torch.uint8)
+    out["depth"] = warp_affine(sample["depth"].float(), A, (out_h, out_w), mode="nearest",
+                               align_corners=True)
+    out["segmentation"] = warp_affine(sample["segmentation"].float().unsqueeze(1), A, (out_h, out_w),
+                                      mode="nearest", align_corners=True)[:, 0].round().to(torch.int32)
+    if _extra_masks(sample):
+        out["extra"] = dict(sample["extra"])
+        for k in _extra_masks(sample):
+            m = sample["extra"][k]
+            out["extra"][k] = warp_affine(m.float().unsqueeze(1), A, (out_h, out_w), mode="nearest",
+                                          align_corners=True)[:, 0].round().to(m.dtype)
+    S = torch.zeros(b, 3, 3, device=dev, dtype=sample["K"].dtype)
+    S[:, 0, 0], S[:, 1, 1], S[:, 2, 2] = sx, sy, 1.0
+    S[:, 0, 2], S[:, 1, 2] = -box[:, 0] * sx, -box[:, 1] * sy
+    out["K"] = S @ sample["K"]
+    kp = sample["keypoints2d"].clone()
+    seen = kp[..., 2] > 0
+    kp[..., 0] = torch.where(seen, (kp[..., 0] - box[:, None, 0]) * sx[:, None], kp[..., 0])
+    kp[..., 1] = torch.where(seen, (kp[..., 1] - box[:, None, 1]) * sy[:, None], kp[..., 1])
+    out["keypoints2d"] = kp
+    bb = sample["bbox"]
+    nb = torch.stack([(bb[:, 0] - box[:, 0]) * sx, (bb[:, 1] - box[:, 1]) * sy,
+                      (bb[:, 2] - box[:, 0]) * sx, (bb[:, 3] - box[:, 1]) * sy], -1)
+    lim = torch.tensor([out_w, out_h, out_w, out_h], dtype=nb.dtype, device=dev)
+    out["bbox"] = torch.minimum(nb.clamp_min(0), lim)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------
+# colour
+# ---------------------------------------------------------------------------------------------------
+@_batched
+def color_jitter(sample: dict, brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0) -> dict:
+    """Random colour jitter of the image only (kornia ``ColorJitter``, per-sample parameters)."""
+    from kornia.augmentation import ColorJitter as _KJ
+
+    aug = _KJ(brightness, contrast, saturation, hue, p=1.0)
+    x = sample["image"].float() / 255.0
+    out = dict(sample)
+    out["image"] = (aug(x) * 255.0).round().clamp(0, 255).to(torch.uint8)
+    return out
+
+
+# ---------------------------------------------------------------------------------------------------
+# modules
+# ---------------------------------------------------------------------------------------------------
+class RandomHorizontalFlip:
+    """Flip with probability ``p`` per sample (see :func:`hflip`)."""
+
+    def __init__(self, p: float = 0.5, *, model_path=None):
+        self.p, self.model_path = float(p), model_path
+
+    def __call__(self, sample: dict) -> dict:
+        single = sample["image"].ndim == 3
+        b = 1 if single else sample["image"].shape[0]
+        which = torch.rand(b) < self.p
+        if single:
+            return hflip(sample, model_path=self.model_path) if bool(which[0]) else sample
+        if not bool(which.any()):
+            return sample
+        return hflip(sample, which.to(sample["image"].device), model_path=self.model_path)
+
+    def __repr__(self) -> str:
+        return f"RandomHorizontalFlip(p={self.p})"
+
+
+class CropAroundBox:
+    """Crop around the sample's ``bbox`` with scale/shift jitter, resized to ``size`` = (H, W)."""
+
+    def __init__(self, size: tuple[int, int], scale: float = 1.2, scale_jitter: float = 0.0,
+                 shift_jitter: float = 0.0):
+        self.size = (int(size[0]), int(size[1]))
+        self.scale, self.scale_jitter, self.shift_jitter = scale, scale_jitter, shift_jitter
+
+    def __call__(self, sample: dict) -> dict:
+        box = crop_box(sample["bbox"], self.size, self.scale, self.scale_jitter, self.shift_jitter)
+        return crop_resize(sample, box, self.size)
+
+    def __repr__(self) -> str:
+        return (f"CropAroundBox(size={self.size}, scale={self.scale}, scale_jitter={self.scale_jitter}, "
+                f"shift_jitter={self.shift_jitter})")
+
+
+class Resize:
+    """Resize the whole image to ``size`` = (H, W) (aspect not kept; K, boxes, keypoints follow)."""
+
+    def __init__(self, size: tuple[int, int]):
+        self.size = (int(size[0]), int(size[1]))
+
+    def __call__(self, sample: dict) -> dict:
+        h, w = sample["image"].shape[-2:]
+        box = torch.tensor([0.0, 0.0, float(w), float(h)])
+        if sample["image"].ndim == 4:
+            box = box.expand(sample["image"].shape[0], 4)
+        return crop_resize(sample, box.to(sample["image"].device), self.size)
+
+    def __repr__(self) -> str:
+        return f"Resize(size={self.size})"
+
+
+class ColorJitter:
+    """Random brightness/contrast/saturation/hue (see :func:`color_jitter`)."""
+
+    def __init__(self, brightness=0.0, contrast=0.0, saturation=0.0, hue=0.0):
+        self.args = (brightness, contrast, saturation, hue)
+
+    def __call__(self, sample: dict) -> dict:
+        return color_jitter(sample, *self.args)
+
+    def __repr__(self) -> str:
+        return "ColorJitter(brightness={}, contrast={}, saturation={}, hue={})".format(*self.args)
+
+
+class Compose:
+    """Apply transforms in order."""
+
+    def __init__(self, transforms: Sequence[Callable[[dict], dict]]):
+        self.transforms = list(transforms)
+
+    def __call__(self, sample: dict) -> dict:
+        for t in self.transforms:
+            sample = t(sample)
+        return sample
+
+    def __repr__(self) -> str:
+        return "Compose([" + ", ".join(map(repr, self.transforms)) + "])"
