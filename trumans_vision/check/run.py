@@ -191,7 +191,7 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
             sel = COCO18_FROM_BODY >= 0
             joints2d = (posed.joints[COCO18_FROM_BODY[sel]].astype(np.float64), kp[sel])
         res.scores["intrinsics_fit"], res.raw["intrinsics_fit"] = S.intrinsics_fit(
-            posed.vertices.astype(np.float64), K, (h, w), human_mask=human, joints2d=joints2d)
+            K, body_mask=body_mask, human_mask=human, joints2d=None if human is not None else joints2d)
         world_body = sample.get("world_body")
         if world_body is not None:
             wposed = pose_body(world_body, cache)

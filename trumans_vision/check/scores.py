@@ -19,7 +19,7 @@ import numpy as np
 __all__ = [
     "ScoreSpec", "SCORES", "silhouette_iou", "depth_agreement", "intrinsics_fit", "contact_support",
     "contact_coherence", "floor_contact", "colour_scores", "colour_features", "camera_consistency",
-    "distance_score", "vertex_adjacency", "splat_mask",
+    "distance_score", "vertex_adjacency",
 ]
 
 
@@ -110,31 +110,16 @@ def depth_agreement(body_depth: np.ndarray, observed_depth: np.ndarray, human_ma
     return float(np.mean(res < tol)), float(np.median(res))
 
 
-def splat_mask(uv: np.ndarray, z: np.ndarray, image_size: tuple[int, int], radius: int = 1) -> np.ndarray:
-    """(H, W) bool mask of projected points ``uv`` (N, 2) continuous pixels with z > 0, dilated by ``radius``."""
+def _scale_about(mask: np.ndarray, s: float, centre: tuple[float, float]) -> np.ndarray:
+    """(H, W) float mask scaled by ``s`` about ``centre`` (continuous pixel coordinates, centres at +0.5)."""
     import cv2
 
-    h, w = image_size
-    m = np.zeros((h, w), np.uint8)
-    ok = (z > 0) & np.isfinite(uv).all(1)
-    ij = np.floor(uv[ok]).astype(np.int64)
-    inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-    ij = ij[inside]
-    m[ij[:, 1], ij[:, 0]] = 1
-    if radius > 0:
-        k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
-        m = cv2.morphologyEx(cv2.dilate(m, k), cv2.MORPH_CLOSE, k)
-    return m.astype(bool)
-
-
-def _scaled_K(K: np.ndarray, s: float, about_origin: bool) -> np.ndarray:
-    Ks = K.astype(np.float64).copy()
-    if about_origin:
-        Ks[:2] *= s
-    else:
-        Ks[0, 0] *= s
-        Ks[1, 1] *= s
-    return Ks
+    h, w = mask.shape
+    # continuous u' = c + s (u - c); OpenCV indexes pixel centres at integers: i = u - 0.5
+    tx = centre[0] * (1 - s) + 0.5 * s - 0.5
+    ty = centre[1] * (1 - s) + 0.5 * s - 0.5
+    M = np.array([[s, 0.0, tx], [0.0, s, ty]])
+    return cv2.warpAffine(mask.astype(np.float32), M, (w, h), flags=cv2.INTER_LINEAR, borderValue=0.0)
 
 
 def _project(points: np.ndarray, K: np.ndarray) -> np.ndarray:
@@ -146,32 +131,40 @@ def _project(points: np.ndarray, K: np.ndarray) -> np.ndarray:
 DEFAULT_SCALES = tuple(float(s) for s in np.exp(np.linspace(np.log(0.7), np.log(1.4), 29)))
 
 
-def intrinsics_fit(vertices: np.ndarray, K: np.ndarray, image_size: tuple[int, int], *,
-                   human_mask: np.ndarray | None = None, joints2d: tuple[np.ndarray, np.ndarray] | None = None,
-                   scales=DEFAULT_SCALES, work_size: int = 160, min_gain: float = 0.02):
-    """Fit a focal scale ``s*`` so the body under ``K`` scaled by ``s*`` best matches the observation.
+def intrinsics_fit(K: np.ndarray, *, body_mask: np.ndarray | None = None, human_mask: np.ndarray | None = None,
+                   joints2d: tuple[np.ndarray, np.ndarray] | None = None, scales=DEFAULT_SCALES,
+                   work_size: int = 200, min_gain: float = 0.02):
+    """Fit a scale ``s*`` of ``K`` under which the body best matches the observation.
 
-    vertices: (V, 3) camera frame m; K: (3, 3); image_size (H, W). The observation is ``human_mask``
-    (H, W) bool (matched by IoU of splatted vertices at ``work_size`` pixels on the long side) or
-    ``joints2d = (joints_cam (J, 3) m, keypoints (J, 3) pixels + confidence)`` (matched by mean
-    reprojection error relative to the person's size). Two families are tried: focal lengths scaled
-    about the principal point, and the whole K scaled about the image origin. A scale is only
-    preferred over 1 when it improves the match by ``min_gain``. Returns (score, s*) or (None, None).
+    Two families of intrinsics are tried: focal lengths scaled by ``s`` about the principal point, and
+    the whole K (principal point too) scaled about the image origin. Either changes a projected
+    silhouette by a pure 2D scaling (about the principal point, or about pixel (0, 0)), so the
+    silhouette ``body_mask`` (H, W) bool rendered under ``K`` is scaled in the image instead of
+    re-rendered, and compared by IoU with ``human_mask`` (H, W) bool at ``work_size`` pixels on the
+    long side. With ``joints2d = (joints_cam (J, 3) m, keypoints (J, 3) pixels + confidence)`` instead
+    the match is the confidence-weighted reprojection error relative to the keypoints' extent.
+    A scale is only preferred over 1 when it improves the match by ``min_gain``.
+    Returns (score, s*) or (None, None).
     """
-    h, w = image_size
-    f = work_size / max(h, w)
-    if human_mask is not None:
+    K = np.asarray(K, np.float64)
+    if body_mask is not None and human_mask is not None:
         import cv2
 
-        if not human_mask.any():
+        if not human_mask.any() or not body_mask.any():
             return None, None
+        h, w = human_mask.shape
+        f = min(1.0, work_size / max(h, w))
         hs, ws = max(1, round(h * f)), max(1, round(w * f))
-        target = cv2.resize(human_mask.astype(np.float32), (ws, hs), interpolation=cv2.INTER_AREA) > 0.5
-        S = np.diag([ws / w, hs / h, 1.0])
-        radius = max(1, round(1.5 * (len(vertices) / 10475) ** -0.5))
 
-        def match(Ks):
-            m = splat_mask(_project(vertices, S @ Ks), vertices[:, 2], (hs, ws), radius=radius)
+        def down(m):
+            return cv2.resize(m.astype(np.float32), (ws, hs), interpolation=cv2.INTER_AREA)
+
+        target = down(human_mask) > 0.5
+        body = down(body_mask)
+        pp = (K[0, 2] * ws / w, K[1, 2] * hs / h)
+
+        def match(s, about_origin):
+            m = _scale_about(body, s, (0.0, 0.0) if about_origin else pp) > 0.5
             return silhouette_iou(m, target)[0] or 0.0
     elif joints2d is not None:
         jc, kp = joints2d
@@ -180,16 +173,22 @@ def intrinsics_fit(vertices: np.ndarray, K: np.ndarray, image_size: tuple[int, i
             return None, None
         size = np.ptp(kp[conf > 0, :2], axis=0).max() + 1e-6
 
-        def match(Ks):
+        def match(s, about_origin):
+            Ks = K.copy()
+            if about_origin:
+                Ks[:2] *= s
+            else:
+                Ks[0, 0] *= s
+                Ks[1, 1] *= s
             err = np.linalg.norm(_project(jc, Ks) - kp[:, :2], axis=1)
             err = np.where(np.isfinite(err), err, 1e6)
             return 1.0 - float((err * conf).sum() / conf.sum() / size)
     else:
         return None, None
-    base = match(K.astype(np.float64))
+    base = match(1.0, False)
     best_s, best = 1.0, base
     for about_origin, s in itertools.product((False, True), scales):
-        v = match(_scaled_K(K, s, about_origin))
+        v = match(s, about_origin)
         if v > best:
             best_s, best = s, v
     if best - base < min_gain:
