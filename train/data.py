@@ -1,0 +1,120 @@
+"""Datasets for a recipe: loaders by name or import path, a fixed-size crop, one topology per batch.
+
+Mixed batches need one image size and one body topology, so every dataset of a recipe gets the
+transform :class:`RecipeTransform`: ``trumans_vision.loaders.transforms.CropAroundBox`` (a crop around
+the person box resized to the recipe's ``image_size``; K, bbox and keypoints follow), then a check
+that the body is in the recipe's ``body_model`` (converting the parameters if a loader could not).
+Loaders are asked for the recipe's topology themselves (``body_model=`` in the recipe's ``args``).
+"""
+
+from __future__ import annotations
+
+import importlib
+from collections.abc import Mapping
+
+import torch
+
+from trumans_vision._checks import DataError
+from trumans_vision.sample import BODY_SHAPES, NUM_VERTICES, validate_sample
+
+__all__ = ["to_body_model", "RecipeTransform", "resolve_loader", "build_datasets", "LOADERS"]
+
+LOADERS = ("PW3D", "RICH", "DAMON", "TrumansFrames")
+
+
+def to_body_model(sample: dict, body_model: str, *, task: str = "mesh") -> dict:
+    """Express the sample's body in ``body_model``: the 21 shared body joints are copied (SMPL's two
+    hand joints 22-23 are zero from SMPL-X; SMPL-X's hands, jaw and expression are zero from SMPL),
+    betas and transl are kept (an approximation: the two models' shape spaces differ).
+
+    Contact cannot change topology here: a contact recipe raises (ask the loader for labels on the
+    recipe's topology); a mesh recipe drops the label.
+    """
+    body = sample["body"]
+    src = body["body_model"]
+    if src == body_model:
+        return sample
+    out = dict(sample)
+    new = {k: torch.zeros(s, dtype=torch.float32) for k, s in BODY_SHAPES[body_model].items()}
+    for k in ("global_orient", "betas", "transl"):
+        new[k] = body[k].float().clone()
+    n = min(BODY_SHAPES[src]["body_pose"][0], BODY_SHAPES[body_model]["body_pose"][0])
+    new["body_pose"][:n] = body["body_pose"][:n]
+    for k in ("left_hand_pose", "right_hand_pose", "jaw_pose", "expression"):
+        if k in body and k in new:
+            new[k] = body[k].float().clone()
+    new["body_model"], new["gender"] = body_model, body["gender"]
+    out["body"] = new
+    if bool(sample["has_contact"]) and task == "contact":
+        m = sample["meta"]
+        raise DataError(f"{m['dataset']} {m['sequence']} frame {m['frame']}: contact is on {src} "
+                        f"({NUM_VERTICES[src]} vertices), the recipe needs {body_model}: ask its loader for "
+                        f"{body_model} labels")
+    out["contact"] = torch.zeros(NUM_VERTICES[body_model])
+    out["has_contact"] = torch.tensor(False)
+    out["contact_valid"] = torch.tensor(False)
+    return out
+
+
+class RecipeTransform:
+    """Crop/resize to ``size`` and move the body to ``body_model``; then the optional ``then(sample)``."""
+
+    def __init__(self, size: tuple[int, int], body_model: str, task: str = "mesh", scale: float = 1.2,
+                 then=None, validate: bool = False):
+        from trumans_vision.loaders.transforms import CropAroundBox
+
+        self.size, self.body_model, self.task, self.scale, self.then = tuple(size), body_model, task, scale, then
+        self.validate = validate
+        self.crop = CropAroundBox(self.size, scale=scale)
+
+    def __call__(self, sample: dict) -> dict:
+        s = to_body_model(self.crop(sample), self.body_model, task=self.task)
+        if self.then is not None:
+            s = self.then(s)
+        if self.validate:
+            validate_sample(s)
+        return s
+
+    def __repr__(self) -> str:
+        return f"RecipeTransform(size={self.size}, body_model={self.body_model!r}, scale={self.scale})"
+
+
+def resolve_loader(name: str):
+    """``"PW3D"`` / ``"RICH"`` / ``"DAMON"`` / ``"TrumansFrames"`` from trumans_vision.loaders, or an import
+    path ``package.module:Class`` for your own dataset (it must emit the sample schema)."""
+    if ":" in name:
+        from trumans_vision.train.models import resolve_class
+
+        return resolve_class(name, "loader")
+    if name not in LOADERS:
+        raise ValueError(f"loader: expected one of {', '.join(LOADERS)} or 'package.module:Class', got {name!r}")
+    loaders = importlib.import_module("trumans_vision.loaders")
+    if not hasattr(loaders, name):
+        raise ValueError(f"loader {name}: trumans_vision.loaders has no {name} yet")
+    return getattr(loaders, name)
+
+
+def build_datasets(recipe: dict, *, split: str | None = None, names=None,
+                   roots: Mapping[str, str] | None = None) -> dict:
+    """name -> dataset for the recipe's datasets (or ``names``), each with :class:`RecipeTransform`.
+
+    Each entry: ``loader`` (name or import path), optional ``root``, ``split`` (passed as ``split=``
+    when not null; ``split`` here overrides it) and ``args`` (extra keyword arguments).
+    """
+    from trumans_vision.train.recipe import dataset_root
+
+    out = {}
+    tf = RecipeTransform(recipe["image_size"], recipe["body_model"], recipe["task"])
+    for name in names or recipe["datasets"]:
+        if name not in recipe["datasets"]:
+            raise ValueError(f"dataset: {name!r} is not in the recipe; known: {', '.join(recipe['datasets'])}")
+        spec = recipe["datasets"][name]
+        cls = resolve_loader(spec["loader"])
+        kwargs = dict(spec.get("args") or {})
+        sp = split if split is not None else spec.get("split")
+        if sp is not None:
+            kwargs["split"] = sp
+        out[name] = cls(dataset_root(recipe, name, roots), transform=tf, **kwargs)
+        if len(out[name]) == 0:
+            raise ValueError(f"dataset {name}: no samples under {dataset_root(recipe, name, roots)}")
+    return out

@@ -1,0 +1,241 @@
+"""The training loop: one process or ``torchrun`` DDP, exact-ratio batches, atomic resumable checkpoints.
+
+Files under ``out_dir``:
+``checkpoint.pt`` (latest: model, optimiser, sampler position, RNG states, recipe; written atomically),
+``log.jsonl`` (one JSON object per logged step), ``recipe.yaml`` (the resolved recipe).
+
+Resuming (``resume=True``) restores everything, so on CPU 10 + 10 steps give bit-identical weights to
+20 uninterrupted ones. Data transforms must be deterministic per sample for that to hold with workers.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import logging
+import os
+import random
+import time
+import warnings
+from pathlib import Path
+
+import numpy as np
+import torch
+import yaml
+from torch.utils.data import ConcatDataset, DataLoader
+
+from trumans_vision.io import atomic_write
+from trumans_vision.train.mixing import RatioBatchSampler
+
+__all__ = ["train", "load_checkpoint", "to_device", "rng_state", "set_rng_state", "make_body_model",
+           "CHECKPOINT_FORMAT"]
+
+log = logging.getLogger(__name__)
+CHECKPOINT_FORMAT = "trumans-vision-train/1"
+
+
+def to_device(x, device):
+    """Tensors (nested in dicts / lists) moved to ``device``; other values unchanged."""
+    if isinstance(x, torch.Tensor):
+        return x.to(device, non_blocking=True)
+    if isinstance(x, dict):
+        return {k: to_device(v, device) for k, v in x.items()}
+    if isinstance(x, list):
+        return [to_device(v, device) for v in x]
+    return x
+
+
+def rng_state() -> dict:
+    np_state = np.random.get_state()
+    state = {"torch": torch.get_rng_state(), "python": random.getstate(),
+             "numpy": [np_state[0], torch.from_numpy(np_state[1].astype(np.int64)), *np_state[2:]]}
+    if torch.cuda.is_available():
+        state["cuda"] = torch.cuda.get_rng_state_all()
+    return state
+
+
+def set_rng_state(state: dict) -> None:
+    torch.set_rng_state(state["torch"])
+    random.setstate(tuple(tuple(x) if isinstance(x, list) else x for x in state["python"]))
+    n = state["numpy"]
+    np.random.set_state((n[0], n[1].numpy().astype(np.uint32), *n[2:]))
+    if "cuda" in state and torch.cuda.is_available():
+        torch.cuda.set_rng_state_all(state["cuda"])
+
+
+def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
+    """A checkpoint written by :func:`train` (tensors and plain data only: ``weights_only`` loading)."""
+    from trumans_vision._checks import check_file
+
+    p = check_file(path, "checkpoint")
+    ckpt = torch.load(p, map_location=map_location, weights_only=True)
+    if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
+        raise ValueError(f"{p}: not a trumans-vision training checkpoint")
+    return ckpt
+
+
+def make_body_model(body_model: str, device, gender: str = "neutral"):
+    """``trumans_vision.body.BodyModel`` or None (with a warning) when the body package is missing."""
+    try:
+        from trumans_vision.body import BodyModel
+    except ImportError as e:  # the body package is optional for the loss, not for mesh eval
+        warnings.warn(f"trumans_vision.body unavailable ({e}); training without the joints3d loss",
+                      stacklevel=2)
+        return None
+    return BodyModel(body_model, gender=gender, device=str(device))
+
+
+def _dist_setup():
+    world = int(os.environ.get("WORLD_SIZE", "1"))
+    if world <= 1:
+        dev = torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        return 0, 1, dev, False
+    import torch.distributed as dist
+
+    local = int(os.environ.get("LOCAL_RANK", "0"))
+    if torch.cuda.is_available():
+        torch.cuda.set_device(local)
+        dev = torch.device("cuda", local)
+    else:
+        dev = torch.device("cpu")
+    if not dist.is_initialized():
+        dist.init_process_group("nccl" if dev.type == "cuda" else "gloo")
+    return dist.get_rank(), dist.get_world_size(), dev, True
+
+
+def _write_log_upto(path: Path, step: int) -> None:
+    if not path.is_file():
+        return
+    keep = [ln for ln in path.read_text().splitlines() if ln.strip() and json.loads(ln).get("step", 0) <= step]
+    with atomic_write(path) as tmp:
+        tmp.write_text("".join(ln + "\n" for ln in keep))
+
+
+def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None, datasets=None,
+          stop_at: int | None = None, progress: bool = True, device: str | None = None) -> dict:
+    """Train ``recipe`` (see :func:`trumans_vision.train.recipe.load_recipe`) into ``out_dir``.
+
+    datasets: name -> Dataset to use instead of building the recipe's loaders (same names and order as
+    ``recipe["datasets"]``); stop_at: stop (with a checkpoint) after this global step without changing
+    the schedule, as an interrupted job would. Returns a summary dict (step, last losses, paths).
+    """
+    from tqdm.auto import tqdm
+
+    from trumans_vision.train.data import build_datasets
+    from trumans_vision.train.losses import contact_loss, mesh_loss
+    from trumans_vision.train.models import build_model
+
+    out = Path(out_dir)
+    rank, world, dev, distributed = _dist_setup()
+    if device is not None:
+        dev = torch.device(device)
+    cfg, task, bmodel = recipe["train"], recipe["task"], recipe["body_model"]
+    ckpt_path = out / "checkpoint.pt"
+    ckpt = None
+    if resume:
+        if not ckpt_path.is_file():
+            raise FileNotFoundError(f"{ckpt_path}: no checkpoint to resume from")
+        ckpt = load_checkpoint(ckpt_path)
+    elif ckpt_path.is_file():
+        raise FileExistsError(f"{ckpt_path}: exists; pass --resume to continue or choose another --out")
+    seed = int(cfg["seed"])
+    torch.manual_seed(seed)
+    np.random.seed(seed % 2**32)
+    random.seed(seed)
+
+    dsets = datasets if datasets is not None else build_datasets(recipe, roots=roots)
+    if list(dsets) != list(recipe["datasets"]):
+        raise ValueError(f"datasets: expected {list(recipe['datasets'])}, got {list(dsets)}")
+    sampler = RatioBatchSampler({n: len(d) for n, d in dsets.items()}, recipe["ratios"], cfg["batch_size"],
+                                seed=seed, rank=rank, world_size=world, epoch_of=recipe.get("epoch_of"))
+    gen = torch.Generator().manual_seed(seed)
+    nw = int(cfg["num_workers"])
+    loader = DataLoader(ConcatDataset(list(dsets.values())), batch_sampler=sampler, num_workers=nw,
+                        generator=gen, pin_memory=dev.type == "cuda", persistent_workers=False,
+                        multiprocessing_context="spawn" if nw > 0 and dev.type == "cuda" else None)
+
+    margs = dict((recipe["model"].get("args") or {}))
+    model = build_model(task, bmodel, recipe["model"].get("name"), **margs).to(dev)
+    opt = torch.optim.AdamW(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
+    bm = make_body_model(bmodel, dev) if task == "mesh" and recipe["loss"].get("joints3d", 0) else None
+    step = 0
+    if ckpt is not None:
+        model.load_state_dict(ckpt["model"])
+        opt.load_state_dict(ckpt["optimizer"])
+        sampler.load_state_dict(ckpt["sampler"])
+        step = int(ckpt["step"])
+        gen.set_state(ckpt["loader_generator"])
+        set_rng_state(ckpt["rng"])
+    net = model
+    if distributed:
+        from torch.nn.parallel import DistributedDataParallel
+
+        net = DistributedDataParallel(model, device_ids=[dev.index] if dev.type == "cuda" else None)
+    use_amp = bool(cfg.get("amp")) and dev.type == "cuda"
+    amp = (lambda: torch.autocast("cuda", dtype=torch.bfloat16)) if use_amp else contextlib.nullcontext
+
+    total = int(cfg["steps"])
+    last = total if stop_at is None else min(total, int(stop_at))
+    log_path = out / "log.jsonl"
+    if rank == 0:
+        out.mkdir(parents=True, exist_ok=True)
+        with atomic_write(out / "recipe.yaml") as tmp:
+            tmp.write_text(yaml.safe_dump(recipe, sort_keys=False))
+        if resume:
+            _write_log_upto(log_path, step)
+
+    def save() -> None:
+        if rank != 0:
+            return
+        state = {"format": CHECKPOINT_FORMAT, "recipe": recipe, "step": step, "model": model.state_dict(),
+                 "optimizer": opt.state_dict(), "sampler": sampler.state_dict(position=step),
+                 "loader_generator": gen.get_state(), "rng": rng_state()}
+        with atomic_write(ckpt_path) as tmp:
+            torch.save(state, tmp)
+
+    bar = tqdm(total=last, initial=step, disable=not progress or rank != 0, desc=f"train {recipe['name']}",
+               unit="step", dynamic_ncols=True)
+    terms: dict = {}
+    t_start = time.perf_counter()
+    ckpt_every, log_every = int(cfg.get("ckpt_every") or 0), int(cfg.get("log_every") or 1)
+    with open(log_path, "a", encoding="utf-8") if rank == 0 else contextlib.nullcontext() as logf:
+        while step < last:
+            sampler.load_state_dict(sampler.state_dict(position=step))  # workers ran ahead last time
+            net.train()
+            t_data = time.perf_counter()
+            for batch in loader:
+                batch = to_device(batch, dev)
+                t_model = time.perf_counter()
+                with amp():
+                    res = net(batch["image"])
+                    terms = (mesh_loss(res, batch, recipe["loss"], bmodel, bm) if task == "mesh"
+                             else contact_loss(res, batch, recipe["loss"]))
+                opt.zero_grad(set_to_none=True)
+                terms["total"].backward()
+                if float(cfg.get("grad_clip") or 0) > 0:
+                    torch.nn.utils.clip_grad_norm_(model.parameters(), float(cfg["grad_clip"]))
+                opt.step()
+                step += 1
+                t_end = time.perf_counter()
+                if rank == 0 and (step % log_every == 0 or step == last):
+                    rec = {"step": step, "epoch": (step - 1) // len(sampler), "loss": float(terms["total"].detach())}
+                    rec.update({k: float(v.detach()) for k, v in terms.items() if k != "total"})
+                    rec.update(lr=opt.param_groups[0]["lr"], data_s=round(t_model - t_data, 5),
+                               step_s=round(t_end - t_model, 5), elapsed_s=round(t_end - t_start, 3),
+                               world_size=world, batch_size=cfg["batch_size"])
+                    logf.write(json.dumps(rec) + "\n")
+                    logf.flush()
+                bar.update(1)
+                bar.set_postfix(loss=f"{float(terms["total"].detach()):.4f}")
+                if step == last or (ckpt_every and step % ckpt_every == 0):
+                    save()
+                if step >= last:
+                    break
+                t_data = time.perf_counter()
+    bar.close()
+    if distributed:
+        import torch.distributed as dist
+
+        dist.barrier()
+    return {"step": step, "loss": float(terms["total"].detach()) if terms else None, "checkpoint": str(ckpt_path),
+            "log": str(log_path), "rank": rank, "world_size": world}

@@ -1,0 +1,143 @@
+"""Training recipes: YAML files plus ``--set key=value`` overrides, and dataset roots.
+
+A recipe (see ``train/recipes/*.yaml``) names the task, the topology, the datasets with their loaders,
+the mixing ratios, the model and the optimisation. Keys are dotted paths for overrides:
+``--set train.steps=200 --set datasets.3dpw.root=/data/3DPW --set ratios=3dpw:1,trumans:1``.
+
+A dataset's root comes from, in order: ``--root NAME=PATH`` on the command line, the recipe (including
+``--set datasets.NAME.root=...``), then the environment variable ``TRUMANS_VISION_<NAME>_ROOT``
+(``NAME`` upper-cased, other characters as ``_``: ``TRUMANS_VISION_3DPW_ROOT``).
+"""
+
+from __future__ import annotations
+
+import copy
+import os
+import re
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+
+import yaml
+
+from trumans_vision._checks import check_choice
+
+__all__ = ["load_recipe", "apply_overrides", "recipe_dir", "list_recipes", "dataset_root", "env_var",
+           "DEFAULTS", "validate_recipe"]
+
+DEFAULTS: dict = {
+    "name": "",
+    "title": "",
+    "task": "mesh",
+    "body_model": "smpl",
+    "image_size": 224,
+    "datasets": {},
+    "ratios": "",
+    "epoch_of": None,
+    "model": {"name": "builtin", "args": {"backbone": "resnet18", "backbone_weights": None}},
+    "train": {"steps": 1000, "batch_size": 32, "lr": 1e-4, "weight_decay": 1e-4, "seed": 0,
+              "num_workers": 4, "amp": True, "log_every": 10, "ckpt_every": 500, "grad_clip": 0.0},
+    "loss": {"rot": 1.0, "betas": 0.01, "joints3d": 5.0, "contact": 1.0, "contact_pos_weight": 1.0},
+    "eval": {"dataset": None, "split": "test", "protocol": None, "batch_size": 32},
+}
+
+
+def recipe_dir() -> Path:
+    """The folder of the shipped recipes."""
+    return Path(__file__).resolve().parent / "recipes"
+
+
+def list_recipes() -> list[str]:
+    return sorted(p.stem for p in recipe_dir().glob("*.yaml"))
+
+
+def _merge(base: dict, over: Mapping) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, Mapping) and isinstance(out.get(k), dict):
+            out[k] = _merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def apply_overrides(recipe: dict, overrides: Sequence[str]) -> dict:
+    """``["train.steps=20", "datasets.3dpw.root=/x"]`` -> a new recipe; values parse as YAML scalars."""
+    out = copy.deepcopy(recipe)
+    for item in overrides or ():
+        key, sep, value = str(item).partition("=")
+        if not sep or not key.strip():
+            raise ValueError(f"--set: expected key=value, got {item!r}")
+        parts = key.strip().split(".")
+        node = out
+        for p in parts[:-1]:
+            if not isinstance(node.get(p), dict):
+                if p in node and node[p] is not None:
+                    raise ValueError(f"--set {key}: {p!r} is not a section")
+                node[p] = {}
+            node = node[p]
+        try:
+            node[parts[-1]] = yaml.safe_load(value) if value.strip() else None
+        except yaml.YAMLError:
+            node[parts[-1]] = value
+    return out
+
+
+def validate_recipe(r: dict) -> dict:
+    """Check the recipe's fields; returns it. Errors are one line naming the key."""
+    check_choice("recipe task", r["task"], ("mesh", "contact"))
+    check_choice("recipe body_model", r["body_model"], ("smpl", "smplx"))
+    if not isinstance(r["datasets"], dict) or not r["datasets"]:
+        raise ValueError("recipe datasets: expected at least one dataset")
+    for name, d in r["datasets"].items():
+        if not isinstance(d, dict) or not d.get("loader"):
+            raise ValueError(f"recipe datasets.{name}: expected a mapping with a 'loader'")
+    if not r["ratios"]:
+        r["ratios"] = ",".join(f"{n}:1" for n in r["datasets"])
+    for key in ("steps", "batch_size"):
+        v = r["train"][key]
+        if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
+            raise ValueError(f"recipe train.{key}: expected a positive integer, got {v!r}")
+    size = r["image_size"]
+    if isinstance(size, int):
+        r["image_size"] = [size, size]
+    if not (isinstance(r["image_size"], list) and len(r["image_size"]) == 2):
+        raise ValueError(f"recipe image_size: expected an int or [H, W], got {size!r}")
+    return r
+
+
+def load_recipe(recipe: str | Path | Mapping, overrides: Sequence[str] = ()) -> dict:
+    """A recipe by shipped name (``mesh_3dpw_trumans_2to1``), YAML path or mapping, merged over
+    :data:`DEFAULTS`, with ``overrides`` applied and validated."""
+    if isinstance(recipe, Mapping):
+        data, name = dict(recipe), str(recipe.get("name", ""))
+    else:
+        p = Path(recipe)
+        if not p.is_file():
+            shipped = recipe_dir() / f"{recipe}.yaml"
+            if not shipped.is_file():
+                raise FileNotFoundError(f"{recipe}: recipe not found (a YAML file or one of: "
+                                        f"{', '.join(list_recipes())})")
+            p = shipped
+        with open(p, encoding="utf-8") as f:
+            data = yaml.safe_load(f) or {}
+        if not isinstance(data, dict):
+            raise ValueError(f"{p}: expected a YAML mapping")
+        name = p.stem
+    r = _merge(DEFAULTS, data)
+    r["name"] = r.get("name") or name
+    r = apply_overrides(r, overrides)
+    return validate_recipe(r)
+
+
+def env_var(name: str) -> str:
+    """``TRUMANS_VISION_<NAME>_ROOT`` for dataset ``name``."""
+    return "TRUMANS_VISION_" + re.sub(r"[^A-Za-z0-9]", "_", name).upper() + "_ROOT"
+
+
+def dataset_root(recipe: dict, name: str, cli_roots: Mapping[str, str] | None = None) -> Path:
+    """The root folder of dataset ``name`` (command line > recipe > environment); one-line error if none."""
+    root = (cli_roots or {}).get(name) or recipe["datasets"].get(name, {}).get("root") or os.environ.get(env_var(name))
+    if not root:
+        raise ValueError(f"dataset {name}: no root folder (use --root {name}=PATH, --set datasets.{name}.root=PATH "
+                         f"or ${env_var(name)})")
+    return Path(root).expanduser()
