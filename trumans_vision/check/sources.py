@@ -1,0 +1,105 @@
+"""Samples for the checker from each dataset on disk (used by ``trumans-vision check``).
+
+``trumans`` (rendered frames), ``3dpw``, ``rich`` and ``damon`` come from their loaders;
+``trumans-release`` builds samples from the public release itself: the video frame, the in-camera
+pickle's body, the recovered video camera, the users' guessed intrinsics, and (for the
+in-camera-vs-world score) the world body from the frame arrays plus the ``bad_frames`` flag.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+
+from trumans_vision._checks import check_choice
+
+__all__ = ["DATASETS", "open_samples", "release_samples"]
+
+DATASETS = ("trumans", "trumans-release", "3dpw", "rich", "damon")
+_LOADERS = {"trumans": "TrumansFrames", "3dpw": "PW3D", "rich": "RICH", "damon": "DAMON"}
+
+
+def _indices(n: int, every: int, limit: int | None) -> list[int]:
+    if every < 1:
+        raise ValueError(f"every: expected >= 1, got {every}")
+    if limit is not None and limit < 1:
+        raise ValueError(f"limit: expected >= 1, got {limit}")
+    idx = list(range(0, n, every))
+    return idx[:limit] if limit is not None else idx
+
+
+def open_samples(dataset: str, root: str | Path, *, split: str | None = None, every: int = 1,
+                 limit: int | None = None, model_path=None) -> tuple[Iterator[dict], int]:
+    """(iterator of samples, their count) for ``dataset`` under ``root``; every ``every``-th, at most ``limit``."""
+    check_choice("dataset", dataset, DATASETS)
+    root = Path(root)
+    if not root.exists():
+        raise FileNotFoundError(f"{root}: dataset folder not found")
+    if dataset == "trumans-release":
+        from trumans_vision.loaders import TrumansRelease
+
+        rel = TrumansRelease(root)
+        idx = _indices(len(rel), every, limit)
+        return release_samples(rel, idx, model_path=model_path), len(idx)
+    import trumans_vision.loaders as L
+
+    cls = getattr(L, _LOADERS[dataset])
+    kwargs = {} if split is None else {"split": split}
+    if model_path is not None:
+        kwargs["model_path"] = model_path
+    ds = cls(root, **kwargs)
+    idx = _indices(len(ds), every, limit)
+    return (ds[i] for i in idx), len(idx)
+
+
+def release_samples(rel, frames: list[int], *, model_path=None) -> Iterator[dict]:
+    """Samples from the public release at global ``frames``: video image, in-camera body, recovered camera.
+
+    The sample's ``body`` is the in-camera pickle's row (MALE SMPL-X, zero betas, as the official code
+    poses it), ``world_to_cam`` the recovered video camera, ``K`` the guessed 76 degree intrinsics;
+    it also carries ``world_body`` (the frame arrays' world parameters) and ``bad_frame``.
+    """
+    import torch
+
+    from trumans_vision.loaders.trumans_cameras import DEFAULT_K, follow_cameras, rest_pelvis
+    from trumans_vision.sample import make_sample, zero_body
+
+    j0 = None
+    if model_path is not None:
+        from trumans_vision.body import BodyModel
+
+        j0 = rest_pelvis(BodyModel("smplx", gender="male", model_path=model_path))
+    frame_id = rel.array("frame_id")
+    bad = rel.is_bad(np.asarray(frames, np.int64))
+    cache: dict = {}
+    for f, is_bad in zip(frames, bad):
+        seg = rel.segment_of(int(f))
+        if cache.get("name") != seg.name:
+            if "video" in cache:
+                cache["video"].close()
+            cams = follow_cameras(rel, seg, pelvis_rest=j0)
+            cache = {"name": seg.name, "cams": cams, "cam_body": rel.smplx_result(seg.name, in_cam=True),
+                     "video": rel.video(seg.name)}
+        fid = int(frame_id[f])
+        rgb = cache["video"].read(fid)
+        c = cache["cam_body"]
+        body = {k: np.asarray(c[k][fid], np.float32) for k in
+                ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression",
+                 "transl") if k in c}
+        body["gender"] = "male"
+        world = {k: v[0] for k, v in rel.body_params([int(f)]).items()}
+        h, w = rgb.shape[:2]
+        s = make_sample(image=np.ascontiguousarray(np.transpose(rgb, (2, 0, 1))), K=DEFAULT_K,
+                        world_to_cam=cache["cams"].world_to_cam[int(f) - seg.start], body=body,
+                        bbox=[0.0, 0.0, float(w), float(h)], dataset="trumans-release", sequence=seg.name,
+                        frame=fid, view="video")
+        wb = zero_body("smplx", "male")
+        for k, v in world.items():
+            wb[k] = torch.as_tensor(np.asarray(v, np.float32).reshape(wb[k].shape))
+        s["world_body"] = wb
+        s["bad_frame"] = bool(is_bad)
+        yield s
+    if "video" in cache:
+        cache["video"].close()
