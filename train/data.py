@@ -89,9 +89,10 @@ def resolve_loader(name: str):
     if name not in LOADERS:
         raise ValueError(f"loader: expected one of {', '.join(LOADERS)} or 'package.module:Class', got {name!r}")
     loaders = importlib.import_module("trumans_vision.loaders")
-    if not hasattr(loaders, name):
-        raise ValueError(f"loader {name}: trumans_vision.loaders has no {name} yet")
-    return getattr(loaders, name)
+    try:
+        return getattr(loaders, name)
+    except (AttributeError, ImportError) as e:
+        raise ValueError(f"loader {name}: not available from trumans_vision.loaders ({e})") from None
 
 
 def build_datasets(recipe: dict, *, split: str | None = None, names=None,

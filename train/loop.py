@@ -23,9 +23,9 @@ import numpy as np
 import torch
 import yaml
 from torch.utils.data import ConcatDataset, DataLoader
+from trumans_vision.train.mixing import RatioBatchSampler
 
 from trumans_vision.io import atomic_write
-from trumans_vision.train.mixing import RatioBatchSampler
 
 __all__ = ["train", "load_checkpoint", "to_device", "rng_state", "set_rng_state", "make_body_model",
            "CHECKPOINT_FORMAT"]
@@ -120,7 +120,6 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
     the schedule, as an interrupted job would. Returns a summary dict (step, last losses, paths).
     """
     from tqdm.auto import tqdm
-
     from trumans_vision.train.data import build_datasets
     from trumans_vision.train.losses import contact_loss, mesh_loss
     from trumans_vision.train.models import build_model
@@ -154,7 +153,7 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
                         generator=gen, pin_memory=dev.type == "cuda", persistent_workers=False,
                         multiprocessing_context="spawn" if nw > 0 and dev.type == "cuda" else None)
 
-    margs = dict((recipe["model"].get("args") or {}))
+    margs = dict(recipe["model"].get("args") or {})
     model = build_model(task, bmodel, recipe["model"].get("name"), **margs).to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
     bm = make_body_model(bmodel, dev) if task == "mesh" and recipe["loss"].get("joints3d", 0) else None
@@ -218,7 +217,8 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
                 step += 1
                 t_end = time.perf_counter()
                 if rank == 0 and (step % log_every == 0 or step == last):
-                    rec = {"step": step, "epoch": (step - 1) // len(sampler), "loss": float(terms["total"].detach())}
+                    rec = {"step": step, "epoch": (step - 1) // len(sampler),
+                           "loss": float(terms["total"].detach())}
                     rec.update({k: float(v.detach()) for k, v in terms.items() if k != "total"})
                     rec.update(lr=opt.param_groups[0]["lr"], data_s=round(t_model - t_data, 5),
                                step_s=round(t_end - t_model, 5), elapsed_s=round(t_end - t_start, 3),
@@ -226,7 +226,7 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
                     logf.write(json.dumps(rec) + "\n")
                     logf.flush()
                 bar.update(1)
-                bar.set_postfix(loss=f"{float(terms["total"].detach()):.4f}")
+                bar.set_postfix(loss=f"{float(terms['total'].detach()):.4f}")
                 if step == last or (ckpt_every and step % ckpt_every == 0):
                     save()
                 if step >= last:
@@ -237,5 +237,5 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
         import torch.distributed as dist
 
         dist.barrier()
-    return {"step": step, "loss": float(terms["total"].detach()) if terms else None, "checkpoint": str(ckpt_path),
-            "log": str(log_path), "rank": rank, "world_size": world}
+    return {"step": step, "loss": float(terms["total"].detach()) if terms else None,
+            "checkpoint": str(ckpt_path), "log": str(log_path), "rank": rank, "world_size": world}

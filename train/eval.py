@@ -1,0 +1,178 @@
+"""Evaluate training checkpoints under a named protocol and print rows like the paper's Tables 4 / 5.
+
+Protocols: mesh ``3dpw-official`` / ``h36m-14`` (see :mod:`trumans_vision.metrics`); contact ``deco`` /
+``bstro`` (the empty-set semantics of :func:`~trumans_vision.metrics.contact_prf`; geodesic errors on
+the recipe topology's mesh graph, or ``geodesic_matrix`` when given).
+
+Mesh numbers pose predicted and GT parameters with :class:`trumans_vision.body.BodyModel` (GT with its
+gender, predictions neutral, both without translation) and are root-relative; frames count when
+``has_body`` (and, for ``3dpw-official``, ``has_keypoints2d``: nonzero poses2d) holds.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from trumans_vision._checks import check_choice
+
+__all__ = ["evaluate", "format_table", "PROTOCOL_TASK", "DEFAULT_LOADERS"]
+
+PROTOCOL_TASK = {"3dpw-official": "mesh", "h36m-14": "mesh", "deco": "contact", "bstro": "contact"}
+DEFAULT_LOADERS = {"3dpw": "PW3D", "rich": "RICH", "damon": "DAMON", "trumans": "TrumansFrames"}
+_COLUMNS = {
+    "mesh": [("mpve", "MPVE (mm) ↓", 1), ("mpjpe", "MPJPE (mm) ↓", 1), ("pa_mpjpe", "PA-MPJPE (mm) ↓", 1)],
+    "contact": [("precision", "Precision ↑", 3), ("recall", "Recall ↑", 3), ("f1", "F1 ↑", 3),
+                ("geo_fp_cm", "FP geo. (cm) ↓", 2), ("geo_fn_cm", "FN geo. (cm) ↓", 2)],
+}
+
+
+def _dataset_spec(recipe: dict, name: str, split: str) -> dict:
+    if name in recipe["datasets"]:
+        spec = dict(recipe["datasets"][name])
+    elif name in DEFAULT_LOADERS:
+        spec = {"loader": DEFAULT_LOADERS[name], "args": {"body_model": recipe["body_model"]}}
+    else:
+        raise ValueError(f"dataset: {name!r} is neither in the checkpoint's recipe nor one of "
+                         f"{', '.join(DEFAULT_LOADERS)}")
+    spec["split"] = split if (split is not None and spec.get("loader") != "TrumansFrames") else spec.get("split")
+    return spec
+
+
+def _pose(bm, params: dict) -> tuple[torch.Tensor, torch.Tensor]:
+    out = bm({k: v.float() for k, v in params.items() if k != "transl"})
+    return out.vertices, out.joints
+
+
+def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = None, split: str = "test",
+             roots=None, dataset_obj=None, batch_size: int | None = None, limit: int | None = None,
+             regressor=None, geodesic_matrix=None, device: str | None = None, num_workers: int = 0,
+             progress: bool = True) -> dict:
+    """Run ``checkpoint`` over ``dataset`` (a name; ``dataset_obj`` overrides the loader) -> a dict with
+    ``title``, ``task``, ``protocol``, ``n`` (samples counted) and the mean of every metric."""
+    from tqdm.auto import tqdm
+    from trumans_vision.train.data import RecipeTransform, resolve_loader
+    from trumans_vision.train.loop import load_checkpoint, make_body_model, to_device
+    from trumans_vision.train.models import build_model
+    from trumans_vision.train.recipe import dataset_root
+
+    ckpt = load_checkpoint(checkpoint)
+    recipe = ckpt["recipe"]
+    task, bmodel = recipe["task"], recipe["body_model"]
+    protocol = protocol or recipe["eval"].get("protocol")
+    check_choice("protocol", protocol, tuple(PROTOCOL_TASK))
+    if PROTOCOL_TASK[protocol] != task:
+        raise ValueError(f"protocol {protocol} is for {PROTOCOL_TASK[protocol]} models; {checkpoint} is a {task} model")
+    if protocol == "3dpw-official" and bmodel != "smpl":
+        raise ValueError(f"protocol 3dpw-official needs SMPL joints; {checkpoint} predicts {bmodel}")
+    dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
+    if dataset_obj is None:
+        spec = _dataset_spec(recipe, dataset, split)
+        kwargs = dict(spec.get("args") or {})
+        if spec.get("split") is not None:
+            kwargs["split"] = spec["split"]
+        tf = RecipeTransform(recipe["image_size"], bmodel, task)
+        dataset_obj = resolve_loader(spec["loader"])(dataset_root(recipe, dataset, roots), transform=tf, **kwargs)
+    n_total = len(dataset_obj) if limit is None else min(limit, len(dataset_obj))
+    subset = torch.utils.data.Subset(dataset_obj, range(n_total))
+    loader = torch.utils.data.DataLoader(subset, batch_size=batch_size or recipe["eval"].get("batch_size", 32),
+                                         shuffle=False, num_workers=num_workers)
+    margs = dict(recipe["model"].get("args") or {})
+    margs.pop("backbone_weights", None)  # the checkpoint holds every weight
+    model = build_model(task, bmodel, recipe["model"].get("name"), **margs).to(dev)
+    model.load_state_dict(ckpt["model"])
+    model.eval()
+
+    per: dict[str, list] = {}
+    bms: dict[str, object] = {}
+    faces = rest = None
+    if task == "contact" and geodesic_matrix is None:
+        bm = make_body_model(bmodel, "cpu")
+        if bm is None:
+            raise ValueError("contact evaluation needs trumans_vision.body for the mesh graph (or --geodesic-matrix)")
+        faces = bm.faces.cpu().numpy()
+        rest = _rest_vertices(bm, bmodel)
+    for batch in tqdm(loader, disable=not progress, desc=f"eval {recipe['name']} on {dataset}", unit="batch"):
+        batch = to_device(batch, dev)
+        with torch.no_grad():
+            out = model(batch["image"])
+        if task == "contact":
+            from trumans_vision.metrics import contact_prf, geodesic_errors
+
+            keep = (batch["has_contact"] & batch["contact_valid"]).cpu().numpy()
+            if not keep.any():
+                continue
+            prob = out["contact"].float().cpu().numpy()[keep]
+            gt = batch["contact"].float().cpu().numpy()[keep]
+            prf = contact_prf(prob, gt, semantics=protocol)
+            if geodesic_matrix is not None:
+                fp, fn = geodesic_errors(prob, gt, matrix=geodesic_matrix)
+            else:
+                fp, fn = geodesic_errors(prob, gt, faces=faces, vertices=rest)
+            for k, v in {**prf, "geo_fp_cm": fp * 100, "geo_fn_cm": fn * 100}.items():
+                per.setdefault(k, []).append(np.asarray(v))
+        else:
+            from trumans_vision.metrics import evaluate_mesh
+
+            valid = batch["has_body"]
+            if protocol == "3dpw-official":
+                valid = valid & batch["has_keypoints2d"]
+            valid = valid.cpu().numpy()
+            if not valid.any():
+                continue
+            if "neutral" not in bms:
+                bms["neutral"] = make_body_model(bmodel, dev)
+                if bms["neutral"] is None:
+                    raise ValueError("mesh evaluation needs trumans_vision.body.BodyModel")
+            pred = {"global_orient": out["global_orient"], "body_pose": out["body_pose"], "betas": out["betas"]}
+            pv, pj = _pose(bms["neutral"], pred)
+            gv, gj = torch.zeros_like(pv), torch.zeros_like(pj)
+            genders = np.asarray(batch["body"]["gender"])
+            for g in np.unique(genders):
+                if g not in bms:
+                    bms[g] = make_body_model(bmodel, dev, gender=str(g))
+                idx = torch.as_tensor(np.flatnonzero(genders == g), device=dev)
+                sel = {k: batch["body"][k][idx] for k in ("global_orient", "body_pose", "betas")}
+                gv[idx], gj[idx] = _pose(bms[g], sel)
+            res = evaluate_mesh(protocol, pred_vertices=pv.cpu(), gt_vertices=gv.cpu(), pred_joints=pj.cpu(),
+                                gt_joints=gj.cpu(), regressor=regressor, valid=valid)
+            for k, v in res.items():
+                per.setdefault(k, []).append(v)
+    merged = {k: np.concatenate(v) for k, v in per.items()}
+    n = len(next(iter(merged.values()))) if merged else 0
+    result = {"title": recipe.get("title") or recipe["name"], "recipe": recipe["name"], "task": task,
+              "protocol": protocol, "dataset": dataset, "split": split, "n": n, "step": int(ckpt["step"])}
+    result.update({k: float(v.mean()) for k, v in merged.items()})
+    return result
+
+
+def _rest_vertices(bm, body_model: str) -> np.ndarray:
+    from trumans_vision.sample import BODY_SHAPES
+
+    zeros = {k: torch.zeros(1, *s) for k, s in BODY_SHAPES[body_model].items()}
+    return bm(zeros).vertices[0].detach().cpu().numpy()
+
+
+def format_table(results: list[dict]) -> str:
+    """Rows laid out like Table 4 (mesh: MPVE, MPJPE, PA-MPJPE) or Table 5 (contact: P, R, F1, geodesic
+    FP / FN errors in cm); one row per checkpoint, one task and protocol per table."""
+    if not results:
+        raise ValueError("format_table: no results")
+    tasks = {(r["task"], r["protocol"], r["dataset"], r["split"]) for r in results}
+    if len(tasks) != 1:
+        raise ValueError(f"format_table: one task, protocol and dataset per table, got {sorted(tasks)}")
+    task, protocol, dataset, split = tasks.pop()
+    cols = _COLUMNS[task]
+    label_w = max(len("Training data"), *(len(r["title"]) for r in results))
+    widths = [max(len(h), 8) for _, h, _ in cols]
+    number = "Table 4" if task == "mesh" else "Table 5"
+    lines = [f"{number} layout: {task} estimation on {dataset} ({split}), protocol {protocol}",
+             "  ".join(["Training data".ljust(label_w)] + [h.rjust(w) for (_, h, _), w in zip(cols, widths)])
+             + "  frames"]
+    lines.append("-" * len(lines[1]))
+    for r in results:
+        cells = [(f"{r[k]:.{d}f}" if k in r else "-").rjust(w) for (k, _, d), w in zip(cols, widths)]
+        lines.append("  ".join([r["title"].ljust(label_w)] + cells) + f"  {r['n']:>6d}")
+    return "\n".join(lines)

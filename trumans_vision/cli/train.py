@@ -1,0 +1,62 @@
+"""Train a mesh or contact estimator from a recipe, mixing datasets at exact ratios.
+
+Examples::
+
+    trumans-vision train mesh_3dpw_trumans_2to1 --root 3dpw=/data/3DPW --root trumans=/data/rendered --out runs/m21
+    trumans-vision train runs/m21/recipe.yaml --out runs/m21 --resume
+    torchrun --nproc_per_node 4 -m trumans_vision train contact_damon_trumans_1to1 --set train.batch_size=16
+
+Shipped recipes: mesh_3dpw, mesh_3dpw_trumans_{2to1,1to1}, contact_rich, contact_rich_trumans_{2to1,1to1},
+contact_damon, contact_damon_trumans_{2to1,1to1}. Dataset roots: --root NAME=PATH, the recipe, or
+$TRUMANS_VISION_<NAME>_ROOT.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _roots(items) -> dict:
+    out = {}
+    for item in items or ():
+        name, sep, path = item.partition("=")
+        if not sep or not name or not path:
+            raise ValueError(f"--root: expected NAME=PATH, got {item!r}")
+        out[name] = path
+    return out
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("recipe", help="a shipped recipe name or a YAML file")
+    parser.add_argument("--set", dest="overrides", action="append", default=[], metavar="KEY=VALUE",
+                        help="override a recipe value (dotted key, YAML value), e.g. train.steps=200")
+    parser.add_argument("--root", action="append", default=[], metavar="NAME=PATH",
+                        help="root folder of a recipe dataset (repeatable)")
+    parser.add_argument("--out", default=None, help="output folder (default runs/<recipe name>)")
+    parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    parser.add_argument("--backbone-weights", default=None, metavar="PATH",
+                        help="torchvision-layout state dict for the backbone (nothing is downloaded)")
+    parser.add_argument("--stop-at", type=int, default=None, metavar="STEP",
+                        help="stop with a checkpoint after this step, keeping the schedule")
+    parser.add_argument("--no-progress", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    import json
+    from pathlib import Path
+
+    from trumans_vision.train.loop import load_checkpoint, train
+    from trumans_vision.train.recipe import load_recipe
+
+    overrides = list(args.overrides)
+    if args.backbone_weights:
+        overrides.append(f"model.args.backbone_weights={args.backbone_weights}")
+    recipe = load_recipe(args.recipe, overrides)
+    out = Path(args.out or Path("runs") / recipe["name"])
+    if args.resume and (out / "checkpoint.pt").is_file() and not overrides:
+        recipe = load_checkpoint(out / "checkpoint.pt")["recipe"]
+    summary = train(recipe, out, resume=args.resume, roots=_roots(args.root), stop_at=args.stop_at,
+                    progress=not args.no_progress)
+    if summary["rank"] == 0:
+        print(json.dumps(summary))
+    return 0
