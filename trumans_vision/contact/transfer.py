@@ -211,8 +211,8 @@ def correspondence_from_templates(
 def _torch_sparse(m: sp.csr_matrix, device, dtype) -> torch.Tensor:
     coo = m.tocoo()
     idx = torch.as_tensor(np.stack([coo.row, coo.col]), dtype=torch.int64)
-    return torch.sparse_coo_tensor(idx, torch.as_tensor(coo.data), m.shape).coalesce().to(device=device,
-                                                                                          dtype=dtype)
+    t = torch.sparse_coo_tensor(idx, torch.as_tensor(coo.data), m.shape, check_invariants=False)
+    return t.coalesce().to(device=device, dtype=dtype)
 
 
 def transfer_vertices(matrix: sp.csr_matrix, values, *, _cache: dict | None = None):

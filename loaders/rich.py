@@ -1,0 +1,293 @@
+"""RICH (contact estimation, BSTRO) in the shared sample schema."""
+
+from __future__ import annotations
+
+import functools
+import json
+import xml.etree.ElementTree as ET
+from pathlib import Path
+
+import cv2
+import numpy as np
+import torch
+
+from trumans_vision._checks import DataError, check_choice
+from trumans_vision.sample import make_sample
+
+from ._peer_common import (
+    GENDER_NAMES,
+    array,
+    bbox_from_points,
+    body_to_camera,
+    contact_on,
+    convert_body,
+    dataset_K,
+    pose_body,
+    project_np,
+    read_rgb,
+    require,
+    rest_pelvis,
+)
+
+__all__ = ["RICH", "read_calibration", "green_vertices", "IMAGE_EXT", "NATIVE_SIZE"]
+
+SPLITS = ("train", "val", "test")
+# image extension of the raw release per capture; downsampled copies are usually .jpg / .jpeg
+IMAGE_EXT = {"Gym": "bmp", "BBQ": "bmp", "ParkingLot1": "bmp", "ParkingLot2": "bmp", "Pavallion": "png",
+             "LectureHall": "png"}
+_FALLBACK_EXT = ("jpg", "jpeg", "png", "bmp")
+NATIVE_SIZE = (4112, 3008)  # (W, H) of the raw frames; rotated cameras are (3008, 4112)
+
+
+def read_calibration(path: str | Path) -> dict:
+    """One RICH camera XML: ``world_to_cam`` (4, 4) reference -> camera, ``K`` (3, 3) as stored (OpenCV
+    pixel convention, raw resolution), ``dist`` (k1, k2). Errors name the file and the element."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: RICH calibration XML not found")
+    try:
+        tree = ET.parse(path)
+    except ET.ParseError as e:
+        raise DataError(f"{path}: not valid XML ({e})") from None
+
+    def values(tag: str, n: int) -> np.ndarray:
+        node = tree.find(f"./{tag}/data")
+        if node is None or node.text is None:
+            raise DataError(f"{path}: missing element {tag}/data")
+        try:
+            v = np.array([float(x) for x in node.text.split()], dtype=np.float64)
+        except ValueError:
+            raise DataError(f"{path}: element {tag}/data: not numbers") from None
+        if v.size < n:
+            raise DataError(f"{path}: element {tag}/data: expected {n} values, got {v.size}")
+        return v[:n]
+
+    T = np.eye(4)
+    T[:3, :4] = values("CameraMatrix", 12).reshape(3, 4)
+    return {"world_to_cam": T, "K": values("Intrinsics", 9).reshape(3, 3), "dist": values("Distortion", 2)}
+
+
+def green_vertices(path: str | Path) -> np.ndarray:
+    """(V,) float32 0/1: vertices of an OBJ coloured pure green (0, 255, 0) (or (0, 1, 0))."""
+    from trumans_vision.io import read_obj
+
+    mesh = read_obj(path)
+    if mesh.colors is None:
+        raise DataError(f"{path}: OBJ has no vertex colours (expected contact vertices in green)")
+    c = mesh.colors
+    return ((c[:, 1] > 0.99) & (c[:, 0] < 0.01) & (c[:, 2] < 0.01)).astype(np.float32)
+
+
+@functools.lru_cache(maxsize=8)
+def _hand_pca(gender: str, n: int, model_path: str | None):
+    """(left components (n, 45), right components (n, 45), left mean (45,), right mean (45,)) float64."""
+    from ._peer_common import body_model
+
+    bm = body_model("smplx", gender, model_path)
+    if hasattr(bm, "hand_pca"):
+        comps = bm.hand_pca(n)
+        return tuple(np.asarray(torch.as_tensor(c).double()) for c in comps)
+    import smplx
+
+    folder = getattr(bm, "model_folder", None)
+    if folder is None:
+        from trumans_vision.body import mannequin_dir
+
+        folder = model_path or mannequin_dir()
+    m = smplx.create(str(folder), model_type="smplx", gender=gender, use_pca=True, num_pca_comps=n,
+                     flat_hand_mean=False)
+    return (m.left_hand_components.double().numpy(), m.right_hand_components.double().numpy(),
+            m.left_hand_mean.double().numpy(), m.right_hand_mean.double().numpy())
+
+
+def expand_hands(body: dict, gender: str, model_path: str | None = None) -> dict:
+    """PCA hand coefficients (n < 45, ``flat_hand_mean=False``) -> full 45-value axis-angle per hand
+    (absolute, i.e. for ``flat_hand_mean=True``): ``coeffs @ components[:n] + hand_mean``. A 45-value
+    pose gets the mean added (the same convention without PCA)."""
+    out = dict(body)
+    for side, i_comp, i_mean in (("left", 0, 2), ("right", 1, 3)):
+        key = f"{side}_hand_pose"
+        v = np.asarray(body.get(key, np.zeros(12)), dtype=np.float64).reshape(-1)
+        pca = _hand_pca(gender, 45, model_path)
+        if v.size < 45:
+            out[key] = v @ pca[i_comp][: v.size] + pca[i_mean]
+        else:
+            out[key] = v[:45] + pca[i_mean]
+    return out
+
+
+class RICH:
+    """RICH: one sample per (sequence, frame, subject, camera), SMPL-X body in that camera's frame.
+
+    Expected tree (the official release)::
+
+        root/
+          data/bodies/{split}/<Capture>_<SubjectID>[_<ID2>]_<action>/<FRAME:05d>/<SUBJ>.pkl
+          data/human_scene_contact/{split}/<SEQ>/<FRAME:05d>/<SUBJ>.pkl   'contact' (6890,) SMPL
+          data/human_scene_contact/{split}/<SEQ>/<FRAME:05d>/<SUBJ>.obj   SMPL-X, contact in green
+          data/images/{split}/<SEQ>/cam_<CAM:02d>/<FRAME:05d>_<CAM:02d>.<bmp|png|jpg>
+          data/scan_calibration/<Capture>/calibration/<CAM:03d>.xml
+          resource/gender.json                  optional: subject id -> "male"/"female"
+
+    Body fits live in the reference frame (camera 0, R = I, t = 0 by convention); each sample moves
+    the body into its camera with ``T_cam @ inv(T_cam0)`` about the rest pelvis; ``world_to_cam`` is
+    the XML's ``CameraMatrix`` (reference -> camera). PCA hands are expanded to 45-value axis-angle
+    with the model's hand components (``flat_hand_mean=False``). ``K`` comes from ``Intrinsics``, moved
+    to the project's pixel-centre convention and scaled by image_width / raw width when the images on
+    disk are downsampled (e.g. 4x JPEGs); with ``undistort=True`` images with ``k1, k2 != 0`` are
+    undistorted to that pinhole ``K``. Contact: ``body_model="smplx"`` reads the OBJ's green vertices
+    (falling back to transferring the SMPL labels), ``body_model="smpl"`` the pickle's ``contact``
+    (falling back to transferring the OBJ); an SMPL sample's body is an APPROXIMATE conversion.
+    ``meta.view`` is ``"cam_<CAM:02d>/<SUBJ>"``. ``cameras`` restricts the camera ids.
+    """
+
+    def __init__(self, root, split: str = "train", *, cameras=None, transform=None, body_model: str = "smplx",
+                 undistort: bool = True, model_path=None):
+        check_choice("split", split, SPLITS)
+        check_choice("body_model", body_model, ("smplx", "smpl"))
+        self.root = Path(root)
+        self.split, self.transform, self.body_model = split, transform, body_model
+        self.undistort = undistort
+        self.model_path = None if model_path is None else str(model_path)
+        bodies = self.root / "data" / "bodies" / split
+        if not bodies.is_dir():
+            raise FileNotFoundError(f"{bodies}: RICH bodies folder not found")
+        self._genders = self._read_genders()
+        self._calib: dict[str, dict[int, dict]] = {}
+        index = []
+        for seq_dir in sorted(p for p in bodies.iterdir() if p.is_dir()):
+            seq = seq_dir.name
+            capture = seq.split("_")[0]
+            cams = self._cameras(capture)
+            if cameras is not None:
+                cams = [c for c in cams if c in set(int(x) for x in cameras)]
+            img_seq = self.root / "data" / "images" / split / seq
+            cams = [c for c in cams if (img_seq / f"cam_{c:02d}").is_dir()]
+            for frame_dir in sorted(p for p in seq_dir.iterdir() if p.is_dir() and p.name.isdigit()):
+                for pkl in sorted(frame_dir.glob("*.pkl")):
+                    index.extend((seq, int(frame_dir.name), pkl.stem, c) for c in cams)
+        self._index = index
+
+    # -- indexing helpers --------------------------------------------------------------------------
+    def _read_genders(self) -> dict:
+        for p in (self.root / "resource" / "gender.json", self.root / "resource" / "meta" / "gender.json"):
+            if p.is_file():
+                try:
+                    return {str(k): GENDER_NAMES.get(str(v).lower(), "neutral") for k, v in
+                            json.loads(p.read_text()).items()}
+                except (json.JSONDecodeError, AttributeError):
+                    raise DataError(f"{p}: expected a JSON object subject id -> gender") from None
+        return {}
+
+    def _cameras(self, capture: str) -> list[int]:
+        if capture not in self._calib:
+            folder = self.root / "data" / "scan_calibration" / capture / "calibration"
+            if not folder.is_dir():
+                raise FileNotFoundError(f"{folder}: RICH calibration folder not found")
+            self._calib[capture] = {int(p.stem): read_calibration(p) for p in sorted(folder.glob("*.xml"))
+                                    if p.stem.isdigit()}
+            if 0 not in self._calib[capture]:
+                raise FileNotFoundError(f"{folder / '000.xml'}: calibration of the reference camera not found")
+        return sorted(self._calib[capture])
+
+    def __len__(self) -> int:
+        return len(self._index)
+
+    def image_path(self, index: int) -> Path:
+        seq, frame, _, cam = self._index[index]
+        folder = self.root / "data" / "images" / self.split / seq / f"cam_{cam:02d}"
+        stem = f"{frame:05d}_{cam:02d}"
+        exts = [IMAGE_EXT.get(seq.split("_")[0], "png")] + list(_FALLBACK_EXT)
+        for ext in exts:
+            p = folder / f"{stem}.{ext}"
+            if p.is_file():
+                return p
+        raise FileNotFoundError(f"{folder / stem}.{exts[0]}: RICH image not found (also tried "
+                                f"{', '.join(_FALLBACK_EXT)})")
+
+    # -- loading -----------------------------------------------------------------------------------
+    def _body(self, seq: str, frame: int, subj: str) -> tuple[dict, str]:
+        from trumans_vision.io import safe_load_pickle
+
+        path = self.root / "data" / "bodies" / self.split / seq / f"{frame:05d}" / f"{subj}.pkl"
+        raw = safe_load_pickle(path, encoding="latin1")
+        w = str(path)
+        body = {"global_orient": array(require(raw, "global_orient", w), w, "global_orient", (3,)),
+                "body_pose": array(require(raw, "body_pose", w), w, "body_pose", (63,)),
+                "betas": array(require(raw, "betas", w), w, "betas", (None,)).reshape(-1),
+                "transl": array(require(raw, "transl", w), w, "transl", (3,))}
+        if body["betas"].size < 10:
+            raise DataError(f"{w}: key 'betas': expected at least 10 values, got {body['betas'].size}")
+        body["betas"] = body["betas"][:10]
+        for k, n in (("jaw_pose", 3), ("expression", 10)):
+            if k in raw:
+                v = np.asarray(raw[k], dtype=np.float64).reshape(-1)
+                body[k] = np.pad(v[:n], (0, max(0, n - v.size)))
+        for k in ("left_hand_pose", "right_hand_pose"):
+            if k in raw:
+                v = np.asarray(raw[k], dtype=np.float64).reshape(-1)
+                if v.size not in range(1, 46):
+                    raise DataError(f"{w}: key {k!r}: expected 1..45 values (PCA or axis-angle), got {v.size}")
+                body[k] = v
+        g = raw.get("gender", self._genders.get(subj, "neutral"))
+        g = g.decode() if isinstance(g, bytes) else str(g)
+        gender = GENDER_NAMES.get(g.lower(), "neutral")
+        return expand_hands(body, gender, self.model_path), gender
+
+    def _contact(self, seq: str, frame: int, subj: str):
+        from trumans_vision.io import safe_load_pickle
+
+        base = self.root / "data" / "human_scene_contact" / self.split / seq / f"{frame:05d}" / subj
+        pkl, obj = base.with_suffix(".pkl"), base.with_suffix(".obj")
+        want_obj = self.body_model == "smplx"
+        order = [(obj, "smplx"), (pkl, "smpl")] if want_obj else [(pkl, "smpl"), (obj, "smplx")]
+        for path, topo in order:
+            if not path.is_file():
+                continue
+            if topo == "smpl":
+                raw = safe_load_pickle(path, encoding="latin1")
+                labels = array(require(raw, "contact", str(path)), str(path), "contact", (6890,))
+            else:
+                labels = green_vertices(path)
+                if labels.size != 10475:
+                    raise DataError(f"{path}: expected 10475 SMPL-X vertices, got {labels.size}")
+            return contact_on(labels, topo, self.body_model, self.model_path)
+        return None
+
+    def __getitem__(self, index: int) -> dict:
+        if not -len(self) <= index < len(self):
+            raise IndexError(f"index {index} out of range for {len(self)} samples")
+        seq, frame, subj, cam = self._index[index]
+        capture = seq.split("_")[0]
+        calib, ref = self._calib[capture][cam], self._calib[capture][0]
+        path = self.image_path(index)
+        image = read_rgb(path)
+        h, w = image.shape[1:]
+        native = NATIVE_SIZE if w >= h else NATIVE_SIZE[::-1]
+        scale = w / native[0]
+        if abs(h - scale * native[1]) > 1.0:
+            raise DataError(f"{path}: image size {w}x{h} is not a scaled copy of the raw {native[0]}x{native[1]}")
+        K = dataset_K(calib["K"], scale)
+        if self.undistort and np.any(calib["dist"] != 0):
+            K_cv = K.copy()
+            K_cv[:2, 2] -= 0.5  # OpenCV convention for cv2.undistort
+            dist = np.array([calib["dist"][0], calib["dist"][1], 0.0, 0.0])
+            img = cv2.undistort(np.ascontiguousarray(image.permute(1, 2, 0).numpy()), K_cv, dist, None, K_cv)
+            image = torch.from_numpy(np.ascontiguousarray(img.transpose(2, 0, 1)))
+        body, gender = self._body(seq, frame, subj)
+        ref_to_cam = calib["world_to_cam"] @ np.linalg.inv(ref["world_to_cam"])
+        body = body_to_camera(body, ref_to_cam, rest_pelvis("smplx", gender, body["betas"], self.model_path))
+        verts, _ = pose_body("smplx", gender, body, self.model_path)
+        bbox = bbox_from_points(project_np(verts, K), (h, w))
+        if self.body_model != "smplx":
+            body = convert_body(body, "smplx", self.body_model, gender, self.model_path)
+        body["gender"] = gender
+        sample = make_sample(image=image, K=K, world_to_cam=calib["world_to_cam"], body=body, bbox=bbox,
+                             dataset="rich", sequence=seq, frame=frame, view=f"cam_{cam:02d}/{subj}",
+                             body_model=self.body_model, contact=self._contact(seq, frame, subj))
+        return self.transform(sample) if self.transform is not None else sample
+
+    def __repr__(self) -> str:
+        seqs = len({s for s, *_ in self._index})
+        return (f"RICH(root={str(self.root)!r}, split={self.split!r}, samples={len(self)}, sequences={seqs}, "
+                f"body_model={self.body_model!r})")
