@@ -1,0 +1,226 @@
+"""Flip-aware transforms: K/keypoints/labels follow the pixels, flips are involutions, batched == per sample."""
+
+import numpy as np
+import pytest
+import torch
+from torch.utils.data import default_collate
+from trumans_vision.loaders.transforms import (
+    COCO18_FLIP,
+    ColorJitter,
+    Compose,
+    CropAroundBox,
+    RandomHorizontalFlip,
+    Resize,
+    crop_box,
+    crop_resize,
+    hflip,
+)
+
+from tests.fixtures.peers import marker_centroid, write_pw3d, write_rich
+from trumans_vision.sample import make_sample, validate_sample
+
+torch.set_num_threads(1)
+
+
+def _synthetic(h=40, w=60, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    img = torch.randint(0, 256, (3, h, w), dtype=torch.uint8, generator=g)
+    depth = torch.rand(1, h, w, generator=g) * 3
+    depth[:, :5] = 0
+    seg = torch.randint(0, 4, (h, w), generator=g).to(torch.int32)
+    kp = torch.zeros(18, 3)
+    kp[:14, 0] = torch.linspace(10, 50, 14)
+    kp[:14, 1] = torch.linspace(5, 35, 14)
+    kp[:14, 2] = 0.9
+    K = torch.tensor([[50.0, 0.3, 31.0], [0.0, 52.0, 19.0], [0.0, 0.0, 1.0]])
+    return make_sample(image=img, K=K, world_to_cam=torch.eye(4), body=None, bbox=torch.tensor([10.0, 5, 50, 35]),
+                       dataset="synthetic", sequence="s", frame=0, body_model="smpl", depth=depth, segmentation=seg,
+                       keypoints2d=kp, contact=torch.zeros(6890))
+
+
+def test_crop_resize_moves_K_keypoints_and_boxes_exactly():
+    s = _synthetic()
+    box = torch.tensor([8.0, 4.0, 28.0, 24.0])  # 20 x 20 -> 40 x 40: scale 2
+    out = crop_resize(s, box, (40, 40))
+    validate_sample(out)
+    p = torch.tensor([[0.3, -0.1, 2.0]])
+    uv0 = (p @ s["K"].T)[:, :2] / 2.0
+    uv1 = (p @ out["K"].T)[:, :2] / 2.0
+    assert torch.allclose(uv1, (uv0 - box[:2]) * 2, atol=1e-5)
+    assert torch.allclose(out["keypoints2d"][:14, :2], (s["keypoints2d"][:14, :2] - box[:2]) * 2, atol=1e-5)
+    assert torch.equal(out["keypoints2d"][14:], torch.zeros(4, 3))
+    assert torch.allclose(out["bbox"], torch.tensor([4.0, 2.0, 40.0, 40.0]))  # clipped to the crop
+    # scale 2, nearest: output pixel (i, j) takes source pixel (8 + i // 2, 4 + j // 2): values copied exactly
+    seg = s["segmentation"][4:24, 8:28].repeat_interleave(2, 0).repeat_interleave(2, 1)
+    assert torch.equal(out["segmentation"], seg)
+    assert torch.equal(out["depth"], s["depth"][:, 4:24, 8:28].repeat_interleave(2, 1).repeat_interleave(2, 2))
+    # integer-aligned crop at scale 1 copies the image exactly; outside the image is zero
+    same = crop_resize(s, torch.tensor([-4.0, 0.0, 36.0, 40.0]), (40, 40))
+    assert torch.equal(same["image"][:, :, 4:], s["image"][:, :, :36]) and same["image"][:, :, :4].eq(0).all()
+    assert same["depth"][:, :, :4].eq(0).all() and same["segmentation"][:, :4].eq(0).all()
+
+
+def test_crop_box_and_resize():
+    bb = torch.tensor([10.0, 20.0, 30.0, 60.0])
+    box = crop_box(bb, (64, 32), scale=1.5)
+    assert torch.allclose(box, torch.tensor([-10.0, -20.0, 50.0, 100.0]))  # 60 wide, 120 tall, centred
+    boxes = crop_box(bb.expand(100, 4), (32, 32), scale=1.0, scale_jitter=0.2, shift_jitter=0.1)
+    side = boxes[:, 2] - boxes[:, 0]
+    assert side.min() >= 32 - 1e-4 and side.max() <= 48 + 1e-4 and side.std() > 0
+    s = Resize((20, 30))(_synthetic())
+    assert s["image"].shape == (3, 20, 30) and torch.allclose(s["K"][0, 0], torch.tensor(25.0))
+
+
+def test_colour_jitter_only_touches_the_image():
+    s = _synthetic()
+    torch.manual_seed(0)
+    out = ColorJitter(0.5, 0.5, 0.5, 0.1)(s)
+    assert out["image"].dtype == torch.uint8 and not torch.equal(out["image"], s["image"])
+    for k in ("K", "depth", "segmentation", "keypoints2d", "bbox"):
+        assert torch.equal(out[k], s[k])
+    assert torch.equal(ColorJitter()(s)["image"], s["image"])
+
+
+# ---------------------------------------------------------------------------------------------------
+# flips (need the body models)
+# ---------------------------------------------------------------------------------------------------
+@pytest.fixture(scope="module")
+def samples(tmp_path_factory):
+    pytest.importorskip("trumans_vision.body", reason="needs the body models")
+    from trumans_vision.loaders.pw3d import PW3D
+    from trumans_vision.loaders.rich import RICH
+
+    root = tmp_path_factory.mktemp("peers")
+    write_pw3d(root / "3dpw", "test", sequences=("s0",), n_frames=2)
+    write_rich(root / "rich", "train")
+    return PW3D(root / "3dpw", "test")[0], RICH(root / "rich", "train", cameras=[1])[0]
+
+
+def _pose(body):
+    from trumans_vision.body import BodyModel
+
+    params = {k: v.reshape(1, -1).float() for k, v in body.items() if isinstance(v, torch.Tensor)}
+    with torch.no_grad():
+        out = BodyModel(body["body_model"], gender=body["gender"])(params)
+    return out.vertices[0].double(), out.joints[0].double()
+
+
+def _proj(p, K):
+    uvw = p @ K.double().T
+    return uvw[..., :2] / uvw[..., 2:]
+
+
+def _close(a, b, atol=1e-5):
+    if isinstance(a, dict):
+        return all(_close(a[k], b[k], atol) for k in a)
+    if isinstance(a, torch.Tensor):
+        return a.shape == b.shape and bool(torch.allclose(a.double(), b.double(), atol=atol))
+    return a == b
+
+
+def test_flip_twice_is_the_identity(samples):
+    for s in samples:
+        twice = hflip(hflip(s))
+        validate_sample(twice)
+        for k in ("image", "depth", "segmentation", "contact", "keypoints2d"):
+            assert torch.equal(twice[k], s[k]), k
+        assert _close(twice["body"], s["body"], 1e-5)
+        assert _close(twice["K"], s["K"]) and _close(twice["world_to_cam"], s["world_to_cam"])
+        assert _close(twice["bbox"], s["bbox"])
+
+
+def test_flipped_sample_projects_onto_flipped_pixels(samples):
+    from trumans_vision.body import flip_map
+
+    for s in samples:
+        f = hflip(s)
+        validate_sample(f)
+        w = s["image"].shape[-1]
+        v0, j0 = _pose(s["body"])
+        v1, j1 = _pose(f["body"])
+        pel0, pel1 = _proj(j0[:1], s["K"])[0], _proj(j1[:1], f["K"])[0]
+        assert abs(float(pel1[0] - (w - pel0[0]))) < 1e-3 and abs(float(pel1[1] - pel0[1])) < 1e-3
+        # ... and onto the marker of the flipped image
+        assert (pel1 - torch.tensor(marker_centroid(f["image"], pel1))).abs().max() < 0.2
+        # the whole mesh is mirrored: flipped vertex i = mirror of original vertex flip_map[i]
+        mirror = torch.tensor([-1.0, 1.0, 1.0], dtype=torch.float64)
+        vmap = torch.as_tensor(flip_map(s["body"]["body_model"]))
+        assert (v1 - v0[vmap] * mirror).abs().max() < 1e-4
+        # world points seen by the flipped camera land on the flipped pixels too (world_to_cam is mirrored)
+        Tw = torch.linalg.inv(s["world_to_cam"].double())
+        X = torch.tensor([[0.3, -0.2, 4.0], [-0.5, 0.4, 6.0]], dtype=torch.float64) @ Tw[:3, :3].T + Tw[:3, 3]
+        c0 = X @ s["world_to_cam"].double()[:3, :3].T + s["world_to_cam"].double()[:3, 3]
+        c1 = X @ f["world_to_cam"].double()[:3, :3].T + f["world_to_cam"].double()[:3, 3]
+        assert torch.allclose(_proj(c1, f["K"])[:, 0], w - _proj(c0, s["K"])[:, 0], atol=1e-3)
+
+
+def test_flipped_keypoints_follow_the_flipped_joints(samples):
+    s = samples[0]  # 3DPW: COCO-18 keypoints from the joints
+    f = hflip(s)
+    _, j1 = _pose(f["body"])
+    kp = f["keypoints2d"].double()
+    for joint, coco in ((1, 11), (2, 8), (16, 5), (17, 2), (4, 12), (5, 9)):
+        assert (_proj(j1[joint:joint + 1], f["K"])[0] - kp[coco, :2]).norm() < 0.5, (joint, coco)
+    w = s["image"].shape[-1]
+    assert torch.allclose(kp[list(COCO18_FLIP), 0][:14], (w - s["keypoints2d"][:14, 0]).double(), atol=1e-4)
+
+
+def test_flipped_contact_uses_the_symmetry_map(samples):
+    from trumans_vision.body import body_part_vertices
+
+    s = samples[1]  # RICH: contact on both soles of SMPL-X
+    parts = body_part_vertices("smplx")
+    lab = torch.zeros(10475)
+    lab[torch.as_tensor(parts["left_foot_sole"])] = 1
+    s = dict(s, contact=lab)
+    f = hflip(s)
+    right = torch.zeros(10475, dtype=torch.bool)
+    right[torch.as_tensor(parts["right_foot_sole"])] = True
+    assert float(f["contact"][right].mean()) > 0.9 and float(f["contact"][~right].sum()) < 0.1 * right.sum()
+
+
+def test_batched_flip_equals_per_sample(samples):
+    s = samples[0]
+    batch = default_collate([s, s])
+    out = hflip(batch, torch.tensor([True, False]))
+    one = hflip(s)
+    for k in ("image", "K", "keypoints2d", "contact", "world_to_cam", "bbox"):
+        assert torch.allclose(out[k][0].double(), one[k].double(), atol=1e-6), k
+        assert torch.equal(out[k][1], batch[k][1]), k
+    assert _close({k: v[0] for k, v in out["body"].items() if isinstance(v, torch.Tensor)},
+                  {k: v for k, v in one["body"].items() if isinstance(v, torch.Tensor)}, 1e-6)
+    # crop + resize batched == per sample
+    box = crop_box(batch["bbox"], (48, 48), 1.3)
+    cb = crop_resize(batch, box, (48, 48))
+    c1 = crop_resize(s, box[0], (48, 48))
+    assert torch.equal(cb["image"][0], c1["image"]) and torch.allclose(cb["K"][0], c1["K"])
+
+
+def test_composed_pipeline_on_a_sample_and_a_batch(samples):
+    t = Compose([CropAroundBox((64, 64), scale=1.3, scale_jitter=0.1, shift_jitter=0.05), ColorJitter(0.2, 0.2),
+                 RandomHorizontalFlip(0.5)])
+    torch.manual_seed(3)
+    out = t(samples[0])
+    validate_sample(out)
+    assert out["image"].shape == (3, 64, 64)
+    b = t(default_collate([samples[0]] * 3))
+    assert b["image"].shape == (3, 3, 64, 64) and b["contact"].shape == (3, 6890)
+    assert "CropAroundBox" in repr(t)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_batched_transforms_on_the_gpu(samples):
+    batch = {k: v for k, v in default_collate([samples[0]] * 2).items()}
+
+    def to(x):
+        if isinstance(x, torch.Tensor):
+            return x.cuda()
+        return {k: to(v) for k, v in x.items()} if isinstance(x, dict) else x
+
+    g = to(batch)
+    out = hflip(crop_resize(g, crop_box(g["bbox"], (64, 64)), (64, 64)))
+    ref = hflip(crop_resize(batch, crop_box(batch["bbox"], (64, 64)), (64, 64)))
+    assert out["image"].is_cuda
+    assert (out["image"].cpu().int() - ref["image"].int()).abs().max() <= 1
+    assert torch.allclose(out["body"]["transl"].cpu(), ref["body"]["transl"], atol=1e-5)
+    assert np.allclose(out["K"].cpu().numpy(), ref["K"].numpy(), atol=1e-4)
