@@ -3,12 +3,13 @@
 Examples::
 
     trumans-vision train mesh_3dpw_trumans_2to1 --root 3dpw=/data/3DPW --root trumans=/data/rendered --out runs/m21
-    trumans-vision train runs/m21/recipe.yaml --out runs/m21 --resume
+    trumans-vision train mesh_3dpw_trumans_2to1 --out runs/m21 --resume --set train.steps=60000
     torchrun --nproc_per_node 4 -m trumans_vision train contact_damon_trumans_1to1 --set train.batch_size=16
 
 Shipped recipes: mesh_3dpw, mesh_3dpw_trumans_{2to1,1to1}, contact_rich, contact_rich_trumans_{2to1,1to1},
 contact_damon, contact_damon_trumans_{2to1,1to1}. Dataset roots: --root NAME=PATH, the recipe, or
-$TRUMANS_VISION_<NAME>_ROOT.
+$TRUMANS_VISION_<NAME>_ROOT. --resume continues the run in --out with the recipe saved in its checkpoint
+(plus this command's --set overrides).
 """
 
 from __future__ import annotations
@@ -53,8 +54,9 @@ def run(args: argparse.Namespace) -> int:
         overrides.append(f"model.args.backbone_weights={args.backbone_weights}")
     recipe = load_recipe(args.recipe, overrides)
     out = Path(args.out or Path("runs") / recipe["name"])
-    if args.resume and (out / "checkpoint.pt").is_file() and not overrides:
-        recipe = load_checkpoint(out / "checkpoint.pt")["recipe"]
+    if args.resume and (out / "checkpoint.pt").is_file():
+        # the run's own recipe, plus this command's --set (e.g. train.steps=... to extend it)
+        recipe = load_recipe(load_checkpoint(out / "checkpoint.pt")["recipe"], overrides)
     summary = train(recipe, out, resume=args.resume, roots=_roots(args.root), stop_at=args.stop_at,
                     progress=not args.no_progress)
     if summary["rank"] == 0:

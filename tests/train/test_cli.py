@@ -1,0 +1,105 @@
+"""`trumans-vision train` / `eval` through the real CLI entry point, on schema samples."""
+
+import json
+
+import pytest
+import torch
+import yaml
+
+from trumans_vision.cli import main
+
+SYN = "tests.train.synthetic:SchemaSamples"
+
+
+@pytest.fixture(autouse=True)
+def _one_thread():
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(n)
+
+
+def _has_body_model() -> bool:
+    try:
+        from trumans_vision.body import BodyModel  # noqa: F401
+    except ImportError:
+        return False
+    return True
+
+
+needs_body = pytest.mark.skipif(not _has_body_model(), reason="trumans_vision.body.BodyModel not there yet "
+                                "(eval poses bodies / needs the mesh graph)")
+
+
+def contact_recipe(tmp_path):
+    r = {"title": "SYN-DAMON + SYN-TRUMANS (1:1)", "task": "contact", "body_model": "smplx", "image_size": 48,
+         "datasets": {
+             "damon": {"loader": SYN, "split": "train", "args": {"n": 8, "name": "damon", "contact": True}},
+             "trumans": {"loader": SYN, "args": {"n": 8, "name": "trumans", "contact": True, "seed": 3}}},
+         "ratios": "damon:1,trumans:1",
+         "train": {"steps": 16, "batch_size": 4, "num_workers": 0, "log_every": 1, "ckpt_every": 0, "lr": 1e-3},
+         "loss": {"contact": 1.0, "contact_pos_weight": 1.0},
+         "eval": {"dataset": "damon", "protocol": "deco", "batch_size": 8}}
+    p = tmp_path / "contact_syn.yaml"
+    p.write_text(yaml.safe_dump(r))
+    return p
+
+
+def test_train_contact_recipe_lowers_loss(tmp_path, capsys):
+    p = contact_recipe(tmp_path)
+    out = tmp_path / "run"
+    assert main(["train", str(p), "--out", str(out), "--root", f"damon={tmp_path}", "--root",
+                 f"trumans={tmp_path}", "--set", "train.steps=12", "--no-progress"]) == 0
+    summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
+    assert summary["step"] == 12
+    log = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
+    assert len(log) == 12 and log[-1]["contact"] < 0.7 * log[0]["contact"]
+    saved = yaml.safe_load((out / "recipe.yaml").read_text())
+    assert saved["train"]["steps"] == 12 and saved["name"] == "contact_syn"
+    # resume uses the run's saved recipe (12 steps: nothing to do) plus --set (extend to 16)
+    assert main(["train", str(p), "--out", str(out), "--resume", "--root", f"damon={tmp_path}", "--root",
+                 f"trumans={tmp_path}", "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["step"] == 12
+    assert main(["train", str(p), "--out", str(out), "--resume", "--root", f"damon={tmp_path}", "--root",
+                 f"trumans={tmp_path}", "--set", "train.steps=16", "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["step"] == 16
+
+
+@pytest.mark.parametrize("args, msg", [
+    (["--set", "ratios=damon:0,trumans:1"], "weight of 'damon' must be > 0"),
+    (["--set", "ratios=damon:1,rich:1"], "unknown dataset 'rich'"),
+    (["--root", "damon"], "--root: expected NAME=PATH"),
+])
+def test_train_bad_input_is_one_line(tmp_path, capsys, args, msg):
+    p = contact_recipe(tmp_path)
+    code = main(["train", str(p), "--out", str(tmp_path / "r"), "--root", f"trumans={tmp_path}",
+                 "--root", f"damon={tmp_path}", *args])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and msg in err and len(err.splitlines()) == 1
+
+
+def test_train_missing_root_names_the_variable(tmp_path, capsys, monkeypatch):
+    monkeypatch.delenv("TRUMANS_VISION_DAMON_ROOT", raising=False)
+    p = contact_recipe(tmp_path)
+    assert main(["train", str(p), "--out", str(tmp_path / "r"), "--root", f"trumans={tmp_path}"]) == 2
+    assert "TRUMANS_VISION_DAMON_ROOT" in capsys.readouterr().err
+
+
+@needs_body
+def test_eval_contact_prints_table5_layout(tmp_path, capsys):
+    p = contact_recipe(tmp_path)
+    out = tmp_path / "run"
+    roots = ["--root", f"damon={tmp_path}", "--root", f"trumans={tmp_path}"]
+    assert main(["train", str(p), "--out", str(out), *roots, "--set", "train.steps=4", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["eval", str(out / "checkpoint.pt"), "--dataset", "damon", "--protocol", "deco", *roots,
+                 "--json", str(tmp_path / "res.json"), "--no-progress"]) == 0
+    table = capsys.readouterr().out
+    assert "Table 5 layout" in table and "SYN-DAMON + SYN-TRUMANS (1:1)" in table
+    for col in ("Precision", "Recall", "F1", "FP geo. (cm)", "FN geo. (cm)"):
+        assert col in table
+    res = json.loads((tmp_path / "res.json").read_text())[0]
+    assert res["n"] == 8 and 0 <= res["f1"] <= 1 and res["geo_fp_cm"] >= 0
+    assert main(["eval", str(out / "checkpoint.pt"), "--dataset", "damon", "--protocol", "3dpw-official",
+                 *roots]) == 2
+    assert "for mesh models" in capsys.readouterr().err
