@@ -7,23 +7,31 @@ import argparse
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("root", nargs="?", help="a TRUMANS release folder (Data_release/); omit for toolkit info")
+    parser.add_argument("--deep", action="store_true", help="decode every video frame (slow, exact frame counts)")
+    parser.add_argument("--quiet", action="store_true", help="print only errors, warnings and the summary")
 
 
 def run(args: argparse.Namespace) -> int:
+    """Exit 0 when the release has no errors, 1 when it has (each printed as one line naming the file)."""
     import platform
-
-    import torch
 
     from .. import __version__
 
     if args.root is None:
+        import torch
+
         print(f"trumans-vision {__version__}  python {platform.python_version()}  torch {torch.__version__}"
               f"  cuda {'yes' if torch.cuda.is_available() else 'no'}")
         return 0
     from pathlib import Path
 
-    if not Path(args.root).is_dir():
-        raise FileNotFoundError(f"{args.root}: release folder not found")
-    from ..loaders.trumans import release_report  # provided by the TRUMANS release reader
+    from trumans_vision.loaders.trumans_info import inspect_release
 
-    return release_report(args.root)
+    if not Path(args.root).is_dir():
+        raise FileNotFoundError(f"{args.root}: TRUMANS release folder not found")
+    rep = inspect_release(args.root, deep=args.deep)
+    for line in rep.lines():
+        if args.quiet and line.startswith(("present:", "missing:")):
+            continue
+        print(line)
+    return 0 if rep.ok else 1

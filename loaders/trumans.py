@@ -1,0 +1,752 @@
+"""The public TRUMANS release as it lies on disk (``Data_release/``), read without Blender.
+
+Facts and conventions: ``../shared/formats/trumans_release.md``. Metres, 30 fps, y-up world. Frame arrays
+are memory-mapped (numeric) or loaded (str/object, through the restricted unpickler); per-segment files
+open lazily on request, so a :class:`TrumansRelease` is cheap to build and safe to hand to DataLoader
+workers (no open handles are created in ``__init__`` and none survive pickling).
+
+Expected folder tree::
+
+    Data_release/
+      human_pose.npy (N,63)  human_orient.npy (N,3)  human_transl.npy (N,3)
+      left_hand_pose.npy (N,45)  right_hand_pose.npy (N,45)  human_joints.npy (N,24,3)
+      seg_name.npy (N,) str  frame_id.npy (N,) int  scene_list.npy (S,) str  scene_flag.npy (N,) int
+      object_list.npy (35,) str  object_flag.npy (N,35) int  object_mat.npy (N,5,4,4)
+      bad_frames.npy  action_label.npy (N,10)  idx_start.npy  norm.npy (pickled dict)  [betas.npy]
+      smplx_result/<seg>_smplx_results.pkl  smplx_result_in_cam/<seg>_smplx_results.pkl
+      Actions/<seg>.txt  video_render/<seg>.pkl.mp4
+      Scene/<scene>.npy (300,100,400)  Scene_mesh/<scene>.obj  Scene_occ_render/
+      Object_chairs/Object/<name>.npy (P,3)  Object_chairs/Object_mesh/<name>.obj
+      Object_all/Object_mesh/<name>.obj  Object_all/Object_pose/<seg>.npy
+      Recordings_blend/<scene>/<scene>.blend
+
+Example::
+
+    rel = TrumansRelease("Data_release")
+    seg = rel.segments[0]                      # Segment(name, base, start, stop, scene)
+    v, f = rel.scene_mesh(seg.scene)           # (V,3) float32, (F,3) int64, world y-up
+    chairs = rel.chairs(seg.start)             # [ChairPose(name, slot, transform (4,4) column form)]
+    rgb = rel.video(seg.name).read(0)          # (484, 648, 3) uint8 RGB
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Iterator
+from dataclasses import dataclass
+from functools import cached_property
+from pathlib import Path
+
+import numpy as np
+
+from trumans_vision._checks import DataError, check_choice
+
+__all__ = [
+    "FRAME_ARRAYS", "NUM_OBJECT_SLOTS", "NUM_CHAIR_NAMES", "ACTION_CHANNELS", "ROTATION_CONVENTIONS",
+    "GRID_SHAPE", "GRID_ORIGIN", "GRID_VOXEL", "PICKLE_KEYS",
+    "Segment", "Action", "ChairPose", "ObjectTrack", "VideoReader", "TrumansRelease",
+    "base_name", "load_smplx_result", "chair_matrix_to_column", "apply_chair_matrix", "points_to_voxels",
+]
+
+log = logging.getLogger(__name__)
+
+# name -> trailing shape after N (None = any); all are indexed by the global frame index
+FRAME_ARRAYS: dict[str, tuple] = {
+    "human_pose": (63,),
+    "human_orient": (3,),
+    "human_transl": (3,),
+    "left_hand_pose": (45,),
+    "right_hand_pose": (45,),
+    "human_joints": (24, 3),
+    "seg_name": (),
+    "frame_id": (),
+    "scene_flag": (),
+    "object_flag": (35,),
+    "object_mat": (5, 4, 4),
+    "action_label": (10,),
+}
+OTHER_ARRAYS = ("scene_list", "object_list", "bad_frames", "idx_start", "norm")
+OPTIONAL_ARRAYS = ("betas",)
+NUM_OBJECT_SLOTS = 5
+NUM_CHAIR_NAMES = 35
+ACTION_CHANNELS = ("lie_down", "squat", "mouse", "keyboard", "laptop", "phone", "book", "bottle", "pen", "vase")
+# human_joints columns: SMPL-X joints 0..21, 25 (left_index1), 40 (right_index1)
+HUMAN_JOINT_IDS = tuple(range(22)) + (25, 40)
+PICKLE_KEYS = ("betas", "global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose",
+               "expression", "transl", "start_losses", "final_losses", "final_steps", "gender")
+PICKLE_PARAM_WIDTHS = {"global_orient": 3, "body_pose": 63, "left_hand_pose": 45, "right_hand_pose": 45,
+                       "jaw_pose": 3, "expression": 10, "transl": 3}
+
+ROTATION_CONVENTIONS = ("official", "column")
+"""``official``: world = points @ M[:3,:3] + M[:3,3] (row vectors, the official loader);
+``column``: world = M[:3,:3] @ p + M[:3,3] (a third party's reading)."""
+
+GRID_SHAPE = (300, 100, 400)
+GRID_ORIGIN = np.array([-3.0, 0.0, -4.0])
+GRID_VOXEL = 0.02
+
+
+def base_name(seg_name: str) -> str:
+    """Original segment of a (possibly augmented) segment name: ``name.split('_augment')[0]``."""
+    return str(seg_name).split("_augment")[0]
+
+
+def chair_matrix_to_column(M, rotation: str = "official") -> np.ndarray:
+    """Chair transform(s) (..., 4, 4) as stored in object_mat -> standard column form ``p' = R p + t``.
+
+    ``official`` reads the stored 3x3 block as R transposed (the official loader's
+    ``points @ M[:3,:3] + M[:3,3]``); ``column`` reads it as R. Translation is ``M[:3,3]`` in both.
+    """
+    check_choice("rotation", rotation, ROTATION_CONVENTIONS)
+    M = np.asarray(M, dtype=np.float64)
+    out = np.zeros(M.shape, dtype=np.float64)
+    R = M[..., :3, :3]
+    out[..., :3, :3] = np.swapaxes(R, -1, -2) if rotation == "official" else R
+    out[..., :3, 3] = M[..., :3, 3]
+    out[..., 3, 3] = 1.0
+    return out
+
+
+def apply_chair_matrix(points, M, rotation: str = "official") -> np.ndarray:
+    """Object-frame points (P, 3) -> world (P, 3) with one stored object_mat entry M (4, 4)."""
+    check_choice("rotation", rotation, ROTATION_CONVENTIONS)
+    p = np.asarray(points, dtype=np.float64)
+    M = np.asarray(M, dtype=np.float64)
+    if rotation == "official":
+        return p @ M[:3, :3] + M[:3, 3]
+    return p @ M[:3, :3].T + M[:3, 3]
+
+
+def points_to_voxels(points) -> tuple[np.ndarray, np.ndarray]:
+    """World points (..., 3) m -> occupancy-grid indices (..., 3) int64 and an in-bounds mask (...,).
+
+    Voxel = floor((p - [-3, 0, -4]) / 0.02) in x-y-z order over the grid (300, 100, 400).
+    """
+    p = np.asarray(points, dtype=np.float64)
+    idx = np.floor((p - GRID_ORIGIN) / GRID_VOXEL).astype(np.int64)
+    inb = np.all((idx >= 0) & (idx < np.array(GRID_SHAPE)), axis=-1)
+    return idx, inb
+
+
+def load_smplx_result(path: str | Path) -> dict[str, np.ndarray]:
+    """Load one ``<seg>_smplx_results.pkl`` through the restricted unpickler and check it.
+
+    Returns the dict as stored (float32 arrays of T rows: global_orient (T,3), body_pose (T,63), hand poses
+    (T,45), jaw_pose (T,3), expression (T,10), transl (T,3), diagnostics; ``betas`` (0,), ``gender`` '').
+    A missing key or a wrong width raises a one-line DataError naming the file.
+    """
+    from trumans_vision.io import safe_load_pickle
+
+    path = Path(path)
+    d = safe_load_pickle(path)
+    if not isinstance(d, dict):
+        raise DataError(f"{path}: expected a dict, got {type(d).__name__}")
+    T = None
+    for k, w in PICKLE_PARAM_WIDTHS.items():
+        if k not in d:
+            raise DataError(f"{path}: missing key {k!r}")
+        a = np.asarray(d[k])
+        if a.ndim != 2 or a.shape[1] != w:
+            raise DataError(f"{path}: {k} expected shape (T, {w}), got {a.shape}")
+        if T is None:
+            T = a.shape[0]
+        elif a.shape[0] != T:
+            raise DataError(f"{path}: {k} has {a.shape[0]} rows, global_orient has {T}")
+    return d
+
+
+@dataclass(frozen=True)
+class Segment:
+    """A contiguous run of equal ``seg_name``: global frames ``[start, stop)`` in scene ``scene``."""
+
+    name: str
+    base: str
+    start: int
+    stop: int
+    scene: str
+
+    @property
+    def num_frames(self) -> int:
+        return self.stop - self.start
+
+    @property
+    def is_augmented(self) -> bool:
+        return self.name != self.base
+
+    @property
+    def frames(self) -> range:
+        return range(self.start, self.stop)
+
+
+@dataclass(frozen=True)
+class Action:
+    """One line of ``Actions/<seg>.txt``: frames ``start..end`` local to the segment, free text."""
+
+    start: int
+    end: int
+    text: str
+
+
+@dataclass(frozen=True)
+class ChairPose:
+    """A chair present in one frame: name from object_list, its slot in object_mat, the stored matrix and
+    the column-form object-to-world transform (4, 4) float64 (NaN when the stored entry is not finite)."""
+
+    name: str
+    index: int
+    slot: int
+    stored: np.ndarray
+    transform: np.ndarray
+    finite: bool
+
+
+@dataclass(frozen=True)
+class ObjectTrack:
+    """Pose track of one object over a segment: location (T, 3) m, rotation (T, 3) xyz Euler radians."""
+
+    name: str
+    location: np.ndarray
+    rotation: np.ndarray
+
+    def matrices(self) -> np.ndarray:
+        """(T, 4, 4) float64 object-to-world transforms ``p' = R p + t`` with R = Rz Ry Rx (extrinsic xyz)."""
+        import torch
+
+        from trumans_vision.geometry import euler_xyz_to_matrix
+
+        R = euler_xyz_to_matrix(torch.as_tensor(self.rotation, dtype=torch.float64)).numpy()
+        T = np.tile(np.eye(4), (len(self.location), 1, 1))
+        T[:, :3, :3] = R
+        T[:, :3, 3] = self.location
+        return T
+
+
+class VideoReader:
+    """Frames of one ``video_render/<seg>.pkl.mp4`` through OpenCV, as RGB (H, W, 3) uint8.
+
+    Sequential reads decode forward; a backward or long forward jump seeks, then checks the decoder's
+    reported position and, if it is not the requested frame, reopens and decodes forward from frame 0
+    (so every returned frame is the frame asked for). Open lazily; ``close()`` or use as a context manager.
+    """
+
+    def __init__(self, path: str | Path, *, max_skip: int = 60):
+        self.path = Path(path)
+        self.max_skip = max_skip
+        self._cap = None
+        self._pos = 0  # index of the next frame the decoder returns
+        self.seeks_verified = 0
+        self.seek_fallbacks = 0
+
+    def _open(self):
+        import cv2
+
+        if not self.path.is_file():
+            raise FileNotFoundError(f"{self.path}: video not found")
+        cap = cv2.VideoCapture(str(self.path))
+        if not cap.isOpened():
+            raise DataError(f"{self.path}: video cannot be opened (truncated or corrupt?)")
+        self._cap = cap
+        self._pos = 0
+        return cap
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+
+    def close(self) -> None:
+        if self._cap is not None:
+            self._cap.release()
+        self._cap = None
+
+    def __getstate__(self):
+        d = dict(self.__dict__)
+        d["_cap"] = None
+        d["_pos"] = 0
+        return d
+
+    @property
+    def reported_frame_count(self) -> int:
+        """Frame count from the container header (cheap; trust :meth:`count_frames` for truncation)."""
+        import cv2
+
+        cap = self._cap or self._open()
+        return int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
+
+    @property
+    def size(self) -> tuple[int, int]:
+        """(width, height) in pixels."""
+        import cv2
+
+        cap = self._cap or self._open()
+        return int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+
+    @property
+    def fps(self) -> float:
+        import cv2
+
+        cap = self._cap or self._open()
+        return float(cap.get(cv2.CAP_PROP_FPS))
+
+    def _decode(self, index: int) -> np.ndarray:
+        import cv2
+
+        ok, frame = self._cap.read()
+        if not ok or frame is None:
+            self.close()
+            raise DataError(f"{self.path}: frame {index} cannot be decoded (video truncated?)")
+        self._pos += 1
+        return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+
+    def _seek(self, index: int) -> None:
+        import cv2
+
+        cap = self._cap
+        if 0 <= index - self._pos <= self.max_skip:
+            for _ in range(index - self._pos):
+                if not cap.grab():
+                    self.close()
+                    raise DataError(f"{self.path}: frame {self._pos} cannot be decoded (video truncated?)")
+                self._pos += 1
+            return
+        cap.set(cv2.CAP_PROP_POS_FRAMES, index)
+        if int(round(cap.get(cv2.CAP_PROP_POS_FRAMES))) == index:
+            self._pos = index
+            self.seeks_verified += 1
+            return
+        self.seek_fallbacks += 1  # unreliable seek: decode forward from the start
+        self.close()
+        self._open()
+        self._seek_forward(index)
+
+    def _seek_forward(self, index: int) -> None:
+        while self._pos < index:
+            if not self._cap.grab():
+                self.close()
+                raise DataError(f"{self.path}: frame {self._pos} cannot be decoded (video truncated?)")
+            self._pos += 1
+
+    def read(self, index: int) -> np.ndarray:
+        """Frame ``index`` (0-based) -> (H, W, 3) uint8 RGB."""
+        if index < 0:
+            raise ValueError(f"index: expected >= 0, got {index}")
+        if self._cap is None:
+            self._open()
+        if index != self._pos:
+            self._seek(index)
+        return self._decode(index)
+
+    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
+        """Decode frames ``start..stop-1`` sequentially; ``stop=None`` reads to the end of the video."""
+        import cv2
+
+        if self._cap is None:
+            self._open()
+        if start != self._pos:
+            self._seek(start)
+        i = start
+        while stop is None or i < stop:
+            if stop is not None:
+                yield self._decode(i)
+            else:
+                ok, frame = self._cap.read()
+                if not ok:
+                    return
+                self._pos += 1
+                yield cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
+            i += 1
+
+    def count_frames(self) -> int:
+        """Decode the whole video and count the frames (slow; exact)."""
+        self.close()
+        self._open()
+        n = 0
+        while self._cap.grab():
+            n += 1
+        self.close()
+        return n
+
+
+def _frames_ok(x: np.ndarray, path: Path, trailing: tuple) -> None:
+    if x.ndim < 1 or tuple(x.shape[1:]) != tuple(trailing):
+        raise DataError(f"{path}: expected shape (N, {', '.join(map(str, trailing))}), got {x.shape}"
+                        if trailing else f"{path}: expected shape (N,), got {x.shape}")
+
+
+def _load_npy(path: Path, *, mmap: bool) -> np.ndarray:
+    """Numeric .npy memory-mapped (or loaded); object arrays through the restricted unpickler."""
+    from trumans_vision.io import safe_load_npy
+
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: file not found")
+    with open(path, "rb") as f:
+        try:
+            version = np.lib.format.read_magic(f)
+            hdr = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                   else np.lib.format.read_array_header_2_0)
+            shape, fortran, dtype = hdr(f)
+            offset = f.tell()
+        except Exception as e:
+            raise DataError(f"{path}: not a .npy file ({e})") from None
+    if dtype.hasobject or dtype.kind in "US" or not mmap:
+        return safe_load_npy(path)
+    need = offset + int(np.prod(shape)) * dtype.itemsize
+    if path.stat().st_size < need:
+        raise DataError(f"{path}: truncated .npy ({path.stat().st_size} of {need} bytes)")
+    return np.load(path, mmap_mode="r", allow_pickle=False)
+
+
+def _str_list(x: np.ndarray) -> list[str]:
+    x = np.asarray(x)
+    if x.dtype.hasobject and x.ndim == 0:
+        x = np.asarray(x.item())
+    return [str(s) for s in x.reshape(-1)]
+
+
+class TrumansRelease:
+    """Reader of the official TRUMANS release layout (see the module docstring for the tree).
+
+    Args:
+        root: the ``Data_release/`` folder.
+        rotation: reading of the chair transforms in object_mat, one of ``ROTATION_CONVENTIONS``
+            (``"official"``: row vectors ``points @ M[:3,:3] + M[:3,3]``; ``"column"``: ``R @ p + t``).
+
+    Frame arrays are reached as ``rel.array(name)`` (or attributes ``rel.human_pose`` ...), indexed by
+    the global frame index. Errors for missing or truncated pieces are one line naming the file.
+    """
+
+    def __init__(self, root: str | Path, *, rotation: str = "official"):
+        check_choice("rotation", rotation, ROTATION_CONVENTIONS)
+        self.root = Path(root)
+        if not self.root.is_dir():
+            raise FileNotFoundError(f"{self.root}: TRUMANS release folder not found")
+        self.rotation = rotation
+        self._arrays: dict[str, np.ndarray] = {}
+
+    # ---- pickling for DataLoader workers: drop memory maps and caches --------------------------
+    def __getstate__(self):
+        return {"root": self.root, "rotation": self.rotation}
+
+    def __setstate__(self, state):
+        self.root = state["root"]
+        self.rotation = state["rotation"]
+        self._arrays = {}
+
+    def __repr__(self) -> str:
+        try:
+            n, s = len(self), len(self.segments)
+            return f"TrumansRelease(root='{self.root}', frames={n}, segments={s}, rotation='{self.rotation}')"
+        except (OSError, ValueError):
+            return f"TrumansRelease(root='{self.root}', rotation='{self.rotation}')"
+
+    # ---- arrays ---------------------------------------------------------------------------------
+    def path(self, *parts: str) -> Path:
+        return self.root.joinpath(*parts)
+
+    def array(self, name: str) -> np.ndarray:
+        """A top-level array by file stem (``human_pose`` ...); numeric frame arrays are memory-mapped."""
+        if name not in self._arrays:
+            path = self.path(f"{name}.npy")
+            arr = _load_npy(path, mmap=name in FRAME_ARRAYS or name == "betas")
+            if name in FRAME_ARRAYS:
+                _frames_ok(arr, path, FRAME_ARRAYS[name])
+            self._arrays[name] = arr
+        return self._arrays[name]
+
+    def __getattr__(self, name: str):
+        if name.startswith("_") or name not in FRAME_ARRAYS:
+            raise AttributeError(name)
+        return self.array(name)
+
+    def __len__(self) -> int:
+        return int(self.array("seg_name").shape[0])
+
+    @cached_property
+    def seg_names(self) -> np.ndarray:
+        """(N,) str segment name per frame."""
+        return np.asarray(self.array("seg_name")).astype(str)
+
+    @cached_property
+    def scene_list(self) -> list[str]:
+        """Scene names in the stored order (NOT sorted: scene_flag indexes this list)."""
+        return _str_list(self.array("scene_list"))
+
+    @cached_property
+    def object_list(self) -> list[str]:
+        """The 35 sittable-object names, in the stored order (object_flag columns)."""
+        names = _str_list(self.array("object_list"))
+        return names
+
+    @cached_property
+    def bad_frames(self) -> np.ndarray:
+        """(K,) int64 sorted global frame indices with broken motion capture."""
+        return np.unique(np.asarray(self.array("bad_frames")).astype(np.int64).reshape(-1))
+
+    def is_bad(self, frames) -> np.ndarray:
+        """Bool mask over ``frames`` (global indices): listed in bad_frames.npy."""
+        return np.isin(np.asarray(frames, dtype=np.int64), self.bad_frames)
+
+    @cached_property
+    def norm(self) -> dict:
+        """norm.npy: the motion-synthesis normalisation dict (a pickled dict inside a 0-d object array)."""
+        x = self.array("norm")
+        return x.item() if isinstance(x, np.ndarray) and x.dtype.hasobject and x.ndim == 0 else x
+
+    # ---- segments and scenes --------------------------------------------------------------------
+    @cached_property
+    def segments(self) -> list[Segment]:
+        """Contiguous runs of equal seg_name, in frame order."""
+        names = self.seg_names
+        if len(names) == 0:
+            return []
+        starts = np.concatenate([[0], np.flatnonzero(names[1:] != names[:-1]) + 1])
+        stops = np.concatenate([starts[1:], [len(names)]])
+        flags = np.asarray(self.array("scene_flag"))
+        return [Segment(str(names[a]), base_name(names[a]), int(a), int(b), self.scene_name_of(int(flags[a])))
+                for a, b in zip(starts, stops)]
+
+    @cached_property
+    def _segment_index(self) -> dict[str, Segment]:
+        out: dict[str, Segment] = {}
+        for s in self.segments:
+            out.setdefault(s.name, s)
+        return out
+
+    def segment(self, name: str) -> Segment:
+        """The segment called ``name`` (first run if a name repeats); KeyError lists a few valid names."""
+        try:
+            return self._segment_index[name]
+        except KeyError:
+            some = ", ".join(list(self._segment_index)[:5])
+            raise KeyError(f"segment {name!r} not in {self.path('seg_name.npy')} (e.g. {some})") from None
+
+    def segment_of(self, frame: int) -> Segment:
+        """The segment holding global frame ``frame``."""
+        starts = [s.start for s in self.segments]
+        i = int(np.searchsorted(starts, frame, side="right")) - 1
+        if frame < 0 or frame >= len(self) or i < 0:
+            raise IndexError(f"frame {frame} out of range [0, {len(self)})")
+        return self.segments[i]
+
+    def scene_name_of(self, flag: int) -> str:
+        """scene_list[flag], with a one-line error naming scene_list.npy when out of range."""
+        if not 0 <= flag < len(self.scene_list):
+            raise DataError(f"{self.path('scene_flag.npy')}: scene flag {flag} outside scene_list "
+                            f"({len(self.scene_list)} entries)")
+        return self.scene_list[flag]
+
+    def scene_of_frame(self, frame: int) -> str:
+        """Scene name of global frame ``frame`` via scene_list[scene_flag[frame]]."""
+        return self.scene_name_of(int(self.array("scene_flag")[frame]))
+
+    def scene_mesh(self, scene: str) -> tuple[np.ndarray, np.ndarray]:
+        """Scene_mesh/<scene>.obj -> vertices (V, 3) float32 m (world, y-up), faces (F, 3) int64."""
+        from trumans_vision.io import read_obj
+
+        path = self.path("Scene_mesh", f"{scene}.obj")
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: scene mesh not found")
+        m = read_obj(path)
+        return m.vertices, m.faces
+
+    def occupancy(self, scene: str) -> np.ndarray:
+        """Scene/<scene>.npy -> (300, 100, 400) bool occupancy over x [-3,3], y [0,2], z [-4,4], 2 cm voxels."""
+        path = self.path("Scene", f"{scene}.npy")
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: scene occupancy grid not found")
+        g = _load_npy(path, mmap=True)
+        if tuple(g.shape) != GRID_SHAPE:
+            raise DataError(f"{path}: expected occupancy shape {GRID_SHAPE}, got {g.shape}")
+        return np.asarray(g).astype(bool)
+
+    def occupied(self, scene: str, points) -> np.ndarray:
+        """Occupancy at world points (..., 3) -> bool (...,); False outside the grid."""
+        g = self.occupancy(scene)
+        idx, inb = points_to_voxels(points)
+        out = np.zeros(inb.shape, dtype=bool)
+        i = idx[inb]
+        out[inb] = g[i[:, 0], i[:, 1], i[:, 2]]
+        return out
+
+    # ---- objects ----------------------------------------------------------------------------------
+    def _mesh(self, path: Path, what: str) -> tuple[np.ndarray, np.ndarray]:
+        from trumans_vision.io import read_obj
+
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: {what} not found")
+        m = read_obj(path)
+        return m.vertices, m.faces
+
+    def chair_mesh(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Object_chairs/Object_mesh/<name>.obj in object coordinates: (V, 3) float32, (F, 3) int64."""
+        return self._mesh(self.path("Object_chairs", "Object_mesh", f"{name}.obj"), "chair mesh")
+
+    def chair_points(self, name: str) -> np.ndarray:
+        """Object_chairs/Object/<name>.npy -> (P, 3) float32 point set in object coordinates."""
+        path = self.path("Object_chairs", "Object", f"{name}.npy")
+        p = np.asarray(_load_npy(path, mmap=False), dtype=np.float32)
+        if p.ndim != 2 or p.shape[1] != 3:
+            raise DataError(f"{path}: expected chair points (P, 3), got {p.shape}")
+        return p
+
+    def object_mesh(self, name: str) -> tuple[np.ndarray, np.ndarray]:
+        """Object_all/Object_mesh/<name>.obj in object coordinates."""
+        return self._mesh(self.path("Object_all", "Object_mesh", f"{name}.obj"), "object mesh")
+
+    def chairs(self, frame: int, *, strict: bool = False) -> list[ChairPose]:
+        """Chairs present in global frame ``frame`` (object_flag >= 0 is the slot into object_mat).
+
+        A present chair whose stored matrix is not finite is returned with ``finite=False`` and logged;
+        ``strict=True`` raises a one-line DataError naming object_mat.npy instead.
+        """
+        flags = np.asarray(self.array("object_flag")[frame])
+        mats = np.asarray(self.array("object_mat")[frame], dtype=np.float64)
+        out = []
+        for idx in np.flatnonzero(flags >= 0):
+            slot = int(flags[idx])
+            if slot >= NUM_OBJECT_SLOTS:
+                raise DataError(f"{self.path('object_flag.npy')}: frame {frame} object {idx} has slot {slot} "
+                                f"(object_mat has {NUM_OBJECT_SLOTS})")
+            M = mats[slot]
+            finite = bool(np.isfinite(M).all())
+            if not finite:
+                msg = (f"{self.path('object_mat.npy')}: non-finite transform at frame {frame} slot {slot} "
+                       f"({self.object_list[idx]})")
+                if strict:
+                    raise DataError(msg)
+                log.warning(msg)
+            T = chair_matrix_to_column(M, self.rotation) if finite else np.full((4, 4), np.nan)
+            out.append(ChairPose(self.object_list[idx], int(idx), slot, M.copy(), T, finite))
+        return out
+
+    def nonfinite_chairs(self) -> np.ndarray:
+        """(K, 2) int64 (frame, slot) pairs where a present chair's object_mat entry is not finite."""
+        flags = np.asarray(self.array("object_flag"))
+        mats = self.array("object_mat")
+        rows = []
+        chunk = 200_000
+        for a in range(0, len(flags), chunk):
+            f = flags[a:a + chunk]
+            bad = ~np.isfinite(np.asarray(mats[a:a + chunk])).all(axis=(2, 3))  # (n, 5)
+            fr, col = np.nonzero(f >= 0)
+            slots = f[fr, col]
+            ok = (slots >= 0) & (slots < NUM_OBJECT_SLOTS)
+            fr, slots = fr[ok], slots[ok]
+            hit = bad[fr, slots]
+            rows.append(np.stack([fr[hit] + a, slots[hit]], axis=1))
+        return np.unique(np.concatenate(rows), axis=0) if rows else np.zeros((0, 2), np.int64)
+
+    def object_tracks(self, segment: str) -> dict[str, ObjectTrack]:
+        """Object_all/Object_pose/<seg>.npy -> name -> ObjectTrack (location (T,3), xyz Euler (T,3) rad).
+
+        Tracks exist for original segments only; an augmented name raises a KeyError naming its base.
+        """
+        if base_name(segment) != segment:
+            raise KeyError(f"object tracks exist only for original segments; use {base_name(segment)!r} "
+                           f"for {segment!r}")
+        path = self.path("Object_all", "Object_pose", f"{segment}.npy")
+        if not path.is_file():
+            raise FileNotFoundError(f"{path}: object pose file not found")
+        raw = path.read_bytes()
+        if raw[:6] == b"\x93NUMPY":
+            x = _load_npy(path, mmap=False)
+            d = x.item() if isinstance(x, np.ndarray) and x.ndim == 0 else x
+        else:
+            from trumans_vision.io import safe_loads
+
+            d = safe_loads(raw, source=str(path))
+        if not isinstance(d, dict):
+            raise DataError(f"{path}: expected a pickled dict of object tracks, got {type(d).__name__}")
+        out = {}
+        for name, tr in d.items():
+            if not isinstance(tr, dict) or "location" not in tr or "rotation" not in tr:
+                raise DataError(f"{path}: object {name!r} lacks 'location'/'rotation'")
+            loc = np.asarray(tr["location"], dtype=np.float64).reshape(-1, 3)
+            rot = np.asarray(tr["rotation"], dtype=np.float64).reshape(-1, 3)
+            if len(loc) != len(rot):
+                raise DataError(f"{path}: object {name!r} has {len(loc)} locations and {len(rot)} rotations")
+            out[str(name)] = ObjectTrack(str(name), loc, rot)
+        return out
+
+    # ---- actions ------------------------------------------------------------------------------------
+    def actions_path(self, segment: str) -> Path:
+        return self.path("Actions", f"{base_name(segment)}.txt")
+
+    def has_actions(self, segment: str) -> bool:
+        return self.actions_path(segment).is_file()
+
+    def actions(self, segment: str) -> list[Action]:
+        """Actions/<base>.txt lines ``start<TAB>end<TAB>text`` (frames local to the segment); [] if no file."""
+        path = self.actions_path(segment)
+        if not path.is_file():
+            return []
+        out = []
+        for lineno, line in enumerate(path.read_text(encoding="utf-8", errors="replace").splitlines(), 1):
+            if not line.strip():
+                continue
+            parts = line.rstrip("\n").split("\t", 2)
+            try:
+                a, b = int(float(parts[0])), int(float(parts[1]))
+            except (ValueError, IndexError):
+                raise DataError(f"{path}:{lineno}: expected 'start<TAB>end<TAB>text', got {line[:60]!r}") from None
+            out.append(Action(a, b, parts[2].strip() if len(parts) > 2 else ""))
+        return out
+
+    def action_labels(self, frames) -> np.ndarray:
+        """(len(frames), 10) float32 action channels (0 or 1 + progress); see ACTION_CHANNELS."""
+        return np.asarray(self.array("action_label")[np.asarray(frames)], dtype=np.float32)
+
+    # ---- per-segment pickles ---------------------------------------------------------------------
+    def pickle_path(self, segment: str, *, in_cam: bool = False) -> Path:
+        """smplx_result[_in_cam]/<seg>_smplx_results.pkl; an augmented name falls back to its base's file."""
+        folder = "smplx_result_in_cam" if in_cam else "smplx_result"
+        p = self.path(folder, f"{segment}_smplx_results.pkl")
+        if not p.is_file() and base_name(segment) != segment:
+            p = self.path(folder, f"{base_name(segment)}_smplx_results.pkl")
+        return p
+
+    def smplx_result(self, segment: str, *, in_cam: bool = False) -> dict[str, np.ndarray]:
+        """The per-segment SMPL-X fit (world frame, or the video camera frame with ``in_cam=True``); see
+        :func:`load_smplx_result`."""
+        return load_smplx_result(self.pickle_path(segment, in_cam=in_cam))
+
+    def body_params(self, frames, *, source: str = "arrays") -> dict[str, np.ndarray]:
+        """SMPL-X world-frame parameters for global ``frames`` from the frame arrays (float32, smplx names).
+
+        ``jaw_pose`` and ``expression`` are not in the frame arrays: they are zero. ``betas`` are 10 zeros
+        (the official code poses every frame with zero betas on the MALE model).
+        """
+        check_choice("source", source, ("arrays",))
+        fr = np.asarray(frames, dtype=np.int64)
+        n = len(fr)
+        g = lambda k: np.asarray(self.array(k)[fr], dtype=np.float32)  # noqa: E731
+        return {
+            "global_orient": g("human_orient"), "body_pose": g("human_pose"), "transl": g("human_transl"),
+            "left_hand_pose": g("left_hand_pose"), "right_hand_pose": g("right_hand_pose"),
+            "jaw_pose": np.zeros((n, 3), np.float32), "expression": np.zeros((n, 10), np.float32),
+            "betas": np.zeros((n, 10), np.float32),
+        }
+
+    # ---- video ----------------------------------------------------------------------------------
+    def video_path(self, segment: str) -> Path:
+        """video_render/<seg>.pkl.mp4 (an augmented name falls back to its base's video)."""
+        p = self.path("video_render", f"{segment}.pkl.mp4")
+        if not p.is_file() and base_name(segment) != segment:
+            p = self.path("video_render", f"{base_name(segment)}.pkl.mp4")
+        return p
+
+    def video(self, segment: str) -> VideoReader:
+        """A lazily opened :class:`VideoReader` of the segment's video (index by frame_id)."""
+        p = self.video_path(segment)
+        if not p.is_file():
+            raise FileNotFoundError(f"{p}: video not found")
+        return VideoReader(p)
+
+    # ---- cameras ---------------------------------------------------------------------------------
+    def video_cameras(self, segment: str, *, pelvis_rest=None, K=None):
+        """The video camera per frame of ``segment`` (see :func:`trumans_cameras.follow_cameras`)."""
+        from trumans_vision.loaders.trumans_cameras import follow_cameras
+
+        return follow_cameras(self, segment, pelvis_rest=pelvis_rest, K=K)
+

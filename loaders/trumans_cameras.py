@@ -1,0 +1,334 @@
+"""Cameras for TRUMANS segments: the recovered video camera and the view rigs ``follow``, ``ego``,
+``orbit:N`` and ``file:PATH``, as plain functions returning :class:`Cameras`.
+
+Conventions: world y-up metres; OpenCV camera axes (x right, y down, z forward); ``world_to_cam`` 4x4 with
+``X_cam = R X_world + t``; ``K`` 3x3; pixel centres at integer + 0.5.
+
+The video camera is not shipped; it follows from the two per-segment pickles (format doc): with R_w, t_w
+the world root and R_c, t_c the in-camera root and J0 the rest pelvis of the body model (MALE SMPL-X,
+zero betas), ``R_cw = R_c R_w^T`` and ``t_cw = J0 + t_c - R_cw (J0 + t_w)``.
+
+``file:PATH`` cameras: an ``.npz`` with ``K`` (3, 3) and ``world_to_cam`` (4, 4) (one fixed camera) or
+(T, 4, 4) (one per frame of the segment, T = segment length), optional ``image_size`` (2,) = (H, W).
+
+Example::
+
+    views = parse_views("follow,ego,orbit:4")
+    cams = cameras_for_views(rel, "2023-02-12@22-16-01", views)   # {"follow": Cameras, "ego": ..., "orbit_0": ...}
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from trumans_vision._checks import DataError
+
+__all__ = [
+    "DEFAULT_FOV_X_DEG", "DEFAULT_IMAGE_SIZE", "DEFAULT_K", "VIEW_KINDS", "HEAD_CHAIN",
+    "Cameras", "ViewSpec", "default_intrinsics", "intrinsics_from_fov", "look_at",
+    "recover_video_camera", "video_root_in_camera", "rest_pelvis", "head_transforms",
+    "follow_cameras", "ego_cameras", "orbit_cameras_for", "file_cameras",
+    "parse_views", "cameras_for_views",
+]
+
+DEFAULT_FOV_X_DEG = 76.0
+DEFAULT_IMAGE_SIZE = (484, 648)  # (H, W) of video_render/*.pkl.mp4
+DEFAULT_K = np.array([[414.70108, 0.0, 324.0], [0.0, 414.70108, 242.0], [0.0, 0.0, 1.0]])
+"""The users' guess for the video intrinsics: 76 deg horizontal FOV at 648x484 (not shipped)."""
+VIEW_KINDS = ("follow", "ego", "orbit:N", "file:PATH")
+# SMPL-X joints from the pelvis to the head: pelvis 0, spine1 3, spine2 6, spine3 9, neck 12, head 15
+HEAD_CHAIN = (0, 3, 6, 9, 12, 15)
+HEAD_JOINT = 15
+
+
+@dataclass
+class Cameras:
+    """One view over a segment: ``K`` (3, 3) float64, ``world_to_cam`` (T, 4, 4) float64 (OpenCV axes),
+    ``frames`` (T,) int64 global frame indices, ``image_size`` (H, W)."""
+
+    name: str
+    K: np.ndarray
+    world_to_cam: np.ndarray
+    frames: np.ndarray
+    image_size: tuple[int, int] = DEFAULT_IMAGE_SIZE
+
+    def __len__(self) -> int:
+        return len(self.frames)
+
+
+@dataclass(frozen=True)
+class ViewSpec:
+    """A parsed view: kind ``follow``/``ego``/``orbit``/``file``; ``arg`` N for orbit, the path for file."""
+
+    kind: str
+    arg: int | str | None = None
+
+    @property
+    def names(self) -> list[str]:
+        """Output view names: ``follow``, ``ego``, ``orbit_0..orbit_{N-1}``, ``file_<stem>``."""
+        if self.kind == "orbit":
+            return [f"orbit_{k}" for k in range(int(self.arg))]
+        if self.kind == "file":
+            return [f"file_{Path(str(self.arg)).stem}"]
+        return [self.kind]
+
+
+def intrinsics_from_fov(fov_x_deg: float, width: int, height: int) -> np.ndarray:
+    """(3, 3) float64 K with square pixels and the principal point at the image centre."""
+    f = (width / 2.0) / math.tan(math.radians(fov_x_deg) / 2.0)
+    return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
+
+
+def default_intrinsics() -> np.ndarray:
+    """A copy of DEFAULT_K (fx = fy = 414.70108, cx = 324, cy = 242)."""
+    return DEFAULT_K.copy()
+
+
+def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
+    """world_to_cam (..., 4, 4) float64, OpenCV axes: z towards ``target``, y down (against ``up``).
+
+    Same definition as ``trumans_vision.renderers.views.look_at`` (loaders may not import renderers).
+    """
+    eye = np.asarray(eye, dtype=np.float64)
+    target = np.asarray(target, dtype=np.float64)
+    up = np.broadcast_to(np.asarray(up, dtype=np.float64), eye.shape)
+    z = target - eye
+    z = z / np.linalg.norm(z, axis=-1, keepdims=True)
+    x = np.cross(z, up)
+    n = np.linalg.norm(x, axis=-1, keepdims=True)
+    if np.any(n < 1e-9):
+        raise ValueError("look_at: viewing direction is parallel to up")
+    x = x / n
+    y = np.cross(z, x)
+    R = np.stack([x, y, z], axis=-2)
+    T = np.zeros(eye.shape[:-1] + (4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = -(R @ eye[..., None])[..., 0]
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def _aa_to_R(aa: np.ndarray) -> np.ndarray:
+    """Axis-angle (..., 3) -> (..., 3, 3) float64 (Rodrigues, exact at 0)."""
+    aa = np.asarray(aa, dtype=np.float64)
+    th = np.linalg.norm(aa, axis=-1, keepdims=True)
+    k = np.where(th > 1e-12, aa / np.maximum(th, 1e-300), 0.0)
+    kx, ky, kz = k[..., 0], k[..., 1], k[..., 2]
+    zero = np.zeros_like(kx)
+    Kx = np.stack([zero, -kz, ky, kz, zero, -kx, -ky, kx, zero], -1).reshape(aa.shape[:-1] + (3, 3))
+    s, c = np.sin(th)[..., None], np.cos(th)[..., None]
+    return np.eye(3) + s * Kx + (1 - c) * (Kx @ Kx)
+
+
+def _R_to_aa(R: np.ndarray) -> np.ndarray:
+    from scipy.spatial.transform import Rotation
+
+    R = np.asarray(R, dtype=np.float64)
+    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
+
+
+def recover_video_camera(orient_world, transl_world, orient_cam, transl_cam, pelvis_rest) -> np.ndarray:
+    """world_to_cam (T, 4, 4) float64 from the world and in-camera roots of the same frames.
+
+    orient_*: (T, 3) axis-angle; transl_*: (T, 3) m; pelvis_rest: (3,) m, the rest pelvis J0.
+    ``R_cw = R_c R_w^T``, ``t_cw = J0 + t_c - R_cw (J0 + t_w)``.
+    """
+    Rw, Rc = _aa_to_R(orient_world), _aa_to_R(orient_cam)
+    j0 = np.asarray(pelvis_rest, dtype=np.float64).reshape(3)
+    tw = np.asarray(transl_world, dtype=np.float64)
+    tc = np.asarray(transl_cam, dtype=np.float64)
+    if Rw.shape != Rc.shape or tw.shape != tc.shape or tw.shape[:-1] != Rw.shape[:-2]:
+        raise ValueError(f"recover_video_camera: world/camera rows differ ({tw.shape} vs {tc.shape})")
+    R = Rc @ np.swapaxes(Rw, -1, -2)
+    t = j0 + tc - (R @ (j0 + tw)[..., None])[..., 0]
+    T = np.zeros(R.shape[:-2] + (4, 4))
+    T[..., :3, :3] = R
+    T[..., :3, 3] = t
+    T[..., 3, 3] = 1.0
+    return T
+
+
+def video_root_in_camera(orient_world, transl_world, world_to_cam, pelvis_rest) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse of :func:`recover_video_camera`: the in-camera root (orient (T,3), transl (T,3)) float64."""
+    Rw = _aa_to_R(orient_world)
+    T = np.asarray(world_to_cam, dtype=np.float64)
+    R, t = T[..., :3, :3], T[..., :3, 3]
+    j0 = np.asarray(pelvis_rest, dtype=np.float64).reshape(3)
+    tw = np.asarray(transl_world, dtype=np.float64)
+    orient = _R_to_aa(R @ Rw)
+    transl = (R @ (j0 + tw)[..., None])[..., 0] + t - j0
+    return orient, transl
+
+
+_PELVIS_CACHE: dict = {}
+
+
+def rest_pelvis(body_model=None) -> np.ndarray:
+    """(3,) float64 rest pelvis J0 of the body model (default: MALE SMPL-X, zero betas)."""
+    if body_model is None:
+        if "male" not in _PELVIS_CACHE:
+            from trumans_vision.body import BodyModel
+
+            _PELVIS_CACHE["male"] = BodyModel("smplx", gender="male")
+        body_model = _PELVIS_CACHE["male"]
+    return np.asarray(body_model.rest_joints()[0, 0].detach().cpu().numpy(), dtype=np.float64)
+
+
+def _segment(release, segment):
+    return release.segment(segment) if isinstance(segment, str) else segment
+
+
+def follow_cameras(release, segment, *, pelvis_rest=None, K=None) -> Cameras:
+    """The video camera per frame of ``segment`` (name or Segment), recovered from the two pickles.
+
+    Rows of the pickles are picked by frame_id (frame number inside the original segment). An augmented
+    segment uses its base's pickles (the video shows the original). ``pelvis_rest`` (3,) defaults to the
+    MALE SMPL-X rest pelvis; ``K`` defaults to DEFAULT_K.
+    """
+    seg = _segment(release, segment)
+    j0 = rest_pelvis() if pelvis_rest is None else np.asarray(pelvis_rest, dtype=np.float64)
+    w = release.smplx_result(seg.name, in_cam=False)
+    c = release.smplx_result(seg.name, in_cam=True)
+    fid = np.asarray(release.array("frame_id")[seg.start:seg.stop], dtype=np.int64)
+    for d, in_cam in ((w, False), (c, True)):
+        n = len(d["global_orient"])
+        if fid.size and (fid.min() < 0 or fid.max() >= n):
+            raise DataError(f"{release.pickle_path(seg.name, in_cam=in_cam)}: has {n} frames, segment {seg.name} "
+                            f"needs frame_id up to {int(fid.max())}")
+    T = recover_video_camera(w["global_orient"][fid], w["transl"][fid], c["global_orient"][fid],
+                             c["transl"][fid], j0)
+    return Cameras("follow", default_intrinsics() if K is None else np.asarray(K, np.float64), T,
+                   np.arange(seg.start, seg.stop, dtype=np.int64))
+
+
+def head_transforms(body_pose, global_orient, transl, rest_joints) -> np.ndarray:
+    """Head-to-world transforms (T, 4, 4) float64 by forward kinematics along pelvis-spine-neck-head.
+
+    body_pose (T, 63), global_orient (T, 3) axis-angle; transl (T, 3) m; rest_joints (J >= 16, 3) m.
+    The head's axes are those of the body's canonical frame: +z forward (face), +y up, +x left.
+    """
+    bp = np.asarray(body_pose, dtype=np.float64).reshape(len(body_pose), -1, 3)
+    rj = np.asarray(rest_joints, dtype=np.float64)
+    R = _aa_to_R(global_orient)
+    p = rj[0] + np.asarray(transl, dtype=np.float64)
+    for parent, child in zip(HEAD_CHAIN[:-1], HEAD_CHAIN[1:]):
+        p = p + (R @ (rj[child] - rj[parent])[:, None])[..., 0]
+        R = R @ _aa_to_R(bp[:, child - 1])
+    T = np.tile(np.eye(4), (len(p), 1, 1))
+    T[:, :3, :3] = R
+    T[:, :3, 3] = p
+    return T
+
+
+def ego_cameras(release, segment, *, body_model=None, K=None, forward_offset: float = 0.1) -> Cameras:
+    """Ego view: at the head joint (moved ``forward_offset`` m along the face so it sits in front of the
+    head mesh; 0 = exactly at the joint), looking along the head's forward (+z) axis, up = head +y.
+
+    Uses the world-frame frame arrays of the segment (correct for augmented copies too).
+    """
+    seg = _segment(release, segment)
+    if body_model is None:
+        rest_pelvis()
+        body_model = _PELVIS_CACHE["male"]
+    rj = body_model.rest_joints()[0].detach().cpu().numpy()
+    fr = np.arange(seg.start, seg.stop)
+    p = release.body_params(fr)
+    H = head_transforms(p["body_pose"], p["global_orient"], p["transl"], rj)
+    fwd, up = H[:, :3, 2], H[:, :3, 1]
+    eye = H[:, :3, 3] + forward_offset * fwd
+    T = look_at(eye, eye + fwd, up)
+    return Cameras("ego", default_intrinsics() if K is None else np.asarray(K, np.float64), T,
+                   fr.astype(np.int64))
+
+
+def orbit_cameras_for(release, segment, n: int, *, radius: float = 2.2, height: float = 1.6,
+                      K=None) -> list[Cameras]:
+    """``n`` fixed cameras on a circle of ``radius`` m around the segment-average pelvis (from
+    human_joints[:, 0]), at world height ``height`` m, all looking at that point. Camera k sits at angle
+    2 pi k / n from +z about the y axis."""
+    if n < 1:
+        raise ValueError(f"orbit: expected N >= 1, got {n}")
+    seg = _segment(release, segment)
+    c = np.asarray(release.array("human_joints")[seg.start:seg.stop, 0], dtype=np.float64).mean(0)
+    out = []
+    fr = np.arange(seg.start, seg.stop, dtype=np.int64)
+    for k in range(n):
+        a = 2 * math.pi * k / n
+        eye = np.array([c[0] + radius * math.sin(a), height, c[2] + radius * math.cos(a)])
+        T = look_at(eye, c)
+        out.append(Cameras(f"orbit_{k}", default_intrinsics() if K is None else np.asarray(K, np.float64),
+                           np.tile(T, (len(fr), 1, 1)), fr))
+    return out
+
+
+def file_cameras(path: str | Path, release, segment) -> Cameras:
+    """User cameras from an ``.npz`` (K (3,3); world_to_cam (4,4) or (T,4,4); optional image_size (H, W))."""
+    from trumans_vision.io import safe_load_npz
+
+    seg = _segment(release, segment)
+    d = safe_load_npz(path)
+    for key in ("K", "world_to_cam"):
+        if key not in d:
+            raise DataError(f"{path}: missing array {key!r} (expected K (3,3), world_to_cam (4,4) or (T,4,4))")
+    K = np.asarray(d["K"], dtype=np.float64)
+    W = np.asarray(d["world_to_cam"], dtype=np.float64)
+    if K.shape != (3, 3):
+        raise DataError(f"{path}: K expected shape (3, 3), got {K.shape}")
+    if W.shape == (4, 4):
+        W = np.tile(W, (seg.num_frames, 1, 1))
+    if W.shape != (seg.num_frames, 4, 4):
+        raise DataError(f"{path}: world_to_cam expected (4, 4) or ({seg.num_frames}, 4, 4) for segment "
+                        f"{seg.name}, got {W.shape}")
+    if not np.isfinite(W).all() or not np.isfinite(K).all():
+        raise DataError(f"{path}: non-finite camera values")
+    size = tuple(int(x) for x in d["image_size"]) if "image_size" in d else DEFAULT_IMAGE_SIZE
+    return Cameras(f"file_{Path(path).stem}", K, W, np.arange(seg.start, seg.stop, dtype=np.int64), size)
+
+
+def parse_views(spec: str) -> list[ViewSpec]:
+    """Parse ``"follow,ego,orbit:4,file:cams.npz"`` into ViewSpecs; unknown names raise one line."""
+    out: list[ViewSpec] = []
+    for raw in str(spec).split(","):
+        tok = raw.strip()
+        if not tok:
+            continue
+        name, _, arg = tok.partition(":")
+        if name in ("follow", "ego") and not arg:
+            out.append(ViewSpec(name))
+        elif name == "orbit":
+            if not arg.isdigit() or int(arg) < 1:
+                raise ValueError(f"views: orbit needs a camera count, e.g. orbit:4; got {tok!r}")
+            out.append(ViewSpec("orbit", int(arg)))
+        elif name == "file" and arg:
+            out.append(ViewSpec("file", arg))
+        else:
+            raise ValueError(f"views: unknown view {tok!r}; expected {', '.join(VIEW_KINDS)}")
+    if not out:
+        raise ValueError(f"views: no view given; expected a comma list of {', '.join(VIEW_KINDS)}")
+    names = [n for v in out for n in v.names]
+    if len(set(names)) != len(names):
+        raise ValueError(f"views: a view is named twice in {spec!r}")
+    return out
+
+
+def cameras_for_views(release, segment, views, *, body_model=None, K=None) -> dict[str, Cameras]:
+    """All cameras of ``views`` (a spec string or ViewSpecs) for one segment: view name -> Cameras."""
+    if isinstance(views, str):
+        views = parse_views(views)
+    out: dict[str, Cameras] = {}
+    for v in views:
+        if v.kind == "follow":
+            out["follow"] = follow_cameras(release, segment, K=K)
+        elif v.kind == "ego":
+            out["ego"] = ego_cameras(release, segment, body_model=body_model, K=K)
+        elif v.kind == "orbit":
+            for c in orbit_cameras_for(release, segment, int(v.arg), K=K):
+                out[c.name] = c
+        elif v.kind == "file":
+            c = file_cameras(v.arg, release, segment)
+            out[c.name] = c
+    return out

@@ -1,0 +1,29 @@
+"""Write a small synthetic TRUMANS release in the official layout (two rooms, sit and touch, videos)."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("out", help="output folder (becomes a Data_release/-style tree)")
+    parser.add_argument("--frames", type=int, default=72, help="frames per segment (default 72, at least 30)")
+    parser.add_argument("--seed", type=int, default=0, help="random seed (default 0); same seed, same files")
+    parser.add_argument("--no-video", action="store_true", help="skip the video_render/*.pkl.mp4 files")
+    parser.add_argument("--force", action="store_true", help="overwrite a release already in OUT")
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from trumans_vision.renderers.synth import synth_release
+
+    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
+    info = synth_release(args.out, frames=args.frames, seed=args.seed, video=not args.no_video,
+                         overwrite=args.force, progress=True)
+    t = info.timings
+    n = sum(s["stop"] - s["start"] for s in info.segments)
+    print(f"synthetic release: {info.root}  ({n} frames, {len(info.segments)} segments, "
+          f"{len(info.scene_list)} scenes)  in {t['total']:.1f} s "
+          f"(motion {t['motion']:.1f}, arrays {t['arrays']:.1f}, meshes {t['meshes']:.1f}, video {t['video']:.1f})")
+    return 0
