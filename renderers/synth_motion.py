@@ -213,13 +213,15 @@ def walk_and_sit(bm, parts, T: int, start_xz, walk_yaw: float, walk_dist: float 
     seat_ids = np.concatenate([parts["buttocks"], parts["left_thigh"], parts["right_thigh"]])
     sv = v[seat_ids]
     height = float(sv[:, 1].min())
-    back_most = float((v[parts["buttocks"]] @ f).min())
+    # everything above the seat within the seat's width must stay in front of the backrest
+    centre_l = float(j[0] @ lat)
+    above = (v[:, 1] > height - 0.01) & (np.abs(v @ lat - centre_l) < 0.3)
+    back_most = float((v[above] @ f).min())
     knee = float((0.5 * (j[4] + j[5])) @ f)
     back_thick = 0.04
     back_edge = back_most - 0.02 - back_thick
     front_edge = knee - 0.10
     centre_f = 0.5 * (back_edge + front_edge)
-    centre_l = float(j[0] @ lat)
     centre = centre_f * f + centre_l * lat
     m.fit = {"seat_centre_xz": centre[[0, 2]], "seat_height": height, "seat_depth": front_edge - back_edge,
              "back_thickness": back_thick, "yaw": sit_yaw, "pelvis_final": j[0]}

@@ -256,6 +256,11 @@ def test_video_sequential_and_seeking(rel):
             np.testing.assert_array_equal(vr.read(i), seq[i])
         with pytest.raises(DataError, match="frame 40"):
             vr.read(40)
+    with rel.video(a.name) as vr:  # every jump seeks (no forward decoding), each seek verified
+        vr.max_skip = 0
+        for i in (30, 5, 38, 12):
+            np.testing.assert_array_equal(vr.read(i), seq[i])
+        assert vr.seeks_verified + vr.seek_fallbacks == 4
     assert rel.video_path(rel.segments[2].name) == rel.video_path(a.name)
 
 
