@@ -44,7 +44,7 @@ from trumans_vision._checks import DataError, check_choice
 __all__ = [
     "FRAME_ARRAYS", "NUM_OBJECT_SLOTS", "NUM_CHAIR_NAMES", "ACTION_CHANNELS", "ROTATION_CONVENTIONS",
     "GRID_SHAPE", "GRID_ORIGIN", "GRID_VOXEL", "PICKLE_KEYS",
-    "Segment", "Action", "ChairPose", "ObjectTrack", "VideoReader", "TrumansRelease",
+    "Segment", "Action", "ChairPose", "ObjectTrack", "PosedObject", "VideoReader", "TrumansRelease",
     "base_name", "load_smplx_result", "chair_matrix_to_column", "apply_chair_matrix", "points_to_voxels",
 ]
 
@@ -210,15 +210,33 @@ class ObjectTrack:
 
     def matrices(self) -> np.ndarray:
         """(T, 4, 4) float64 object-to-world transforms ``p' = R p + t`` with R = Rz Ry Rx (extrinsic xyz)."""
+        return self.matrices_at(np.arange(len(self.location)))
+
+    def matrices_at(self, rows) -> np.ndarray:
+        """(len(rows), 4, 4) float64 transforms of the given track rows (see :meth:`matrices`)."""
         import torch
 
         from trumans_vision.geometry import euler_xyz_to_matrix
 
-        R = euler_xyz_to_matrix(torch.as_tensor(self.rotation, dtype=torch.float64)).numpy()
-        T = np.tile(np.eye(4), (len(self.location), 1, 1))
+        rows = np.asarray(rows, dtype=np.int64)
+        R = euler_xyz_to_matrix(torch.as_tensor(self.rotation[rows], dtype=torch.float64)).numpy()
+        T = np.tile(np.eye(4), (len(rows), 1, 1))
         T[:, :3, :3] = R
-        T[:, :3, 3] = self.location
+        T[:, :3, 3] = self.location[rows]
         return T
+
+
+@dataclass(frozen=True)
+class PosedObject:
+    """A mesh placed in the world for one frame: ``kind`` is ``"chair"`` (object_mat) or ``"object"``
+    (Object_pose track); ``transform`` (4, 4) column-form object-to-world; ``vertices`` (V, 3) float32 world
+    metres; ``faces`` (F, 3) int64."""
+
+    name: str
+    kind: str
+    transform: np.ndarray
+    vertices: np.ndarray
+    faces: np.ndarray
 
 
 class VideoReader:
@@ -366,6 +384,10 @@ class VideoReader:
             n += 1
         self.close()
         return n
+
+
+def _apply(T: np.ndarray, v: np.ndarray) -> np.ndarray:
+    return (np.asarray(v, np.float64) @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
 
 
 def _frames_ok(x: np.ndarray, path: Path, trailing: tuple) -> None:
@@ -668,6 +690,41 @@ class TrumansRelease:
                 raise DataError(f"{path}: object {name!r} has {len(loc)} locations and {len(rot)} rotations")
             out[str(name)] = ObjectTrack(str(name), loc, rot)
         return out
+
+    def posed_objects(self, frame: int, *, chairs: bool = True, tracks: bool = True) -> list[PosedObject]:
+        """Every object placed in global frame ``frame``: present chairs (finite transforms only; a
+        non-finite one raises a one-line DataError naming object_mat.npy) and the Object_pose tracks of the
+        frame's segment (row ``frame_id[frame]``; an augmented copy uses its base's tracks, as its motion
+        is the base's). Meshes are read once per name and cached."""
+        out: list[PosedObject] = []
+        if chairs:
+            for c in self.chairs(frame, strict=True):
+                v, f = self._cached_mesh("chair", c.name)
+                out.append(PosedObject(c.name, "chair", c.transform, _apply(c.transform, v), f))
+        if tracks:
+            seg = self.segment_of(frame)
+            path = self.path("Object_all", "Object_pose", f"{seg.base}.npy")
+            if path.is_file():
+                row = int(self.array("frame_id")[frame])
+                for name, tr in self._cached_tracks(seg.base).items():
+                    if not 0 <= row < len(tr.location):
+                        raise DataError(f"{path}: track {name!r} has {len(tr.location)} rows, frame_id is {row}")
+                    T = tr.matrices_at([row])[0]
+                    v, f = self._cached_mesh("object", name)
+                    out.append(PosedObject(name, "object", T, _apply(T, v), f))
+        return out
+
+    def _cached_mesh(self, kind: str, name: str):
+        cache = self.__dict__.setdefault("_mesh_cache", {})
+        if (kind, name) not in cache:
+            cache[(kind, name)] = self.chair_mesh(name) if kind == "chair" else self.object_mesh(name)
+        return cache[(kind, name)]
+
+    def _cached_tracks(self, seg: str) -> dict[str, ObjectTrack]:
+        cache = self.__dict__.setdefault("_track_cache", {})
+        if seg not in cache:
+            cache[seg] = self.object_tracks(seg)
+        return cache[seg]
 
     # ---- actions ------------------------------------------------------------------------------------
     def actions_path(self, segment: str) -> Path:

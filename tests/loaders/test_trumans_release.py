@@ -408,6 +408,9 @@ def test_missing_and_truncated_arrays(trumans_synth, tmp_path, capsys):
         r.array("human_joints")
     code, out = _info(root, capsys)
     assert code == 1 and "human_pose.npy: missing" in out and "human_joints.npy: truncated" in out
+    np.save(root / "human_orient.npy", np.zeros((119, 3), np.float32))  # one frame short
+    code, out = _info(root, capsys)
+    assert code == 1 and "frame arrays disagree with seg_name.npy (120 frames): human_orient 119" in out
     with pytest.raises(FileNotFoundError, match="TRUMANS release folder not found"):
         TrumansRelease(tmp_path / "nowhere")
 
@@ -418,3 +421,17 @@ def test_release_pickles_cleanly_for_workers(rel):
     _ = rel.human_pose
     r2 = pickle.loads(pickle.dumps(rel))
     assert r2._arrays == {} and len(r2) == len(rel)
+
+
+def test_posed_objects(rel, trumans_synth):
+    a, b, aug = rel.segments
+    objs = {o.name: o for o in rel.posed_objects(a.stop - 1)}
+    assert set(objs) == {"chair_07", "chair_03", "vase_01"}
+    assert [objs[n].kind for n in ("chair_07", "vase_01")] == ["chair", "object"]
+    shape = trumans_synth.chairs["chair_07"]["shape"]
+    seat = objs["chair_07"].vertices
+    assert abs(np.sort(seat[:, 1])[-1] - (shape.seat_height + shape.back_height)) < 1e-5  # backrest top
+    assert set(o.name for o in rel.posed_objects(aug.start)) == {"chair_07(augment_1)", "chair_03", "vase_01"}
+    (bottle,) = rel.posed_objects(b.start + 3)
+    assert bottle.name == "bottle_01"
+    assert abs(bottle.vertices[:, 1].min() - trumans_synth.table["top"]) < 1e-5  # stands on the table
