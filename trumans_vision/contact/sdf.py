@@ -160,7 +160,7 @@ class MeshPiece:
             inner = ~at_leaf
             pi = np.concatenate([pi[inner], pi[inner]])
             ni = np.concatenate([left[ni[inner]], right[ni[inner]]])
-        lp, ll = np.concatenate(leaf_p), np.concatenate(leaf_l)
+        lp, ll = np.concatenate(leaf_p + [pi]), np.concatenate(leaf_l + [pi])
         if len(lp):
             dist = np.sqrt(_tri_dist2(self.tris, p[lp], self.leaf_tris[ll]).min(1))
             np.minimum.at(ub, lp, dist)
@@ -206,6 +206,8 @@ class MeshPiece:
     def _winding_eval(self, p: np.ndarray, beta: float) -> np.ndarray:
         nd = self.nodes
         w = np.zeros(len(p))
+        if not len(p):
+            return w
         center, radius, avec = nd["center"], nd["radius"], nd["area_vec"]
         left, right, leaf = nd["left"], nd["right"], nd["leaf"]
         pi = np.arange(len(p))

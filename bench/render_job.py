@@ -1,0 +1,189 @@
+"""Regeneration-job benchmark: frames/s of the full job, the contact step vs Open3D, loader throughput.
+
+1. Full job on the synthetic release (``trumans-vision synth``): views follow + ego, modalities
+   depth + seg, contact on; frames per second over all rendered frames (rasterization, file writes,
+   body posing and contact included).
+2. Contact step: signed distances of the 10475 posed SMPL-X vertices of one frame against the same
+   meshes, ours (:func:`trumans_vision.contact.sdf.signed_distances`, pieces prebuilt as in the job)
+   vs Open3D ``RaycastingScene.compute_signed_distance`` (scene prebuilt too), median ms; on the synthetic
+   scene and on a denser one (the scene plus a 20480-triangle sphere under the body, about 20k triangles,
+   the size quoted in issue 4). Open3D is optional (``pip install open3d``): skipped with a message when
+   missing. Open3D signs by ray parity, so inside an inward-facing room shell its sign differs on purpose;
+   the agreement line compares unsigned distances.
+3. Loader throughput: ``TrumansFrames`` (rgb + depth + seg, follow + ego) through a DataLoader with 2
+   workers vs a DataLoader with 2 workers doing only the plain OpenCV / OpenImageIO reads of the same files.
+
+    python bench/render_job.py [--frames 48] [--every 4] [--threads 2] [--release DIR] [--out DIR]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+
+def _median_ms(fn, n: int) -> float:
+    fn()
+    ts = []
+    for _ in range(n):
+        t = time.perf_counter()
+        fn()
+        ts.append((time.perf_counter() - t) * 1000)
+    return statistics.median(ts)
+
+
+def bench_job(release: Path, out: Path, every: int) -> tuple[float, int]:
+    from trumans_vision.renderers.regenerate import render_release
+
+    s = render_release(release, out, views="follow,ego", modalities=("depth", "seg"), contact=True,
+                       every=every, progress=False)
+    return s.frames / s.seconds, s.frames
+
+
+def bench_contact(release: Path, repeats: int) -> None:
+    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.renderers.scene import load_segment_scene
+
+    from trumans_vision.body import BodyModel
+    from trumans_vision.contact.sdf import MeshPiece, signed_distances, sphere_mesh
+
+    rel = TrumansRelease(release)
+    seg = rel.segments[0]
+    frame = seg.start + seg.num_frames * 3 // 4  # late in the segment: seated / touching
+    bm = BodyModel("smplx", gender="male")
+    params = rel.body_params([frame])
+    with torch.no_grad():
+        verts = bm({k: torch.from_numpy(v) for k, v in params.items()}).vertices[0].numpy().astype(np.float64)
+    sc = load_segment_scene(rel, seg, np.array([frame]), bm.faces.numpy(), contact=True)
+    geo_v, geo_f = [sc.scene_vertices.astype(np.float64)], [sc.scene_faces]
+    n = len(sc.scene_vertices)
+    pieces, poses = list(sc.pieces), [None] * len(sc.pieces)
+    for o in sc.objects:
+        if o.present[0]:
+            T = o.poses[0]
+            geo_v.append(o.vertices @ T[:3, :3].T + T[:3, 3])
+            geo_f.append(o.faces + n)
+            n += len(o.vertices)
+            pieces.append(o.piece)
+            poses.append(T)
+    pelvis = verts.mean(0)
+    sv, sf = sphere_mesh(center=(pelvis[0], 0.35, pelvis[2] + 0.5), radius=0.3, subdivisions=5)
+    cases = [("synthetic scene", geo_v, geo_f, pieces, poses),
+             ("dense (+20480-triangle sphere)", geo_v + [sv], geo_f + [sf + n], pieces + [MeshPiece.build(sv, sf)],
+              poses + [None])]
+    try:
+        import open3d as o3d
+    except ImportError:
+        o3d = None
+        print("contact vs Open3D: open3d not installed (pip install open3d); Open3D timings skipped")
+    for name, vv, ff, pcs, pss in cases:
+        ntri = sum(len(f) for f in ff)
+        ours_ms = _median_ms(lambda pcs=pcs, pss=pss: signed_distances(verts, pcs, pss), repeats)
+        ours = signed_distances(verts, pcs, pss)
+        line = (f"contact [{name}]: {len(verts)} vertices vs {ntri} triangles in {len(pcs)} pieces: "
+                f"ours {ours_ms:.1f} ms")
+        if o3d is not None:
+            scene = o3d.t.geometry.RaycastingScene()
+            allv = np.concatenate(vv).astype(np.float32)
+            allf = np.concatenate(ff).astype(np.uint32)  # already offset into allv
+            scene.add_triangles(o3d.core.Tensor(allv), o3d.core.Tensor(allf))
+            q = o3d.core.Tensor(verts.astype(np.float32))
+            o3d_ms = _median_ms(lambda s=scene, q=q: s.compute_signed_distance(q), repeats)
+            theirs = scene.compute_signed_distance(q).numpy()
+            err = np.abs(np.minimum(np.abs(theirs), 0.1) - np.abs(ours)).max()
+            line += (f", Open3D {o3d_ms:.1f} ms (ours/Open3D = {ours_ms / o3d_ms:.2f}); max |unsigned| "
+                     f"difference (clamped 0.1 m) {err * 1000:.3f} mm")
+        print(line)
+
+
+class _PlainReads(torch.utils.data.Dataset):
+    """The same files as TrumansFrames, read with plain OpenCV / OpenImageIO calls."""
+
+    def __init__(self, paths):
+        self.paths = paths
+
+    def __len__(self):
+        return len(self.paths)
+
+    def __getitem__(self, i):
+        import cv2
+        import OpenImageIO as oiio
+
+        rgb_p, depth_p, seg_p = self.paths[i]
+        rgb = cv2.cvtColor(cv2.imread(rgb_p, cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+        inp = oiio.ImageInput.open(depth_p)
+        depth = inp.read_image(oiio.FLOAT)
+        inp.close()
+        seg = cv2.imread(seg_p, cv2.IMREAD_UNCHANGED)
+        return torch.from_numpy(rgb), torch.from_numpy(np.asarray(depth)), torch.from_numpy(seg.astype(np.int32))
+
+
+def _loader_rate(ds, passes: int) -> float:
+    dl = torch.utils.data.DataLoader(ds, batch_size=4, num_workers=2, persistent_workers=True)
+    for _ in dl:  # warm-up pass (worker start, page cache)
+        pass
+    t = time.perf_counter()
+    n = 0
+    for _ in range(passes):
+        for b in dl:
+            n += len(b[0]) if isinstance(b, (list, tuple)) else len(b["image"])
+    return n / (time.perf_counter() - t)
+
+
+def bench_loader(out: Path, passes: int) -> None:
+    from trumans_vision.loaders.trumans_frames import TrumansFrames
+
+    ds = TrumansFrames(out, views=("follow", "ego"), modalities=("rgb", "depth", "seg"))
+    paths = []
+    for seg, view, t in ds._index:
+        fid = int(ds._cams[(seg, view)]["frame_ids"][t])
+        paths.append(tuple(str(ds.path(seg, view, m, fid)) for m in ("rgb", "depth", "seg")))
+    ours = _loader_rate(ds, passes)
+    plain = _loader_rate(_PlainReads(paths), passes)
+    print(f"loader (2 workers, {len(ds)} samples, rgb+depth+seg at 648x484): TrumansFrames {ours:.1f} samples/s, "
+          f"plain OpenCV/OpenImageIO reads {plain:.1f} samples/s, ratio {ours / plain:.2f} (target >= 0.85)")
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--frames", type=int, default=48, help="frames per synthetic segment")
+    ap.add_argument("--every", type=int, default=4, help="render every K-th frame")
+    ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--repeats", type=int, default=10, help="timed repeats of the contact step")
+    ap.add_argument("--passes", type=int, default=3, help="loader passes over the rendered set")
+    ap.add_argument("--release", default=None, help="use this release instead of synthesising one")
+    ap.add_argument("--out", default=None, help="output folder (default: a temporary folder)")
+    args = ap.parse_args()
+    torch.set_num_threads(args.threads)
+    tmp = tempfile.TemporaryDirectory(prefix="bench_render_")
+    base = Path(args.out) if args.out else Path(tmp.name)
+    if args.release:
+        release = Path(args.release)
+    else:
+        from trumans_vision.renderers.synth import synth_release
+
+        t = time.perf_counter()
+        release = base / "release"
+        synth_release(release, frames=args.frames)
+        print(f"synthetic release: {args.frames} frames per segment in {time.perf_counter() - t:.1f} s")
+    out = base / "rendered"
+    fps, n = bench_job(release, out, args.every)
+    print(f"full job (follow + ego, depth + seg + contact, 648x484, every {args.every}): {n} frames, "
+          f"{fps:.2f} frames/s (threads={args.threads})")
+    bench_contact(release, args.repeats)
+    from trumans_vision.renderers.regenerate import render_release
+
+    out_rgb = base / "rendered_rgb"
+    render_release(release, out_rgb, views="follow,ego", modalities=("rgb", "depth", "seg"), contact=True,
+                   every=args.every, progress=False)
+    bench_loader(out_rgb, args.passes)
+
+
+if __name__ == "__main__":
+    main()

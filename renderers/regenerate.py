@@ -1,0 +1,415 @@
+"""The regeneration job: TRUMANS release -> rendered dataset (views, depth, segmentation, normals, contact).
+
+Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on disk")::
+
+    <out>/manifest.json                 format + version, source release, views, modalities, contact
+                                        threshold/clamp, every, image size, intrinsics, complete segments
+    <out>/manifest.d/<seg>.json         one entry per complete segment (the manifest is their merge)
+    <out>/<seg>/contact.npz             labels (T, 1310) uint8 bit-packed SMPL-X vertex labels,
+                                        signed (T, 10475) float16 clamped signed distances (m),
+                                        frames (T,) global, frame_ids (T,), threshold, clamp
+    <out>/<seg>/body.npz                world-frame SMPL-X parameters of the rendered frames (T, n) float32,
+                                        frames, frame_ids, pelvis_rest (3,), body_model, gender
+    <out>/<seg>/<view>/cameras.npz      K (3, 3), world_to_cam (T, 4, 4), frames (T,), frame_ids (T,), image_size
+    <out>/<seg>/<view>/instances.json   instance id -> {"name", "class"}
+    <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded
+    <out>/<seg>/<view>/depth/<frame_id:06d>.exr   float32 metres along camera z, 0 = none
+    <out>/<seg>/<view>/seg/<frame_id:06d>.png     uint16 instance ids, 0 = background
+    <out>/<seg>/<view>/normal/<frame_id:06d>.exr  float16 (H, W, 3) camera-frame unit normals, 0 = none
+
+Every file is written through :func:`trumans_vision.io.atomic_write` (temporary name, then rename), so a
+file that exists is complete. A segment is complete when its ``manifest.d`` entry exists; a re-run skips
+complete segments and, inside an incomplete one, re-renders only the frames whose files are missing
+(outputs are deterministic, so the result is byte-identical to an uninterrupted run). A run whose
+settings differ from an existing output's manifest stops before writing anything.
+
+Sharding: the selected segments (release order) are dealt round-robin, segment ``i`` to shard
+``i % N``; ``shard=(i, N)`` or, under ``torchrun``, ``RANK``/``WORLD_SIZE``. Shards write disjoint
+segment folders and their own ``manifest.d`` entries; ``manifest.json`` is re-merged from all entries
+under an exclusive file lock, so concurrent shards never lose each other's entries.
+
+Testing hook: ``TRUMANS_VISION_FAIL_AFTER=N`` makes the job raise after writing N frames (a stand-in
+for a kill at a random point).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import io
+import json
+import os
+import zipfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from trumans_vision._checks import DataError, check_choice
+from trumans_vision.contact.sdf import DEFAULT_CLAMP, DEFAULT_THRESHOLD, pack_labels
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "MODALITIES", "RenderSummary", "render_release", "parse_shard",
+           "shard_from_env", "read_manifest", "merge_manifest", "save_npz", "frame_file"]
+
+FORMAT = "trumans-vision-rendered"
+FORMAT_VERSION = 1
+MODALITIES = ("rgb", "depth", "seg", "normal")
+_EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
+JPEG_QUALITY = 95
+_HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
+                "contact", "contact_threshold", "contact_clamp", "every", "scale", "body_model", "gender")
+
+
+@dataclass
+class RenderSummary:
+    """What a run did: segments rendered / skipped, frames written, seconds, the output folder."""
+
+    out: Path
+    rendered: list[str]
+    skipped: list[str]
+    frames: int
+    seconds: float
+
+
+def frame_file(out: Path, segment: str, view: str, modality: str, frame_id: int) -> Path:
+    """Path of one frame's file in the rendered dataset."""
+    return Path(out) / segment / view / modality / f"{int(frame_id):06d}.{_EXT[modality]}"
+
+
+def parse_shard(spec: str | None) -> tuple[int, int]:
+    """``"i/N"`` -> (i, N) with 0 <= i < N; None -> (0, 1)."""
+    if spec is None:
+        return 0, 1
+    try:
+        a, b = (int(x) for x in str(spec).split("/"))
+    except ValueError:
+        raise ValueError(f"shard: expected i/N (e.g. 0/2), got {spec!r}") from None
+    if not (b >= 1 and 0 <= a < b):
+        raise ValueError(f"shard: expected 0 <= i < N, got {spec!r}")
+    return a, b
+
+
+def shard_from_env() -> tuple[int, int]:
+    """(RANK, WORLD_SIZE) from the environment (torchrun), (0, 1) when unset."""
+    try:
+        rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
+    except ValueError:
+        raise ValueError("RANK/WORLD_SIZE: expected integers") from None
+    if not (world >= 1 and 0 <= rank < world):
+        raise ValueError(f"RANK/WORLD_SIZE: expected 0 <= RANK < WORLD_SIZE, got {rank}/{world}")
+    return rank, world
+
+
+def save_npz(path: Path, **arrays) -> Path:
+    """Write an uncompressed ``.npz`` atomically and byte-deterministically (fixed zip timestamps)."""
+    from trumans_vision.io import atomic_write
+
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
+        for name in sorted(arrays):
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            b = io.BytesIO()
+            np.lib.format.write_array(b, np.asanyarray(arrays[name]), allow_pickle=False)
+            zf.writestr(info, b.getvalue())
+    with atomic_write(path) as tmp:
+        tmp.write_bytes(buf.getvalue())
+    return Path(path)
+
+
+def _write_json(path: Path, obj) -> None:
+    from trumans_vision.io import atomic_write_text
+
+    atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True) + "\n")
+
+
+def read_manifest(out: str | Path) -> dict | None:
+    """The merged manifest of ``out`` (None when there is none)."""
+    p = Path(out) / "manifest.json"
+    if not p.is_file():
+        return None
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError:
+        raise DataError(f"{p}: not a valid manifest (JSON)") from None
+
+
+@contextlib.contextmanager
+def _locked(out: Path):
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".manifest.lock", "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def merge_manifest(out: str | Path, header: dict) -> dict:
+    """Re-merge ``manifest.json`` from ``header`` and every ``manifest.d/<seg>.json`` (under a lock)."""
+    out = Path(out)
+    with _locked(out):
+        parts = {}
+        d = out / "manifest.d"
+        if d.is_dir():
+            for p in sorted(d.glob("*.json")):
+                e = json.loads(p.read_text())
+                parts[e["name"]] = e
+        man = dict(header)
+        man["segments"] = {k: parts[k] for k in sorted(parts)}
+        _write_json(out / "manifest.json", man)
+    return man
+
+
+def _check_header(out: Path, header: dict) -> None:
+    old = read_manifest(out)
+    if old is None:
+        return
+    diff = [k for k in _HEADER_KEYS if old.get(k) != header.get(k)]
+    if diff:
+        k = diff[0]
+        raise ValueError(f"{out / 'manifest.json'}: output holds a rendered dataset with other settings "
+                         f"({k}: {old.get(k)!r} there, {header.get(k)!r} asked); choose another OUT")
+
+
+def _preflight(release, seg, frames, views_needing_video: bool) -> None:
+    """Fail early (one line) on bad input, before anything of the segment is written."""
+    scene_obj = release.path("Scene_mesh", f"{seg.scene}.obj")
+    if not scene_obj.is_file():
+        raise FileNotFoundError(f"{scene_obj}: scene mesh not found")
+    if views_needing_video:
+        fid = np.asarray(release.array("frame_id")[frames], dtype=np.int64)
+        vid = release.video(seg.name)
+        try:
+            need = int(fid.max())
+            rep = vid.reported_frame_count
+            if rep and rep <= need:
+                raise DataError(f"{vid.path}: video has {rep} frames, segment {seg.name} needs frame {need}")
+            vid.read(need)  # decodes up to the last needed frame: catches truncated files
+        finally:
+            vid.close()
+    body = release.body_params(frames)
+    for k, v in body.items():
+        if not np.isfinite(v).all():
+            raise DataError(f"{release.root}: non-finite {k} in segment {seg.name}")
+    for fr in frames:
+        release.chairs(int(fr), strict=True)
+
+
+def _render_views(geo, views: dict, k: int, modalities, rgb_video, out, seg, fid, torch_faces):
+    """Rasterize frame ``k`` in every view and write the modalities whose files are missing."""
+    import cv2
+    from trumans_vision.renderers import rasterize
+    from trumans_vision.renderers.shading import normal_map, segmentation_image, shade_lambert
+
+    from trumans_vision.io import atomic_write, write_exr, write_png16
+
+    v_world = torch.from_numpy(geo.vertices.astype(np.float32))
+    inst = torch.from_numpy(geo.face_instance)
+    cols = torch.from_numpy(geo.face_colors)
+    for name, cam in views.items():
+        todo = [m for m in modalities if not frame_file(out, seg, name, m, fid).is_file()]
+        if not todo:
+            continue
+        T = torch.from_numpy(cam.world_to_cam[k].astype(np.float32))
+        v_cam = v_world @ T[:3, :3].T + T[:3, 3]
+        K = torch.from_numpy(np.asarray(cam.K, np.float32))
+        frags = rasterize(v_cam, torch_faces, K, image_size=tuple(cam.image_size))
+        for m in todo:
+            path = frame_file(out, seg, name, m, fid)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            if m == "rgb":
+                if name == "follow" and rgb_video is not None:
+                    rgb = rgb_video()
+                    h, w = (int(x) for x in cam.image_size)
+                    if rgb.shape[:2] != (h, w):
+                        rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+                else:
+                    rgb = shade_lambert(frags, v_cam, torch_faces, face_colors=cols).permute(1, 2, 0).numpy()
+                with atomic_write(path) as tmp:
+                    if not cv2.imwrite(str(tmp), cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR),
+                                       [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
+                        raise OSError(f"{path}: cannot write JPEG")
+            elif m == "depth":
+                write_exr(path, frags.depth.numpy().astype(np.float32))
+            elif m == "seg":
+                write_png16(path, segmentation_image(inst, frags).numpy().astype(np.uint16))
+            elif m == "normal":
+                n = normal_map(frags, v_cam, torch_faces).permute(1, 2, 0).numpy()
+                write_exr(path, n, half=True)
+
+
+def render_release(release_root: str | Path, out: str | Path, *, views: str = "follow,ego,orbit:4",
+                   modalities: Sequence[str] = ("rgb", "depth", "seg"), contact: bool = True,
+                   threshold: float = DEFAULT_THRESHOLD, clamp: float = DEFAULT_CLAMP, every: int = 1,
+                   segments: Sequence[str] | None = None, shard: tuple[int, int] | None = None,
+                   rotation: str = "official", scale: float = 1.0, body_model=None,
+                   progress: bool = True) -> RenderSummary:
+    """Render ``views`` x ``modalities`` (+ contact) of a TRUMANS release into ``out``.
+
+    Args:
+        release_root: the ``Data_release/`` folder (official layout).
+        out: output folder of the rendered dataset (created; resumable).
+        views: comma list of ``follow``, ``ego``, ``orbit:N``, ``file:PATH``.
+        modalities: subset of :data:`MODALITIES`.
+        contact: also write ``contact.npz`` (labels = signed distance < ``threshold``; distances
+            clamped to [-clamp, clamp] m, float16).
+        every: render every K-th frame of each segment (local index 0, K, 2K, ...).
+        segments: segment names to render (default all, in release order).
+        shard: (i, N): render segments i, i + N, ... of the selection (default: RANK/WORLD_SIZE).
+        rotation: chair-matrix reading passed to TrumansRelease.
+        scale: image scale for every view (K scaled, image size rounded; the follow video frame is
+            resized with area averaging), e.g. 0.25 for quick previews and tests.
+        body_model: a ``trumans_vision.body.BodyModel`` (default MALE SMPL-X, as the official code).
+    """
+    import time
+
+    from tqdm import tqdm
+    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.loaders.trumans_cameras import cameras_for_views, parse_views
+
+    from .scene import load_segment_scene
+
+    t0 = time.perf_counter()
+    out = Path(out)
+    modalities = tuple(dict.fromkeys(modalities))
+    for m in modalities:
+        check_choice("modalities", m, MODALITIES)
+    if not modalities and not contact:
+        raise ValueError("modalities: nothing to render (no modality and no contact)")
+    if int(every) < 1:
+        raise ValueError(f"every: expected a positive frame step, got {every}")
+    if not 0 < clamp:
+        raise ValueError(f"clamp: expected a positive distance in metres, got {clamp}")
+    if not -clamp < threshold < clamp:
+        raise ValueError(f"threshold: expected a value inside (-{clamp}, {clamp}) m (the stored clamp), "
+                         f"got {threshold}")
+    if not 0 < scale <= 4:
+        raise ValueError(f"scale: expected a factor in (0, 4], got {scale}")
+    view_specs = parse_views(views)
+    view_names = [n for v in view_specs for n in v.names]
+    shard = shard_from_env() if shard is None else shard
+    rel = TrumansRelease(release_root, rotation=rotation)
+    all_segs = rel.segments
+    if segments:
+        known = {s.name: s for s in all_segs}
+        for name in segments:
+            if name not in known:
+                raise ValueError(f"segments: unknown segment {name!r}; the release has {len(known)} "
+                                 f"(e.g. {', '.join(list(known)[:3])})")
+        wanted = set(segments)
+        all_segs = [s for s in all_segs if s.name in wanted]
+    mine = all_segs[shard[0]::shard[1]]
+    if body_model is None:
+        from trumans_vision.body import BodyModel
+
+        body_model = BodyModel("smplx", gender="male")
+    pelvis = body_model.rest_joints()[0, 0].detach().cpu().numpy().astype(np.float64)
+    header = {
+        "format": FORMAT, "format_version": FORMAT_VERSION, "source_release": str(Path(release_root).resolve()),
+        "rotation": rotation, "views": view_names, "view_spec": str(views),
+        "modalities": list(modalities), "contact": bool(contact), "contact_threshold": float(threshold),
+        "contact_clamp": float(clamp), "every": int(every), "scale": float(scale), "body_model": "smplx",
+        "gender": getattr(body_model, "gender", "male"), "num_vertices": int(body_model.num_vertices),
+        "mannequin": bool(getattr(body_model, "is_mannequin", False)),
+    }
+    _check_header(out, header)
+    done_dir = out / "manifest.d"
+    todo, skipped = [], []
+    for seg in mine:
+        (skipped if (done_dir / f"{seg.name}.json").is_file() else todo).append(seg)
+    plans = []
+    for seg in todo:
+        frames = np.arange(seg.start, seg.stop, int(every), dtype=np.int64)
+        _preflight(rel, seg, frames, "follow" in view_names and "rgb" in modalities)
+        plans.append((seg, frames))
+    faces_t = body_model.faces.to(torch.int64)
+    body_faces = faces_t.cpu().numpy()
+    fail_after = int(os.environ.get("TRUMANS_VISION_FAIL_AFTER", "0") or 0)
+    written = 0
+    cache: dict = {}
+    total = sum(len(f) for _, f in plans)
+    bar = tqdm(total=total, desc=f"render {shard[0]}/{shard[1]}", unit="frame", disable=not progress)
+    rendered = []
+    try:
+        for seg, frames in plans:
+            fids = np.asarray(rel.array("frame_id")[frames], dtype=np.int64)
+            cams = cameras_for_views(rel, seg, view_specs, body_model=body_model)
+            local = frames - seg.start
+            views_k = {}
+            for name in view_names:
+                c = cams[name]
+                K, size = np.asarray(c.K, np.float64), tuple(int(x) for x in c.image_size)
+                if scale != 1.0:
+                    K = K.copy()
+                    K[:2] *= scale
+                    size = (int(round(size[0] * scale)), int(round(size[1] * scale)))
+                views_k[name] = type(c)(c.name, K, np.asarray(c.world_to_cam)[local], frames, size)
+            sc = load_segment_scene(rel, seg, frames, body_faces, contact=contact, cache=cache)
+            seg_dir = out / seg.name
+            header.setdefault("intrinsics", {})
+            header.setdefault("image_size", {})
+            for name, c in views_k.items():
+                vd = seg_dir / name
+                vd.mkdir(parents=True, exist_ok=True)
+                save_npz(vd / "cameras.npz", K=np.asarray(c.K, np.float64), world_to_cam=c.world_to_cam,
+                         frames=frames, frame_ids=fids, image_size=np.asarray(c.image_size, np.int64))
+                _write_json(vd / "instances.json", {str(k): v for k, v in sc.instances.items()})
+                header["intrinsics"][name] = np.asarray(c.K, np.float64).tolist()
+                header["image_size"][name] = [int(x) for x in c.image_size]
+            params = rel.body_params(frames)
+            video = rel.video(seg.name) if ("follow" in views_k and "rgb" in modalities) else None
+            signed_all = np.zeros((len(frames), body_model.num_vertices), np.float16)
+            chunk = 16
+            for a in range(0, len(frames), chunk):
+                with torch.no_grad():
+                    bo = body_model({k: torch.from_numpy(v[a:a + chunk]) for k, v in params.items()})
+                verts = bo.vertices.detach().cpu().numpy()
+                for j in range(len(verts)):
+                    k = a + j
+                    geo = sc.geometry(k, verts[j])
+                    rgb_video = (lambda v=video, f=int(fids[k]): v.read(f)) if video is not None else None
+                    _render_views(geo, views_k, k, modalities, rgb_video, out, seg.name, int(fids[k]),
+                                  torch.from_numpy(geo.faces))
+                    if contact:
+                        signed_all[k] = np.clip(sc.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
+                    written += 1
+                    bar.update(1)
+                    if fail_after and written >= fail_after:
+                        raise RuntimeError(f"TRUMANS_VISION_FAIL_AFTER={fail_after}: injected failure")
+            if video is not None:
+                video.close()
+            if contact:
+                labels = signed_all.astype(np.float32) < threshold
+                save_npz(seg_dir / "contact.npz", labels=pack_labels(labels), signed=signed_all, frames=frames,
+                         frame_ids=fids, threshold=np.float32(threshold), clamp=np.float32(clamp),
+                         num_vertices=np.int64(body_model.num_vertices))
+            save_npz(seg_dir / "body.npz", frames=frames, frame_ids=fids, pelvis_rest=pelvis,
+                     body_model=np.array("smplx"), gender=np.array(header["gender"]),
+                     **{k: v.astype(np.float32) for k, v in params.items()})
+            entry = {"name": seg.name, "scene": seg.scene, "num_frames": int(len(frames)),
+                     "frame_ids": [int(x) for x in fids], "views": view_names, "complete": True}
+            _write_json(done_dir / f"{seg.name}.json", entry)
+            merge_manifest(out, header)
+            rendered.append(seg.name)
+    finally:
+        bar.close()
+    if not plans:
+        old = read_manifest(out)
+        if old is not None:
+            header.setdefault("intrinsics", old.get("intrinsics", {}))
+            header.setdefault("image_size", old.get("image_size", {}))
+    _merge_header_views(out, header)
+    return RenderSummary(out, rendered, [s.name for s in skipped], written, time.perf_counter() - t0)
+
+
+def _merge_header_views(out: Path, header: dict) -> None:
+    """Final merge; keeps intrinsics written by other shards (same settings, so the same values)."""
+    old = read_manifest(out) or {}
+    for key in ("intrinsics", "image_size"):
+        merged = dict(old.get(key, {}))
+        merged.update(header.get(key, {}))
+        header[key] = merged
+    merge_manifest(out, header)

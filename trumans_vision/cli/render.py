@@ -1,0 +1,57 @@
+"""Regenerate views, depth, segmentation, normals and per-vertex contact from a TRUMANS release.
+
+Writes the rendered dataset format (manifest.json, <seg>/contact.npz, <seg>/<view>/...); resumable
+(re-run the same command after a kill), sharded with --shard i/N or torchrun's RANK/WORLD_SIZE.
+
+Example::
+
+    trumans-vision render Data_release rendered --views follow,ego,orbit:4 \\
+        --modalities rgb,depth,seg,normal --contact --threshold 0.02 --every 2
+    torchrun --nproc_per_node 8 -m trumans_vision render Data_release rendered   # 8 shards
+"""
+
+from __future__ import annotations
+
+import argparse
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("release", help="the TRUMANS release folder (Data_release/ layout)")
+    parser.add_argument("out", help="output folder of the rendered dataset")
+    parser.add_argument("--views", default="follow,ego,orbit:4",
+                        help="comma list of follow, ego, orbit:N, file:PATH (default follow,ego,orbit:4)")
+    parser.add_argument("--modalities", default="rgb,depth,seg",
+                        help="comma list of rgb, depth, seg, normal (default rgb,depth,seg)")
+    parser.add_argument("--contact", action=argparse.BooleanOptionalAction, default=True,
+                        help="write per-vertex SMPL-X contact (default on; --no-contact to skip)")
+    parser.add_argument("--threshold", type=float, default=0.02,
+                        help="contact threshold on the signed distance, metres (default 0.02; the paper's "
+                             "threshold was never published)")
+    parser.add_argument("--clamp", type=float, default=0.1, help="stored signed distances clamp, metres (0.1)")
+    parser.add_argument("--every", type=int, default=1, help="render every K-th frame of each segment")
+    parser.add_argument("--segments", nargs="+", default=None, help="segment names to render (default all)")
+    parser.add_argument("--shard", default=None, help="i/N: render segments i, i+N, ... (default RANK/WORLD_SIZE)")
+    parser.add_argument("--rotation", default="official", choices=("official", "column"),
+                        help="reading of the chair matrices in object_mat.npy (default official: row vectors)")
+    parser.add_argument("--scale", type=float, default=1.0,
+                        help="image scale of every view (default 1: 648x484 for the default cameras)")
+    parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: up to 2)")
+    parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def run(args: argparse.Namespace) -> int:
+    import torch
+
+    from trumans_vision.renderers.regenerate import parse_shard, render_release
+
+    torch.set_num_threads(args.threads if args.threads > 0 else max(1, min(2, torch.get_num_threads())))
+    mods = [m.strip() for m in str(args.modalities).split(",") if m.strip()]
+    summary = render_release(args.release, args.out, views=args.views, modalities=mods, contact=args.contact,
+                             threshold=args.threshold, clamp=args.clamp, every=args.every,
+                             segments=args.segments, shard=parse_shard(args.shard) if args.shard else None,
+                             rotation=args.rotation, scale=args.scale, progress=not args.quiet)
+    fps = summary.frames / summary.seconds if summary.seconds > 0 else 0.0
+    print(f"rendered dataset: {summary.out}  ({len(summary.rendered)} segments rendered, "
+          f"{len(summary.skipped)} already complete, {summary.frames} frames in {summary.seconds:.1f} s, "
+          f"{fps:.2f} frames/s)")
+    return 0
