@@ -5,7 +5,8 @@ Measures, in one run and on one device:
   loader_batch_s time per batch of the DataLoader alone (``--workers`` processes, default 2);
   full_step_s    a real step: wait for the next batch, move it, forward, backward, step;
   data_wait_s    the part of full_step_s spent waiting for the loader;
-  data_share     data_wait_s / full_step_s.
+  data_share     data_wait_s / full_step_s (the loader could not keep up);
+  overhead_share (full_step_s - model_step_s) / full_step_s (waiting plus workers competing for the CPU).
 
 Data: by default JPEG frames written to a temporary folder in the TRUMANS rendered-frame size
 (``--src-size``, default 540x960) and decoded per sample into the schema (``make_sample``), then the
@@ -181,11 +182,13 @@ def main(argv=None) -> int:
            "model_step_s": round(model_step, 4), "loader_batch_s": round(loader_batch, 4),
            "full_step_s": round(statistics.mean(totals), 4), "data_wait_s": round(statistics.mean(waits), 4)}
     res["data_share"] = round(res["data_wait_s"] / res["full_step_s"], 3)
+    # workers on the same CPUs also slow the model down: the whole overhead of loading over model-only
+    res["overhead_share"] = round(max(0.0, res["full_step_s"] - res["model_step_s"]) / res["full_step_s"], 3)
     print(json.dumps(res))
     print(f"{task} {args.backbone} b{args.batch_size} {args.image_size}px on {res['device']}: model-only step "
           f"{model_step * 1000:.0f} ms, loader alone {loader_batch * 1000:.0f} ms/batch ({args.workers} workers), "
           f"full step {res['full_step_s'] * 1000:.0f} ms of which waiting for data {res['data_wait_s'] * 1000:.0f} ms "
-          f"({100 * res['data_share']:.0f}%)")
+          f"({100 * res['data_share']:.0f}%); loading overhead {100 * res['overhead_share']:.0f}% of the full step")
     if args.json:
         from trumans_vision.io import atomic_write_text
 
