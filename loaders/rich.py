@@ -68,34 +68,48 @@ def read_calibration(path: str | Path) -> dict:
 
 
 def green_vertices(path: str | Path) -> np.ndarray:
-    """(V,) float32 0/1: vertices of an OBJ coloured pure green (0, 255, 0) (or (0, 1, 0))."""
-    from trumans_vision.io import read_obj
+    """(V,) float32 0/1: vertices of an OBJ coloured pure green (0, 255, 0) (or (0, 1, 0) in 0..1 files).
 
-    mesh = read_obj(path)
-    if mesh.colors is None:
+    Reads only the ``v x y z r g b`` lines (vectorised; faces are not needed for the labels).
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: contact OBJ not found")
+    st = path.stat()
+    return _green_cached(str(path), st.st_size, st.st_mtime_ns).copy()
+
+
+@functools.lru_cache(maxsize=32)
+def _green_cached(path: str, size: int, mtime: int) -> np.ndarray:
+    with open(path, "rb") as f:
+        lines = [ln[2:] for ln in f.read().splitlines() if ln.startswith(b"v ")]
+    try:
+        vals = np.array(b" ".join(lines).split(), dtype=np.float64)
+        vals = vals.reshape(len(lines), -1)
+    except ValueError:
+        raise DataError(f"{path}: vertex lines are not all 'v x y z r g b'") from None
+    if vals.shape[1] < 6:
         raise DataError(f"{path}: OBJ has no vertex colours (expected contact vertices in green)")
-    c = mesh.colors
+    c = vals[:, 3:6]
+    if c.max(initial=0.0) > 1.0:
+        c = c / 255.0
     return ((c[:, 1] > 0.99) & (c[:, 0] < 0.01) & (c[:, 2] < 0.01)).astype(np.float32)
 
 
 @functools.lru_cache(maxsize=8)
 def _hand_pca(gender: str, n: int, model_path: str | None):
     """(left components (n, 45), right components (n, 45), left mean (45,), right mean (45,)) float64."""
-    from ._peer_common import body_model
+    import contextlib
+    import io
 
-    bm = body_model("smplx", gender, model_path)
-    if hasattr(bm, "hand_pca"):
-        comps = bm.hand_pca(n)
-        return tuple(np.asarray(torch.as_tensor(c).double()) for c in comps)
     import smplx
 
-    folder = getattr(bm, "model_folder", None)
-    if folder is None:
-        from trumans_vision.body import mannequin_dir
+    from ._peer_common import body_model
 
-        folder = model_path or mannequin_dir()
-    m = smplx.create(str(folder), model_type="smplx", gender=gender, use_pca=True, num_pca_comps=n,
-                     flat_hand_mean=False)
+    path = Path(body_model("smplx", gender, model_path).model_file)
+    with contextlib.redirect_stdout(io.StringIO()):  # smplx prints notes about the file
+        m = smplx.SMPLX(str(path), ext="npz" if path.suffix == ".npz" else "pkl", gender=gender, use_pca=True,
+                        num_pca_comps=n, flat_hand_mean=False)
     return (m.left_hand_components.double().numpy(), m.right_hand_components.double().numpy(),
             m.left_hand_mean.double().numpy(), m.right_hand_mean.double().numpy())
 
@@ -214,7 +228,7 @@ class RICH:
         w = str(path)
         body = {"global_orient": array(require(raw, "global_orient", w), w, "global_orient", (3,)),
                 "body_pose": array(require(raw, "body_pose", w), w, "body_pose", (63,)),
-                "betas": array(require(raw, "betas", w), w, "betas", (None,)).reshape(-1),
+                "betas": array(np.asarray(require(raw, "betas", w)).reshape(-1), w, "betas", (None,)),
                 "transl": array(require(raw, "transl", w), w, "transl", (3,))}
         if body["betas"].size < 10:
             raise DataError(f"{w}: key 'betas': expected at least 10 values, got {body['betas'].size}")

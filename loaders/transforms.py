@@ -154,7 +154,21 @@ def _select(mask: torch.Tensor, a, b):
         return torch.where(m, a, b)
     if isinstance(a, dict):
         return {k: _select(mask, a[k], b[k]) for k in a}
+    if isinstance(a, list) and len(a) == len(mask):
+        return [x if bool(m) else y for x, y, m in zip(a, b, mask)]
     return a
+
+
+def _flip_objectwise(values, vmap: torch.Tensor):
+    """JSON object name -> vertex ids (a list of them in a batch), ids moved through the symmetry map."""
+    import json
+
+    vm = vmap.cpu().tolist()
+    out = []
+    for v in values:
+        d = json.loads(v)
+        out.append(json.dumps({k: sorted(vm[i] for i in ids) for k, ids in d.items()}, sort_keys=True))
+    return out
 
 
 @_batched
@@ -188,6 +202,10 @@ def hflip(sample: dict, which: torch.Tensor | None = None, *, model_path=None) -
     kind = _one(sample["body"]["body_model"], "body.body_model")
     vmap, _ = _maps(kind, str(dev))
     out["contact"] = sample["contact"][:, vmap]
+    extra = sample.get("extra")
+    if isinstance(extra, dict) and isinstance(extra.get("objectwise"), list):
+        out["extra"] = dict(out.get("extra", extra))
+        out["extra"]["objectwise"] = _flip_objectwise(extra["objectwise"], vmap)
     out["body"] = flip_body(sample["body"], model_path=model_path)
     if which is not None:
         which = torch.as_tensor(which, dtype=torch.bool, device=dev).reshape(b)

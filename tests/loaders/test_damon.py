@@ -1,8 +1,6 @@
 """DAMON on a fixture npz with object arrays (paths, dicts) and its images and masks."""
 
 import json
-import pickle
-import zipfile
 
 import numpy as np
 import pytest
@@ -23,11 +21,11 @@ def damon(tmp_path_factory):
 
 
 def _pose(kind, body):
-    from trumans_vision.body import BodyModel
+    from trumans_vision.loaders._peer_common import body_model
 
     params = {k: v.reshape(1, -1).float() for k, v in body.items() if isinstance(v, torch.Tensor)}
     with torch.no_grad():
-        out = BodyModel(kind)(params)
+        out = body_model(kind)(params)
     return out.vertices[0].double(), out.joints[0].double()
 
 
@@ -129,13 +127,13 @@ def test_object_array_with_code_is_refused(tmp_path):
         def __reduce__(self):
             return (open, (str(target), "w"))
 
-    arr = np.empty(2, dtype=object)
-    arr[:] = [Evil(), Evil()]
-    header = np.lib.format
+    from trumans_vision.io import safe_load_npz
+
     npz = tmp_path / "hot_dca_trainval.npz"
-    with zipfile.ZipFile(npz, "a") as z, z.open("scene_seg.npy", "w", force_zip64=True) as f:
-        header.write_array_header_1_0(f, {"descr": "|O", "fortran_order": False, "shape": (2,)})
-        pickle.dump(arr, f, protocol=3)
+    arrays = safe_load_npz(npz)
+    arrays["scene_seg"] = np.empty(2, dtype=object)
+    arrays["scene_seg"][:] = [Evil(), Evil()]
+    np.savez(npz, **arrays)  # pickles Evil's reduce (open) into the object array
     with pytest.raises(DataError) as e:
         DAMON(tmp_path, "train")
     assert "\n" not in str(e.value) and not target.exists()

@@ -22,9 +22,9 @@ def pw3d(tmp_path_factory):
 
 
 def _pose(kind, gender, body):
-    from trumans_vision.body import BodyModel
+    from trumans_vision.loaders._peer_common import body_model
 
-    bm = BodyModel(kind, gender=gender)
+    bm = body_model(kind, gender)
     params = {k: v.reshape(1, -1).double().float() for k, v in body.items() if isinstance(v, torch.Tensor)}
     with torch.no_grad():
         out = bm(params)

@@ -21,11 +21,11 @@ def rich(tmp_path_factory):
 
 
 def _pose(kind, gender, body):
-    from trumans_vision.body import BodyModel
+    from trumans_vision.loaders._peer_common import body_model
 
     params = {k: v.reshape(1, -1).float() for k, v in body.items() if isinstance(v, torch.Tensor)}
     with torch.no_grad():
-        out = BodyModel(kind, gender=gender)(params)
+        out = body_model(kind, gender)(params)
     return out.vertices[0].double(), out.joints[0].double()
 
 

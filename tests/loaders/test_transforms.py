@@ -97,11 +97,11 @@ def samples(tmp_path_factory):
 
 
 def _pose(body):
-    from trumans_vision.body import BodyModel
+    from trumans_vision.loaders._peer_common import body_model
 
     params = {k: v.reshape(1, -1).float() for k, v in body.items() if isinstance(v, torch.Tensor)}
     with torch.no_grad():
-        out = BodyModel(body["body_model"], gender=body["gender"])(params)
+        out = body_model(body["body_model"], body["gender"])(params)
     return out.vertices[0].double(), out.joints[0].double()
 
 

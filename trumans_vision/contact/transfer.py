@@ -365,12 +365,48 @@ def _between_cached(source: str, target: str, model_path: str | None) -> VertexT
     if official is not None:
         return VertexTransfer.from_file(official, num_source=_NUM_VERTICES[source], source=source,
                                         target=target)
-    from trumans_vision.body import BodyModel
+    from trumans_vision.body import BodyModel, resolve_model_file
 
+    files = [resolve_model_file(kind, "neutral", model_path)[0] for kind in (source, target)]
+    if not files[0].is_file() or not files[1].is_file():
+        BodyModel(source, model_path=model_path), BodyModel(target, model_path=model_path)  # writes mannequins
+    cache = _cache_file(source, target, *files)
+    if cache is not None and cache.is_file():
+        try:
+            return VertexTransfer(load_correspondence(cache), source=source, target=target,
+                                  origin=f"templates (cached {cache})")
+        except (DataError, OSError, ValueError):
+            pass  # a broken cache entry is recomputed below
     src_bm = BodyModel(source, model_path=model_path)
     tgt_bm = BodyModel(target, model_path=model_path)
     with torch.no_grad():
         zero = {"betas": torch.zeros(1, 10)}
         src_v = src_bm(zero).vertices[0]
         tgt_v = tgt_bm(zero).vertices[0]
-    return VertexTransfer.from_templates(src_v, src_bm.faces, tgt_v, source=source, target=target)
+    t = VertexTransfer.from_templates(src_v, src_bm.faces, tgt_v, source=source, target=target)
+    if cache is not None:
+        try:
+            t.save(cache)
+        except OSError as e:  # read-only cache folder: keep going without it
+            warnings.warn(f"could not cache the {source}->{target} correspondence in {cache}: {e}", stacklevel=3)
+    return t
+
+
+def cache_dir() -> Path:
+    """Folder for computed correspondences: ``$XDG_CACHE_HOME`` (or ``~/.cache``) ``/trumans_vision/transfer``."""
+    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
+    return Path(base) / "trumans_vision" / "transfer"
+
+
+def _cache_file(source: str, target: str, src_file: Path, tgt_file: Path) -> Path | None:
+    """A cache path keyed by both model files (path, size, mtime) and the algorithm version."""
+    import hashlib
+
+    parts = [f"v1 {source} {target}"]
+    for f in (src_file, tgt_file):
+        if not Path(f).is_file():
+            return None
+        st = Path(f).stat()
+        parts.append(f"{Path(f).resolve()} {st.st_size} {st.st_mtime_ns}")
+    key = hashlib.sha1("|".join(parts).encode()).hexdigest()[:16]
+    return cache_dir() / f"{source}2{target}-{key}.npz"
