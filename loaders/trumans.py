@@ -433,32 +433,48 @@ class TrumansRelease:
         root: the ``Data_release/`` folder.
         rotation: reading of the chair transforms in object_mat, one of ``ROTATION_CONVENTIONS``
             (``"official"``: row vectors ``points @ M[:3,:3] + M[:3,3]``; ``"column"``: ``R @ p + t``).
+        flat_hand_mean: how hand poses are read by :meth:`body_model` (relative to the flat hand when
+            True, to the mean hand when False; the release does not say which).
 
     Frame arrays are reached as ``rel.array(name)`` (or attributes ``rel.human_pose`` ...), indexed by
     the global frame index. Errors for missing or truncated pieces are one line naming the file.
     """
 
-    def __init__(self, root: str | Path, *, rotation: str = "official"):
+    def __init__(self, root: str | Path, *, rotation: str = "official", flat_hand_mean: bool = True):
         check_choice("rotation", rotation, ROTATION_CONVENTIONS)
         self.root = Path(root)
         if not self.root.is_dir():
             raise FileNotFoundError(f"{self.root}: TRUMANS release folder not found")
         self.rotation = rotation
+        self.flat_hand_mean = bool(flat_hand_mean)
         self._arrays: dict[str, np.ndarray] = {}
 
     # ---- pickling for DataLoader workers: drop memory maps and caches --------------------------
     def __getstate__(self):
-        return {"root": self.root, "rotation": self.rotation}
+        return {"root": self.root, "rotation": self.rotation, "flat_hand_mean": self.flat_hand_mean}
 
     def __setstate__(self, state):
         self.root = state["root"]
         self.rotation = state["rotation"]
+        self.flat_hand_mean = state.get("flat_hand_mean", True)
         self._arrays = {}
+
+    def body_model(self, device: str = "cpu"):
+        """The body model the release is posed with: MALE SMPL-X (mannequin without licensed files),
+        10 zero betas, full axis-angle hands, ``flat_hand_mean`` as given. Built once per process."""
+        from trumans_vision.body import BodyModel
+
+        key = ("_body_model", device)
+        cache = self.__dict__.setdefault("_bm_cache", {})
+        if key not in cache:
+            cache[key] = BodyModel("smplx", gender="male", device=device, flat_hand_mean=self.flat_hand_mean)
+        return cache[key]
 
     def __repr__(self) -> str:
         try:
             n, s = len(self), len(self.segments)
-            return f"TrumansRelease(root='{self.root}', frames={n}, segments={s}, rotation='{self.rotation}')"
+            return (f"TrumansRelease(root='{self.root}', frames={n}, segments={s}, rotation='{self.rotation}', "
+                    f"flat_hand_mean={self.flat_hand_mean})")
         except (OSError, ValueError):
             return f"TrumansRelease(root='{self.root}', rotation='{self.rotation}')"
 

@@ -181,7 +181,7 @@ def _render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static
                 T = torch.as_tensor(world_to_cam[t], dtype=torch.float64)
                 v = torch.cat([sv, torch.as_tensor(body_v[t], dtype=torch.float64)])
                 vc = (v @ T[:3, :3].T + T[:3, 3]).to(torch.float32)
-                fr = rasterize(vc, faces, K, (H, W))
+                fr = rasterize(vc, faces, K, (H, W), cull_backfaces=True)  # every piece is closed
                 tri = vc[faces]
                 n = torch.linalg.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
                 n = n / n.norm(dim=1, keepdim=True).clamp_min(1e-12)

@@ -420,7 +420,7 @@ def test_release_pickles_cleanly_for_workers(rel):
 
     _ = rel.human_pose
     r2 = pickle.loads(pickle.dumps(rel))
-    assert r2._arrays == {} and len(r2) == len(rel)
+    assert r2._arrays == {} and len(r2) == len(rel) and "frames=120, segments=3" in repr(r2)
 
 
 def test_posed_objects(rel, trumans_synth):
