@@ -120,7 +120,8 @@ def test_contact_coherence_patches_vs_shuffled():
 def test_contact_support_and_floor():
     surf = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0]])
     pts = np.array([[0.05, 0.0, 2.0], [0.5, 0.0, 2.0], [1.0, 0.0, 2.09]])
-    assert S.contact_support(pts, surf)[0] == pytest.approx(2 / 3)
+    assert S.contact_support(pts, surf, prior_count=0)[0] == pytest.approx(2 / 3)
+    assert S.contact_support(pts, surf)[0] == pytest.approx((2 + 3) / (3 + 3))
     assert S.contact_support(pts, surf, floor_distance=np.array([1.0, 0.0, 1.0]))[0] == 1.0
     assert S.contact_support(pts[:0], surf) == (None, 0)
     labels = np.array([1, 0, 0, 1, 0], np.float32)

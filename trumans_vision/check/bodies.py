@@ -87,19 +87,6 @@ def render_depth(vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, image_s
     return frags.depth.numpy().astype(np.float32), frags.face_id.numpy()
 
 
-def _look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray) -> np.ndarray:
-    """world_to_cam (4, 4), OpenCV axes: z towards ``target``, y along ``-up``."""
-    z = target - eye
-    z = z / np.linalg.norm(z)
-    x = np.cross(z, -up)
-    x = x / np.linalg.norm(x)
-    y = np.cross(z, x)
-    T = np.eye(4)
-    T[:3, :3] = np.stack([x, y, z])
-    T[:3, 3] = -T[:3, :3] @ eye
-    return T
-
-
 def body_views(posed: PosedBody, contact: np.ndarray | None, size: int = 240):
     """Front and back views of the body alone, contact vertices in red: two (size, size, 3) uint8 RGB.
 
@@ -107,6 +94,7 @@ def body_views(posed: PosedBody, contact: np.ndarray | None, size: int = 240):
     SMPL/SMPL-X), from in front and from behind, with the body's up (root y axis) up in the picture.
     """
     from trumans_vision.renderers import interpolate, rasterize
+    from trumans_vision.renderers.views import look_at
 
     v = posed.vertices.astype(np.float64)
     centre = 0.5 * (v.min(0) + v.max(0))
@@ -127,7 +115,7 @@ def body_views(posed: PosedBody, contact: np.ndarray | None, size: int = 240):
         colours[np.asarray(contact) > 0.5] = [0.90, 0.10, 0.10]
     out = []
     for sign in (1.0, -1.0):
-        T = _look_at(centre + sign * fwd * dist, centre, up)
+        T = look_at(centre + sign * fwd * dist, centre, up).double().numpy()
         vc = v @ T[:3, :3].T + T[:3, 3]
         frags = rasterize(torch.as_tensor(vc, dtype=torch.float32), faces, torch.as_tensor(K),
                           image_size=(size, size))

@@ -17,7 +17,7 @@ def score_histogram(path: str | Path, values: list[float], *, title: str, thresh
 
     from trumans_vision.io import atomic_write_bytes
 
-    fig = Figure(figsize=(3.6, 2.3), dpi=100)
+    fig = Figure(figsize=(3.0, 1.9), dpi=100)
     FigureCanvasAgg(fig)
     ax = fig.add_subplot(1, 1, 1)
     v = np.asarray([x for x in values if x is not None and np.isfinite(x)], np.float64)
@@ -32,7 +32,7 @@ def score_histogram(path: str | Path, values: list[float], *, title: str, thresh
     ax.set_xlabel("score", fontsize=8)
     ax.set_ylabel("frames", fontsize=8)
     ax.tick_params(labelsize=7)
-    fig.tight_layout()
+    fig.subplots_adjust(left=0.16, right=0.97, top=0.88, bottom=0.22)
     buf = io.BytesIO()
     fig.savefig(buf, format="png")
     return atomic_write_bytes(path, buf.getvalue())

@@ -103,7 +103,7 @@ def write_report(report, *, title: str = "trumans-vision label check") -> Path:
                      f'<td class="num{" bad" if s["flagged"] else ""}">{s["flagged"]}</td>'
                      f'<td class="num">{s["min"]:.3f}</td><td class="num">{s["median"]:.3f}</td></tr>')
     parts.append("</table><h2>Histograms</h2><div class=\"hist\">")
-    parts += [f'<img src="plots/hist_{k}.png" alt="histogram of {k}" width="360" height="230">' for k in names]
+    parts += [f'<img src="plots/hist_{k}.png" alt="histogram of {k}" width="300" height="190">' for k in names]
     parts.append("</div><h2>Frames, worst first</h2>")
     head = "".join(f'<th title="{html.escape(SCORES[k].measures)}">{html.escape(SCORES[k].title)}</th>'
                    for k in names)

@@ -218,8 +218,9 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
             uu, vv = uu[::step], vv[::step]
             z = depth[vv, uu]
             surf = np.stack([(uu + 0.5 - K[0, 2]) / K[0, 0] * z, (vv + 0.5 - K[1, 2]) / K[1, 1] * z, z], 1)
+        seen = lab & _visible(v, K, body_depth)  # hidden contacts (under a seated body) cannot be verified
         res.scores["contact_support"], res.raw["contact_support"] = S.contact_support(
-            v[lab], surf, floor_distance=None if floor_d is None else floor_d[lab])
+            v[seen], surf, floor_distance=None if floor_d is None else floor_d[seen])
         adj = cache.adjacency(posed.body_model, posed.faces, len(v))
         res.scores["contact_coherence"], res.raw["contact_coherence"] = S.contact_coherence(contact, adj)
         if floor_d is not None:
@@ -230,6 +231,22 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
     if pictures and out_dir is not None:
         _draw(res, out_dir, img, posed, body_mask, body_depth, depth, seg, kp, K, contact)
     return res, feats
+
+
+def _visible(v: np.ndarray, K: np.ndarray, body_depth: np.ndarray, tol: float = 0.02) -> np.ndarray:
+    """(V,) bool: vertex (camera frame) projects inside the image onto the body's own front surface."""
+    h, w = body_depth.shape
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = v @ K.T
+        uv = q[:, :2] / q[:, 2:3]
+    ok = np.isfinite(uv).all(1) & (v[:, 2] > 0)
+    ij = np.zeros((len(v), 2), np.int64)
+    ij[ok] = np.floor(uv[ok]).astype(np.int64)
+    ok &= (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+    vis = np.zeros(len(v), bool)
+    d = body_depth[ij[ok, 1], ij[ok, 0]]
+    vis[ok] = (d > 0) & (v[ok, 2] <= d + tol)
+    return vis
 
 
 def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
@@ -264,12 +281,7 @@ def _draw(res: FrameResult, out_dir: Path, img, posed, body_mask, body_depth, de
         with np.errstate(divide="ignore", invalid="ignore"):
             q = v @ K.T
             cuv = q[:, :2] / q[:, 2:3]
-        h, w = body_depth.shape
-        ij = np.floor(cuv).astype(np.int64) if len(cuv) else np.zeros((0, 2), np.int64)
-        inside = (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-        vis = np.zeros(len(v), bool)
-        ii = np.nonzero(inside)[0]
-        vis[ii] = v[ii, 2] <= body_depth[ij[ii, 1], ij[ii, 0]] + 0.02
+        vis = _visible(v, K, body_depth)
         front, back = body_views(posed, contact, size=max(160, min(320, rgb.shape[0])))
         put("contact", O.hstack([O.contact_overlay(rgb, cuv, vis), front, back], height=rgb.shape[0]))
     if seg is not None:

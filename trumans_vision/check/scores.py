@@ -56,8 +56,9 @@ SCORES: dict[str, ScoreSpec] = {s.name: s for s in (
               "TRUMANS: mean vertex distance between the in-camera pickle's body and the world body moved "
               "by the recovered camera; 1 - d / 4 cm, so 2 cm scores 0.5; raw = d", 0.5, "m"),
     ScoreSpec("contact_support", "Contact near a surface",
-              "fraction of contact-labelled vertices within 10 cm of an observed non-human surface (depth "
-              "unprojected) or of the floor; raw = number of labelled vertices", 0.5, "vertices"),
+              "fraction of the contact-labelled vertices the camera sees that lie within 10 cm of an observed "
+              "non-human surface (depth unprojected) or of the floor (shrunk towards 1 for few); raw = how "
+              "many were checked", 0.5, "vertices"),
     ScoreSpec("contact_coherence", "Contact coherence",
               "mean fraction of a labelled vertex's mesh neighbours that are labelled too (labels from "
               "distances form patches; shuffled labels do not), shrunk towards 1 for few labels", 0.4),
@@ -198,11 +199,13 @@ def intrinsics_fit(K: np.ndarray, *, body_mask: np.ndarray | None = None, human_
 
 
 def contact_support(contact_points: np.ndarray, surface_points: np.ndarray, *, floor_distance: np.ndarray | None = None,
-                    tol: float = 0.10):
+                    tol: float = 0.10, prior_count: float = 3.0):
     """Fraction of labelled vertices (N, 3) within ``tol`` m of a surface point (M, 3) or of the floor.
 
-    ``floor_distance`` (N,) gives each labelled vertex's distance to the floor plane when one is known.
-    Returns (score, N) or (None, 0) when nothing is labelled or no surface is known.
+    Pass only the labelled vertices the camera sees: the surface under a hidden one (a seated body's
+    buttocks) is not in the depth map. ``floor_distance`` (N,) gives each vertex's distance to the
+    floor plane when one is known. The fraction is shrunk towards 1 by ``prior_count`` pseudo-vertices
+    (few checkable labels are weak evidence). Returns (score, N) or (None, 0) when there is nothing to check.
     """
     n = len(contact_points)
     if n == 0 or (len(surface_points) == 0 and floor_distance is None):
@@ -215,7 +218,7 @@ def contact_support(contact_points: np.ndarray, surface_points: np.ndarray, *, f
         near |= np.isfinite(d)
     if floor_distance is not None:
         near |= np.abs(floor_distance) < tol
-    return float(near.mean()), n
+    return float((near.sum() + prior_count) / (n + prior_count)), n
 
 
 def vertex_adjacency(faces: np.ndarray, num_vertices: int):
