@@ -9,11 +9,11 @@ import math
 
 import numpy as np
 import torch
+from trumans_vision.renderers import rasterize
+from trumans_vision.renderers.synth_scenes import ChairShape, chair_pieces, room_pieces, table_pieces
+from trumans_vision.renderers.views import intrinsics_from_fov, look_at
 
 from trumans_vision.geometry import move_body_to_camera
-from trumans_vision.renderers import rasterize
-from trumans_vision.renderers.synth_scenes import ChairShape, box, chair_pieces, room_pieces, table_pieces
-from trumans_vision.renderers.views import intrinsics_from_fov, look_at
 from trumans_vision.sample import make_sample
 
 COLOURS = {"human": (225, 172, 140), "floor": (150, 108, 70), "wall": (205, 198, 180), "chair": (125, 62, 40),
