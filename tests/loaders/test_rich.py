@@ -63,9 +63,26 @@ def test_samples_validate_and_match(rich):
         assert (vc - (vw @ T[:3, :3].T + T[:3, 3])).abs().max() < 1e-5
         pel = _proj(jc[:1], s["K"])[0]
         assert (pel - torch.tensor(c["pelvis_cv"] + 0.5)).abs().max() < 0.5 * 1e-2
-        assert (pel - torch.tensor(marker_centroid(s["image"], pel))).abs().max() < 0.2
+        tol = 0.35 if (s["meta"]["sequence"].startswith("Gym") and cam == 1) else 0.2  # resampled when undistorted
+        assert (pel - torch.tensor(marker_centroid(s["image"], pel))).abs().max() < tol
         assert bool(s["has_contact"]) and torch.equal(s["contact"], torch.tensor(t["contact_smplx"]))
         assert not bool(s["has_keypoints2d"])
+
+
+def test_distorted_images_are_undistorted_to_the_pinhole_K(rich):
+    from trumans_vision.loaders.rich import RICH
+
+    root, _ = rich
+    on, off = (RICH(root, "train", cameras=[1], undistort=u) for u in (True, False))
+    i = next(j for j in range(len(on)) if on[j]["meta"]["sequence"].startswith("Gym"))
+    a, b = on[i], off[i]
+    assert torch.equal(a["K"], b["K"])
+    _, jc = _pose("smplx", "neutral", a["body"])
+    pel = _proj(jc[:1], a["K"])[0]
+    near = torch.tensor(marker_centroid(a["image"], pel))
+    assert (pel - near).norm() < 0.35  # after undistortion the marker is at the pinhole projection
+    far = marker_centroid(b["image"], pel, radius=30)
+    assert (pel - torch.tensor(far)).norm() > 2.0  # the raw image has it where the lens put it
 
 
 def test_image_extension_per_capture_and_camera_filter(rich):
@@ -122,7 +139,7 @@ def test_calibration_parsing_and_errors(tmp_path, rich):
     from trumans_vision.loaders.rich import RICH, read_calibration
 
     root, _ = rich
-    xml = (root / "data" / "scan_calibration" / "Gym" / "calibration" / "001.xml").read_text()
+    xml = (root / "data" / "scan_calibration" / "Pavallion" / "calibration" / "001.xml").read_text()
     p = tmp_path / "001.xml"
     p.write_text(xml.replace("<data>\n    0 0</data>", "<data>\n    -0.12 0.034</data>"))
     c = read_calibration(p)
