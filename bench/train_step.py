@@ -1,6 +1,6 @@
 """How much of a training step is the data pipeline? (2 DataLoader workers vs the model-only step.)
 
-Measures, in one run and on one device:
+Measures, in one run and on one device (model-only, full, model-only blocks, so a drifting load cancels):
   model_step_s   forward + backward + optimiser step on a batch already on the device;
   loader_batch_s time per batch of the DataLoader alone (``--workers`` processes, default 2);
   full_step_s    a real step: wait for the next batch, move it, forward, backward, step;
@@ -144,17 +144,7 @@ def main(argv=None) -> int:
     it = iter(loader)
     first = to_device(next(it), dev)
     model.train()
-    # 1. model only
-    times = []
-    for i in range(warm + steps):
-        sync()
-        t = time.perf_counter()
-        step(first)
-        sync()
-        if i >= warm:
-            times.append(time.perf_counter() - t)
-    model_step = statistics.median(times)
-    # 2. loader only (same iterator: workers are warm)
+    # 1. loader alone (workers warm, nothing else running in this process)
     times = []
     for i in range(warm + steps):
         t = time.perf_counter()
@@ -162,9 +152,23 @@ def main(argv=None) -> int:
         if i >= warm:
             times.append(time.perf_counter() - t)
     loader_batch = statistics.mean(times)
-    # 3. full steps
+    # 2. model-only / full / model-only blocks (A-B-A: a linear drift in machine load cancels); during the
+    #    model-only blocks the workers only refill their small prefetch queue, then idle
+    def model_block(n):
+        out = []
+        for _ in range(n):
+            sync()
+            t = time.perf_counter()
+            step(first)
+            sync()
+            out.append(time.perf_counter() - t)
+        return out
+
+    for _ in range(warm):
+        step(to_device(next(it), dev))
+    model_times = model_block(max(1, steps // 2))
     waits, totals = [], []
-    for i in range(warm + steps):
+    for _ in range(steps):
         t0 = time.perf_counter()
         batch = to_device(next(it), dev)
         sync()
@@ -172,9 +176,10 @@ def main(argv=None) -> int:
         step(batch)
         sync()
         t2 = time.perf_counter()
-        if i >= warm:
-            waits.append(t1 - t0)
-            totals.append(t2 - t0)
+        waits.append(t1 - t0)
+        totals.append(t2 - t0)
+    model_times += model_block(max(1, steps // 2))
+    model_step = statistics.mean(model_times)
     res = {"device": str(dev) if dev.type != "cuda" else torch.cuda.get_device_name(dev),
            "torch_threads": torch.get_num_threads(), "task": task, "backbone": args.backbone,
            "batch_size": args.batch_size, "image_size": args.image_size, "workers": args.workers,
