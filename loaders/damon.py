@@ -55,7 +55,8 @@ class DAMON:
     (estimates, not ground truth); ``contact`` on ``body_model``: ``contact_label`` (SMPL) or
     ``contact_label_smplx`` binarised at 0.5 (SMPL-X; transferred from SMPL when absent; the body is an
     APPROXIMATE conversion); ``bbox`` from the projected vertices. With ``extras=True`` the sample also
-    gets ``extra`` = {``polygon_mask`` (H, W) uint8 (the 2D contact polygon, 0 when absent),
+    gets ``extra`` = {``polygon_mask`` (H, W) uint8 (the 2D contact polygon, 0 when absent; crops and
+    flips move it like the image), ``has_polygon`` (bool),
     ``objectwise`` (JSON: object name -> vertex ids on ``body_model``; "supporting" is its own name),
     ``scene_seg``, ``part_seg`` (absolute paths or "")}; leave it off to batch with other datasets.
     """
@@ -171,7 +172,7 @@ class DAMON:
             mask = torch.from_numpy((m > 127).astype(np.uint8))
         obj = {k: v.tolist() for k, v in self.objectwise_contact(index).items()}
         paths = {k: self._paths.get(k, [None] * len(self))[index] for k in ("scene_seg", "part_seg")}
-        return {"polygon_mask": mask, "has_polygon_mask": torch.tensor(has),
+        return {"polygon_mask": mask, "has_polygon": torch.tensor(has),
                 "objectwise": json.dumps(obj, sort_keys=True),
                 **{k: "" if v is None else str(v) for k, v in paths.items()}}
 

@@ -69,11 +69,11 @@ def _batched(fn):
 
 
 def _extra_masks(sample: dict) -> list[str]:
-    """Keys of ``sample["extra"]`` holding per-pixel maps (names ending in ``_mask``)."""
+    """Keys of a batch's ``sample["extra"]`` holding per-pixel maps: (B, H, W) tensors named ``*_mask``."""
     extra = sample.get("extra")
     if not isinstance(extra, dict):
         return []
-    return [k for k, v in extra.items() if k.endswith("_mask") and isinstance(v, torch.Tensor)]
+    return [k for k, v in extra.items() if k.endswith("_mask") and isinstance(v, torch.Tensor) and v.ndim == 3]
 
 
 def _one(values, what: str) -> str:
@@ -167,7 +167,7 @@ def _flip_objectwise(values, vmap: torch.Tensor):
     out = []
     for v in values:
         d = json.loads(v)
-        out.append(json.dumps({k: sorted(vm[i] for i in ids) for k, ids in d.items()}, sort_keys=True))
+        out.append(json.dumps({k: [vm[i] for i in ids] for k, ids in d.items()}, sort_keys=True))
     return out
 
 

@@ -73,7 +73,7 @@ def test_extras_objectwise_polygon_and_seg_paths(damon):
     ds = DAMON(root, "train", extras=True)
     s = ds[1]
     e = s["extra"]
-    assert bool(e["has_polygon_mask"]) and torch.equal(e["polygon_mask"], torch.tensor(truth[1]["polygon"] > 127,
+    assert bool(e["has_polygon"]) and torch.equal(e["polygon_mask"], torch.tensor(truth[1]["polygon"] > 127,
                                                                                       dtype=torch.uint8))
     obj = json.loads(e["objectwise"])
     assert sorted(obj) == ["cup", "supporting"]

@@ -224,3 +224,29 @@ def test_batched_transforms_on_the_gpu(samples):
     assert (out["image"].cpu().int() - ref["image"].int()).abs().max() <= 1
     assert torch.allclose(out["body"]["transl"].cpu(), ref["body"]["transl"], atol=1e-5)
     assert np.allclose(out["K"].cpu().numpy(), ref["K"].numpy(), atol=1e-4)
+
+
+def test_damon_extras_follow_crops_and_flips(tmp_path):
+    pytest.importorskip("trumans_vision.body", reason="needs the body models")
+    import json
+
+    from trumans_vision.loaders.damon import DAMON
+
+    from tests.fixtures.peers import write_damon
+    from trumans_vision.body import flip_map
+
+    write_damon(tmp_path, n=1)
+    s = DAMON(tmp_path, "train", extras=True)[0]
+    f = hflip(s)
+    assert torch.equal(f["extra"]["polygon_mask"], s["extra"]["polygon_mask"].flip(-1))
+    vmap = flip_map("smpl")
+    obj0, obj1 = json.loads(s["extra"]["objectwise"]), json.loads(f["extra"]["objectwise"])
+    assert obj1["cup"] == [int(vmap[i]) for i in obj0["cup"]]
+    lab = torch.zeros(6890)
+    lab[obj1["cup"]] = 1
+    assert torch.equal(lab, f["contact"] * lab)  # the flipped object contact is part of the flipped contact
+    back = hflip(f)
+    assert back["extra"]["objectwise"] == s["extra"]["objectwise"]
+    c = crop_resize(s, torch.tensor([0.0, 0.0, 50.0, 60.0]), (120, 100))  # scale 2, nearest
+    m = s["extra"]["polygon_mask"][:60, :50].repeat_interleave(2, 0).repeat_interleave(2, 1)
+    assert torch.equal(c["extra"]["polygon_mask"], m) and c["extra"]["polygon_mask"].dtype == torch.uint8
