@@ -17,6 +17,7 @@ from trumans_vision.body import (
     body_part_vertices,
     flip_map,
     joint_flip_map,
+    mannequin_dir,
     write_mannequins,
 )
 from trumans_vision.body import mannequin as mq
@@ -27,20 +28,20 @@ from trumans_vision.io import safe_load_pickle
 
 
 @pytest.fixture(scope="session")
-def mq_root(tmp_path_factory):
+def mq_root():
+    """The user-cache mannequins (generated on first use; read-only here)."""
     torch.set_num_threads(1)
-    root = tmp_path_factory.mktemp("mannequins")
-    write_mannequins(root)
-    return root
+    return mannequin_dir()
 
 
 @pytest.fixture()
 def cache_env(mq_root, tmp_path, monkeypatch):
     """A private cache already holding the mannequins (so mannequin_dir() does not regenerate)."""
-    shutil.copytree(mq_root, tmp_path / "cache" / f"mannequins-v{mq.MANNEQUIN_VERSION}")
+    folder = tmp_path / "cache" / mq_root.name
+    shutil.copytree(mq_root, folder)
     monkeypatch.setenv("TRUMANS_VISION_CACHE", str(tmp_path / "cache"))
     monkeypatch.delenv(model_mod.ENV_VAR, raising=False)
-    return tmp_path / "cache" / f"mannequins-v{mq.MANNEQUIN_VERSION}"
+    return folder
 
 
 def _create(root, model_type, **kw):
@@ -128,13 +129,15 @@ def test_flip_map_mirrors_exactly(mq_root, model_type):
 
 
 def test_generation_is_deterministic(mq_root):
+    mq._CACHE.pop("smpl", None)
     first = mq.generate("smpl", "female")
     mq._CACHE.pop("smpl")
     second = mq.generate("smpl", "female")
     assert first.keys() == second.keys()
     for k in first:
         assert np.array_equal(np.asarray(first[k]), np.asarray(second[k])), k
-    assert mq._npz_bytes(mq.generate("smplx")) == (mq_root / "smplx" / "SMPLX_NEUTRAL.npz").read_bytes()
+    # and byte-identical to the cached file written by another process
+    assert mq._pkl_bytes(second) == (mq_root / "smpl" / "SMPL_FEMALE.pkl").read_bytes()
 
 
 def test_meshes_are_closed(mq_root):
@@ -273,6 +276,8 @@ def test_cli_models(cache_env, tmp_path, capsys):
 
     assert main(["models", "mannequin", "--out", str(tmp_path / "out")]) == 0
     text = capsys.readouterr().out
+    paths = write_mannequins(tmp_path / "again", use_cache=True)
+    assert paths["smplx/male"].read_bytes() == (tmp_path / "out" / "smplx" / "SMPLX_MALE.npz").read_bytes()
     assert "10475" in text and "20908" in text and "6890" in text and "13776" in text
     assert (tmp_path / "out" / "smpl" / "SMPL_FEMALE.pkl").is_file()
     assert main(["models"]) == 0

@@ -148,12 +148,17 @@ def vertex_normals(verts: np.ndarray, faces: np.ndarray) -> np.ndarray:
     return np.where(norm > 0, n / np.maximum(norm, 1e-30), 0.0)
 
 
-def smooth_vertex_values(values: np.ndarray, faces: np.ndarray, iters: int, step: float) -> np.ndarray:
-    """Uniform-Laplacian diffusion of per-vertex values (V, C) over the mesh graph."""
+def smooth_vertex_values(values: np.ndarray, faces: np.ndarray, iters: int, step) -> np.ndarray:
+    """Uniform-Laplacian diffusion of per-vertex values (V, C) over the mesh graph.
+
+    ``step`` is a scalar or a per-vertex (V,) array in [0, 1]; each iteration replaces a value by
+    ``(1 - step) * value + step * mean(neighbours)`` (so rows summing to 1 keep summing to 1).
+    """
     n = values.shape[0]
     a = adjacency(faces, n)
     deg = np.asarray(a.sum(axis=1)).ravel()
     has = deg > 0
+    step = np.broadcast_to(np.asarray(step, dtype=np.float64), (n,))[has, None]
     out = values.astype(np.float64).copy()
     for _ in range(iters):
         avg = a @ out

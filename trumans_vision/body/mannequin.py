@@ -96,7 +96,7 @@ def _relax(x, faces, mirror, iters, step=0.5):
         lap = a @ x / deg - x
         n = _mesh.vertex_normals(x, faces)
         x = x + step * (lap - (lap * n).sum(1, keepdims=True) * n)
-        x = _symmetrize(_project(x, 2), mirror)
+        x = _symmetrize(_project(x, 1), mirror)
     return x
 
 
@@ -129,6 +129,7 @@ def _body_surface(model_type: str):
     x = _relax(x, faces, mirror, 4)
     x, faces, mirror = _mesh.split_edges_to(x, faces, mirror, target)
     x = _relax(x, faces, mirror, 6)
+    x = _symmetrize(_project(x, 2), mirror)
     ok, chi = _mesh.check_closed(faces)
     if not (ok and chi == 2 and len(x) == target):  # pragma: no cover
         raise RuntimeError("mannequin body is not a closed genus-0 surface")
@@ -162,30 +163,35 @@ def _uv_sphere(center: np.ndarray, radius: float):
 
 
 def _closest_face_bary(points, verts, faces):
-    """For each point, a face (near its nearest vertex) and barycentric coordinates of its projection."""
+    """For each point (P, 3): the closest face among those around its nearest vertex, and the
+    barycentric coordinates (P, 3) float32 of the point's projection clamped into that face."""
     used = np.unique(faces)
-    tree = cKDTree(verts[used])
-    _, nn = tree.query(points)
+    _, nn = cKDTree(verts[used]).query(points)
     nn = used[nn]
-    vf = {}
-    for fi, f in enumerate(faces):
-        for v in f:
-            vf.setdefault(int(v), []).append(fi)
-    fids, bary = [], []
-    for p, v in zip(points, nn):
-        best = None
-        for fi in vf[int(v)]:
-            a, b, c = verts[faces[fi]]
-            m = np.stack([b - a, c - a], 1)
-            uv, *_ = np.linalg.lstsq(m, p - a, rcond=None)
-            w = np.clip(np.array([1 - uv.sum(), uv[0], uv[1]]), 0, None)
-            w /= w.sum()
-            d = np.linalg.norm(w @ verts[faces[fi]] - p)
-            if best is None or d < best[0] - 1e-12:
-                best = (d, fi, w)
-        fids.append(best[1])
-        bary.append(best[2])
-    return np.array(fids, dtype=np.int64), np.array(bary, dtype=np.float32)
+    # faces around each vertex, padded with -1
+    order = np.argsort(faces.ravel(), kind="stable")
+    vert_of = faces.ravel()[order]
+    face_of = order // 3
+    start = np.searchsorted(vert_of, nn, "left")
+    count = np.searchsorted(vert_of, nn, "right") - start
+    k = int(count.max())
+    slot = start[:, None] + np.arange(k)[None]
+    valid = np.arange(k)[None] < count[:, None]
+    cand = np.where(valid, face_of[np.minimum(slot, len(face_of) - 1)], 0)
+    a, b, c = (verts[faces[cand][..., i]] for i in range(3))
+    e0, e1, d = b - a, c - a, points[:, None] - a
+    d00, d01, d11 = (e0 * e0).sum(-1), (e0 * e1).sum(-1), (e1 * e1).sum(-1)
+    d20, d21 = (d * e0).sum(-1), (d * e1).sum(-1)
+    den = np.maximum(d00 * d11 - d01 * d01, 1e-30)
+    v = (d11 * d20 - d01 * d21) / den
+    w = (d00 * d21 - d01 * d20) / den
+    bary = np.clip(np.stack([1 - v - w, v, w], -1), 0.0, None)
+    bary /= bary.sum(-1, keepdims=True)
+    proj = bary[..., :1] * a + bary[..., 1:2] * b + bary[..., 2:] * c
+    dist = np.where(valid, np.linalg.norm(proj - points[:, None], axis=-1), np.inf)
+    best = dist.argmin(1)
+    rows = np.arange(len(points))
+    return cand[rows, best].astype(np.int64), bary[rows, best].astype(np.float32)
 
 
 def _on_surface(points: np.ndarray) -> np.ndarray:
@@ -230,7 +236,7 @@ def _owner_index(names: list[str], model_type: str) -> np.ndarray:
 def _skin_weights(owners: np.ndarray, faces_body: np.ndarray, nv: int, nj: int, step: float) -> np.ndarray:
     w = np.zeros((nv, nj))
     w[np.arange(nv), owners] = 1.0
-    w = _mesh.smooth_vertex_values(w, faces_body, iters=8, step=step)
+    w = _mesh.smooth_vertex_values(w, faces_body, iters=16, step=step)
     w[w < 1e-7] = 0.0
     return w / w.sum(1, keepdims=True)
 
@@ -388,7 +394,10 @@ def _geometry(model_type: str) -> dict:
     normals = _sdf.sdf_gradient(verts)
     normals /= np.maximum(np.linalg.norm(normals, axis=1, keepdims=True), 1e-12)
     radius = _sdf.local_radius(verts)
-    step = 0.5 if model_type == "smplx" else 0.5 * _BODY_VERTS["smpl"] / _BODY_VERTS["smplx"]
+    # blend widths follow the limb thickness (wide at the hips, narrow at the finger joints) and are
+    # the same in metres for both resolutions (diffusion length ~ edge length * sqrt(steps))
+    res = 1.0 if model_type == "smplx" else _BODY_VERTS["smpl"] / _BODY_VERTS["smplx"]
+    step = 0.5 * res * np.clip(radius / 0.07, 0.12, 1.0)
     nj = sk.num_joints(model_type)
     weights = _skin_weights(owners, faces[:nbf], nv, nj, step)
     # mirror-symmetrize the weights: w[mirror[i], flip(j)] == w[i, j]
@@ -501,24 +510,44 @@ def _pkl_bytes(arrays: dict) -> bytes:
     return pickle.dumps(dict(arrays), protocol=2)
 
 
-def write_mannequins(out_dir: str | Path) -> dict[str, Path]:
+def write_mannequins(out_dir: str | Path, *, use_cache: bool = True) -> dict[str, Path]:
     """Write the six mannequin files under ``out_dir`` in the layout ``smplx.create(out_dir, ...)`` reads.
 
     Returns ``{"smplx/neutral": Path(".../smplx/SMPLX_NEUTRAL.npz"), ..., "smpl/female": ...}``.
-    Every file is written to a temporary name and renamed; the bytes are identical on every run.
+    Every file is written to a temporary name and renamed; the bytes are identical on every run, so
+    with ``use_cache`` the files are copied from a complete cache of this generator version when
+    there is one (see :func:`mannequin_dir`) instead of being generated again.
     """
     from ..io import atomic_write_bytes
 
     out_dir = Path(out_dir)
+    cached = _cache_folder()
+    from_cache = use_cache and _complete(cached) and cached.resolve() != out_dir.resolve()
     paths = {}
     for model_type in ("smplx", "smpl"):
         for gender in GENDERS:
-            arrays = generate(model_type, gender)
-            data = _npz_bytes(arrays) if model_type == "smplx" else _pkl_bytes(arrays)
-            path = out_dir / model_type / model_filename(model_type, gender)
-            atomic_write_bytes(path, data)
-            paths[f"{model_type}/{gender}"] = path
+            rel = Path(model_type) / model_filename(model_type, gender)
+            if from_cache:
+                data = (cached / rel).read_bytes()
+            else:
+                arrays = generate(model_type, gender)
+                data = _npz_bytes(arrays) if model_type == "smplx" else _pkl_bytes(arrays)
+            atomic_write_bytes(out_dir / rel, data)
+            paths[f"{model_type}/{gender}"] = out_dir / rel
     return paths
+
+
+def generator_digest() -> str:
+    """Short hash of the generator's source files: a cache made by other code is never reused."""
+    h = hashlib.sha256(str(MANNEQUIN_VERSION).encode())
+    here = Path(__file__).resolve().parent
+    for name in ("mannequin.py", "_sdf.py", "_mesh.py", "_shape.py", "skeleton.py"):
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:10]
+
+
+def _cache_folder() -> Path:
+    return cache_root() / f"mannequins-v{MANNEQUIN_VERSION}-{generator_digest()}"
 
 
 def cache_root() -> Path:
@@ -535,19 +564,19 @@ def _complete(d: Path) -> bool:
 
 
 def mannequin_dir() -> Path:
-    """The cached mannequin folder (``<cache>/mannequins-v<N>``), generated on first use.
+    """The cached mannequin folder (``<cache>/mannequins-v<N>-<source hash>``), generated on first use.
 
     Usable as ``smplx.create(mannequin_dir(), model_type="smplx", ...)``. Generation writes into a
     temporary folder that is renamed into place, so concurrent first uses are safe.
     """
-    final = cache_root() / f"mannequins-v{MANNEQUIN_VERSION}"
+    final = _cache_folder()
     if _complete(final):
         return final
     final.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=".mannequins-", dir=final.parent))
     try:
         t0 = time.perf_counter()
-        write_mannequins(tmp)
+        write_mannequins(tmp, use_cache=False)
         (tmp / "README.txt").write_text(
             "trumans-vision mannequin body models (generated, NOT the licensed SMPL/SMPL-X models).\n"
             f"version {MANNEQUIN_VERSION}, generated in {time.perf_counter() - t0:.1f} s\n")

@@ -49,7 +49,7 @@ _BODY = {
     "left_elbow": (0.440, 0.440, -0.025),
     "left_wrist": (0.700, 0.440, -0.020),
     "jaw": (0.0, 0.620, 0.030),
-    "left_eye_smplhf": (0.032, 0.683, 0.085),
+    "left_eye_smplhf": (0.032, 0.683, 0.088),
 }
 
 # finger geometry in the left hand (wrist-relative base, direction angle in the xz plane (deg, + toward +z),
