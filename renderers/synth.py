@@ -198,7 +198,7 @@ def _render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static
 
 
 def synth_release(out: str | Path, *, frames: int = DEFAULT_FRAMES, seed: int = 0, video: bool = True,
-                  overwrite: bool = False, progress: bool = False) -> SynthRelease:
+                  overwrite: bool = False, progress: bool = False, threads: int | None = 1) -> SynthRelease:
     """Write the synthetic release into ``out`` and return what was written.
 
     Args:
@@ -206,7 +206,25 @@ def synth_release(out: str | Path, *, frames: int = DEFAULT_FRAMES, seed: int = 
         frames: frames per segment (>= 30); three segments are written (A, B, A_augment1).
         seed: picks scene names, start positions and the unused chair shapes.
         video: render the two ``.pkl.mp4`` videos (the slowest step).
+        progress: show a tqdm bar over the videos.
+        threads: torch intra-op threads while synthesising (restored afterwards; None leaves the setting).
+    The rasterizer runs many small ops, for which one thread is fastest on a shared machine (measured on
+    the 2-core box under load: 0.2 s per 648x484 frame with 1 thread, 2-3 s with 2).
     """
+    import torch
+
+    old = torch.get_num_threads()
+    if threads is not None:
+        torch.set_num_threads(int(threads))
+    try:
+        return _synth(out, frames=frames, seed=seed, video=video, overwrite=overwrite, progress=progress)
+    finally:
+        torch.set_num_threads(old)
+
+
+def _synth(out: str | Path, *, frames: int, seed: int, video: bool, overwrite: bool,
+           progress: bool) -> SynthRelease:
+    """The body of :func:`synth_release` (threads already set)."""
     import torch
     from tqdm import tqdm
 

@@ -14,11 +14,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import torch
-
     from trumans_vision.renderers.synth import synth_release
 
-    torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
     info = synth_release(args.out, frames=args.frames, seed=args.seed, video=not args.no_video,
                          overwrite=args.force, progress=True)
     t = info.timings
