@@ -28,7 +28,7 @@ import numpy as np
 from trumans_vision._checks import DataError
 
 __all__ = [
-    "DEFAULT_FOV_X_DEG", "DEFAULT_IMAGE_SIZE", "DEFAULT_K", "VIEW_KINDS", "HEAD_CHAIN",
+    "DEFAULT_FOV_X_DEG", "DEFAULT_IMAGE_SIZE", "DEFAULT_K", "VIEW_KINDS", "HEAD_CHAIN", "EGO_OFFSET",
     "Cameras", "ViewSpec", "default_intrinsics", "intrinsics_from_fov", "look_at",
     "recover_video_camera", "video_root_in_camera", "rest_pelvis", "head_transforms",
     "follow_cameras", "ego_cameras", "orbit_cameras_for", "file_cameras",
@@ -224,11 +224,15 @@ def head_transforms(body_pose, global_orient, transl, rest_joints) -> np.ndarray
     return T
 
 
-def ego_cameras(release, segment, *, body_model=None, K=None, forward_offset: float = 0.1) -> Cameras:
-    """Ego view: at the head joint (moved ``forward_offset`` m along the face so it sits in front of the
-    head mesh; 0 = exactly at the joint), looking along the head's forward (+z) axis, up = head +y.
+EGO_OFFSET = (0.0, 0.09, 0.12)
+"""Default ego-camera position in the head frame (m): 9 cm above the head joint (eye height) and 12 cm
+forward, i.e. just in front of the eyes, so the camera sits outside the head mesh."""
 
-    Uses the world-frame frame arrays of the segment (correct for augmented copies too).
+
+def ego_cameras(release, segment, *, body_model=None, K=None, offset=EGO_OFFSET) -> Cameras:
+    """Ego view from the head: camera at the head joint plus ``offset`` (x, y, z) metres in the head frame
+    (+z forward, +y up; ``(0, 0, 0)`` = exactly at the joint), looking along the head's forward (+z) axis,
+    image up = head +y. Uses the world-frame frame arrays of the segment (right for augmented copies too).
     """
     seg = _segment(release, segment)
     if body_model is None:
@@ -239,7 +243,7 @@ def ego_cameras(release, segment, *, body_model=None, K=None, forward_offset: fl
     p = release.body_params(fr)
     H = head_transforms(p["body_pose"], p["global_orient"], p["transl"], rj)
     fwd, up = H[:, :3, 2], H[:, :3, 1]
-    eye = H[:, :3, 3] + forward_offset * fwd
+    eye = H[:, :3, 3] + H[:, :3, :3] @ np.asarray(offset, dtype=np.float64)
     T = look_at(eye, eye + fwd, up)
     return Cameras("ego", default_intrinsics() if K is None else np.asarray(K, np.float64), T,
                    fr.astype(np.int64))

@@ -322,12 +322,20 @@ def test_orbit_ego_and_file_rigs(rel, bm, tmp_path):
         assert abs(np.linalg.norm((eye - centre)[[0, 2]]) - 2.0) < 1e-9 and abs(eye[1] - 1.5) < 1e-9
         p = T[:3, :3] @ centre + T[:3, 3]
         np.testing.assert_allclose(p[:2] / p[2] * 414.70108 + [324, 242], [324, 242], atol=1e-6)
-    ego = ego_cameras(rel, b.name, body_model=bm, forward_offset=0.0)
+    ego = ego_cameras(rel, b.name, body_model=bm, offset=(0.0, 0.0, 0.0))
     _, j = _pose(bm, rel.body_params(np.arange(b.start, b.stop)))
     eyes = -np.einsum("tji,tj->ti", ego.world_to_cam[:, :3, :3], ego.world_to_cam[:, :3, 3])
     np.testing.assert_allclose(eyes, j[:, 15], atol=1e-4)  # at the head joint
     z = ego.world_to_cam[:, 2, :3]  # camera forward in world
     assert (z[:10] @ np.array([1.0, 0.0, 0.0])).min() > 0.9  # segment B walks along +x
+    ego2 = ego_cameras(rel, b.name, body_model=bm)  # default: in front of the eyes
+    eyes2 = -np.einsum("tji,tj->ti", ego2.world_to_cam[:, :3, :3], ego2.world_to_cam[:, :3, 3])
+    d = eyes2 - eyes
+    np.testing.assert_allclose(np.linalg.norm(d, axis=1), math.hypot(0.09, 0.12), atol=1e-6)
+    assert ((d * z).sum(1) > 0.11).all()  # mostly forward along the view axis
+    # the head joint itself is behind the default ego camera: negative depth
+    pz = np.einsum("tj,tj->t", ego2.world_to_cam[:, 2, :3], j[:, 15]) + ego2.world_to_cam[:, 2, 3]
+    assert (pz < -0.1).all()
     # file rig: one fixed camera broadcast to every frame
     Tf = orbit[0].world_to_cam[0]
     np.savez(tmp_path / "cams.npz", K=DEFAULT_K, world_to_cam=Tf)
@@ -413,6 +421,10 @@ def test_missing_and_truncated_arrays(trumans_synth, tmp_path, capsys):
     assert code == 1 and "frame arrays disagree with seg_name.npy (120 frames): human_orient 119" in out
     with pytest.raises(FileNotFoundError, match="TRUMANS release folder not found"):
         TrumansRelease(tmp_path / "nowhere")
+    from trumans_vision.cli import main
+
+    assert main(["info", str(tmp_path / "nowhere")]) == 2
+    assert "nowhere: TRUMANS release folder not found" in capsys.readouterr().err
 
 
 def test_release_pickles_cleanly_for_workers(rel):
