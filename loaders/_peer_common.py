@@ -145,9 +145,15 @@ def _batch(body: Mapping) -> dict:
 
 def rest_pelvis(kind: str, gender: str, betas, model_path: str | None = None) -> np.ndarray:
     """Rest-pose pelvis (3,) in metres for ``betas`` (10,): the point the root rotation acts about."""
+    b = np.asarray(betas, dtype=np.float32).reshape(-1)
+    return _rest_pelvis_cached(kind, gender, b.tobytes(), model_path).copy()
+
+
+@functools.lru_cache(maxsize=256)
+def _rest_pelvis_cached(kind: str, gender: str, betas: bytes, model_path: str | None) -> np.ndarray:
     bm = body_model(kind, gender, model_path)
     with torch.no_grad():
-        j = bm.rest_joints(torch.as_tensor(np.asarray(betas), dtype=torch.float32).reshape(1, -1))
+        j = bm.rest_joints(torch.from_numpy(np.frombuffer(betas, dtype=np.float32).copy()).reshape(1, -1))
     return j[0, 0].double().numpy()
 
 
