@@ -6,6 +6,7 @@ import collections
 from pathlib import Path
 
 import numpy as np
+import torch
 
 from trumans_vision._checks import DataError, check_choice
 from trumans_vision.sample import make_sample
@@ -173,8 +174,6 @@ class PW3D:
                              sequence=seq["name"], frame=i, view=f"actor{p}", body_model=self.body_model,
                              keypoints2d=kp if has_kp else None)
         if not valid_cam:
-            import torch
-
             sample["has_body"] = torch.tensor(False)
         return self.transform(sample) if self.transform is not None else sample
 
