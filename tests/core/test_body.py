@@ -282,3 +282,25 @@ def test_cli_models(cache_env, tmp_path, capsys):
     assert (tmp_path / "out" / "smpl" / "SMPL_FEMALE.pkl").is_file()
     assert main(["models"]) == 0
     assert str(cache_env) in capsys.readouterr().out
+
+
+def test_shared_skeleton_and_gradients(cache_env):
+    bx, bs = BodyModel("smplx"), BodyModel("smpl")
+    betas = torch.linspace(-1, 1, 10)[None]
+    torch.testing.assert_close(bx.rest_joints(betas)[:, :22], bs.rest_joints(betas)[:, :22], atol=2e-3, rtol=0)
+    pose = torch.full((1, 63), 0.1, requires_grad=True)
+    out = bx({"body_pose": pose})
+    out.joints[0, 20].sum().backward()  # the left wrist depends on the left arm chain only
+    g = pose.grad.reshape(21, 3).norm(dim=1)
+    chain = [2, 5, 8, 12, 15, 17]  # body_pose rows of spine1, spine2, spine3, left_collar, shoulder, elbow
+    assert (g[chain] > 0).all() and g[[0, 3, 6, 9, 10, 11]].abs().max() == 0
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_body_model_on_cuda(cache_env):
+    cpu, gpu = BodyModel("smplx"), BodyModel("smplx", device="cuda")
+    pose = torch.randn(4, 63, generator=torch.Generator().manual_seed(1)) * 0.3
+    out = gpu({"body_pose": pose})  # inputs on the CPU are moved to the model's device
+    assert out.vertices.device.type == "cuda" and gpu.faces.device.type == "cuda"
+    torch.testing.assert_close(out.vertices.cpu(), cpu({"body_pose": pose}).vertices, atol=1e-4, rtol=0)
