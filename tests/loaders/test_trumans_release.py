@@ -447,3 +447,34 @@ def test_posed_objects(rel, trumans_synth):
     (bottle,) = rel.posed_objects(b.start + 3)
     assert bottle.name == "bottle_01"
     assert abs(bottle.vertices[:, 1].min() - trumans_synth.table["top"]) < 1e-5  # stands on the table
+
+
+def test_object_arrays_and_plain_pickles_are_read_safely(tmp_path):
+    """Real-release variants: str arrays stored as pickled object arrays, Object_pose as a plain pickle."""
+    import pickle
+
+    root = tmp_path / "rel"
+    root.mkdir()
+    names = np.array(["s1", "s1", "s2_augment3", "s2_augment3", "s2_augment3"], dtype=object)
+    np.save(root / "seg_name.npy", names, allow_pickle=True)
+    np.save(root / "scene_list.npy", np.array(["zz-copy", "aa"], dtype=object), allow_pickle=True)
+    np.save(root / "scene_flag.npy", np.array([1, 1, 0, 0, 0]))
+    r = TrumansRelease(root)
+    assert [(s.name, s.base, s.start, s.stop, s.scene) for s in r.segments] == [
+        ("s1", "s1", 0, 2, "aa"), ("s2_augment3", "s2", 2, 5, "zz-copy")]
+    (root / "Object_all" / "Object_pose").mkdir(parents=True)
+    (root / "Object_all" / "Object_pose" / "s1.npy").write_bytes(pickle.dumps(
+        {"cup": {"location": np.zeros((2, 3)), "rotation": np.array([[0.0, 0.0, np.pi / 2]] * 2)}}))
+    tr = r.object_tracks("s1")["cup"]
+    np.testing.assert_allclose(tr.matrices()[0, :3, :3] @ [1.0, 0, 0], [0, 1.0, 0], atol=1e-12)  # Rz(90)
+    # a pickle that asks for code is refused, naming the file
+    (root / "Object_all" / "Object_pose" / "s1.npy").write_bytes(pickle.dumps({"x": print}))
+    with pytest.raises(DataError, match="s1.npy: refused to load global builtins.print"):
+        r.object_tracks("s1")
+    (root / "Actions").mkdir()
+    (root / "Actions" / "s1.txt").write_text("0\t5\tpick up the cup\r\n\n7 9 no tabs\n")
+    with pytest.raises(DataError, match=r"Actions/s1.txt:3: expected 'start<TAB>end<TAB>text'"):
+        r.actions("s1")
+    (root / "Actions" / "s1.txt").write_text("0\t5\tpick up the cup\r\n12\t30\tput\tit down\n")
+    assert r.actions("s1") == [Action(0, 5, "pick up the cup"), Action(12, 30, "put\tit down")]
+    assert r.actions("s2_augment3") == [] and not r.has_actions("s2")
