@@ -137,3 +137,16 @@ def test_object_array_with_code_is_refused(tmp_path):
     with pytest.raises(DataError) as e:
         DAMON(tmp_path, "train")
     assert "\n" not in str(e.value) and not target.exists()
+
+
+def test_extras_collate_after_a_crop(damon):
+    from torch.utils.data import DataLoader
+    from trumans_vision.loaders.damon import DAMON
+    from trumans_vision.loaders.transforms import CropAroundBox
+
+    root, _ = damon
+    ds = DAMON(root, "train", extras=True, transform=CropAroundBox((32, 32)))
+    batch = next(iter(DataLoader(ds, batch_size=3)))
+    assert batch["image"].shape == (3, 3, 32, 32) and batch["extra"]["polygon_mask"].shape == (3, 32, 32)
+    assert batch["extra"]["has_polygon"].all() and len(batch["extra"]["objectwise"]) == 3
+    assert batch["extra"]["polygon_mask"].dtype == torch.uint8 and batch["extra"]["polygon_mask"].max() == 1
