@@ -144,3 +144,18 @@ def test_mannequin_round_trip_keeps_contact():
         vs, vx = sm({"betas": torch.zeros(1, 10)}).vertices[0], sx({"betas": torch.zeros(1, 10)}).vertices[0]
     err = (fwd.vertices(vs) - vx).norm(dim=-1)
     assert float(err.median()) < 0.01
+
+
+def test_written_correspondences_are_found_in_the_model_folder(tmp_path):
+    pytest.importorskip("trumans_vision.body")
+    from trumans_vision.body import write_mannequins
+    from trumans_vision.contact.transfer import _between_cached, write_correspondences
+
+    write_mannequins(tmp_path)
+    paths = write_correspondences(tmp_path, tmp_path)
+    assert sorted(paths) == ["smpl2smplx.npz", "smplx2smpl.npz"]
+    _between_cached.cache_clear()
+    t = VertexTransfer.between("smplx", "smpl", tmp_path)
+    assert t.origin == str(tmp_path / "smplx2smpl.npz") and t.num_target == 6890
+    ref = VertexTransfer.between("smplx", "smpl")
+    assert (t.matrix != ref.matrix).nnz == 0  # same models, same map

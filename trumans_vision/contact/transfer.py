@@ -35,6 +35,7 @@ __all__ = [
     "load_correspondence",
     "transfer_labels",
     "transfer_vertices",
+    "write_correspondences",
 ]
 
 _NUM_VERTICES = {"smplx": 10475, "smpl": 6890}
@@ -43,6 +44,8 @@ OFFICIAL_FILES = {
     ("smplx", "smpl"): ("smplx2smpl_deftrafo_setup.pkl", "smplx_to_smpl.pkl"),
     ("smpl", "smplx"): ("smpl2smplx_deftrafo_setup.pkl",),
 }
+# Files this project writes (:func:`write_correspondences`), found after the official ones.
+WRITTEN_FILES = {("smplx", "smpl"): ("smplx2smpl.npz",), ("smpl", "smplx"): ("smpl2smplx.npz",)}
 _SUBDIRS = ("", "transfer", "model_transfer", "transfer_data", "smplx", "smpl")
 # Globals a correspondence pickle may need beyond numpy arrays: scipy sparse matrices (old and new module
 # names) and the default object reconstructor of protocols 0/1. Nothing here runs code from the file.
@@ -348,12 +351,25 @@ def find_official_file(source: str, target: str, model_path: str | Path | None) 
     if model_path is None:
         return None
     root = Path(model_path)
-    for name in OFFICIAL_FILES.get((source, target), ()):
+    for name in OFFICIAL_FILES.get((source, target), ()) + WRITTEN_FILES.get((source, target), ()):
         for sub in _SUBDIRS:
             p = root / sub / name
             if p.is_file():
                 return p
     return None
+
+
+def write_correspondences(out_dir: str | Path, model_path: str | Path | None = None) -> dict[str, Path]:
+    """Write ``smpl2smplx.npz`` and ``smplx2smpl.npz`` (CSR, scipy ``save_npz``) for the body models in
+    ``model_path`` (default: ``$TRUMANS_VISION_BODY_MODELS``, else the mannequins) into ``out_dir``.
+
+    :meth:`VertexTransfer.between` finds them when ``out_dir`` is the body-model folder.
+    """
+    out = Path(out_dir)
+    paths = {}
+    for (src, tgt), (name,) in WRITTEN_FILES.items():
+        paths[name] = VertexTransfer.between(src, tgt, model_path).save(out / name)
+    return paths
 
 
 @functools.lru_cache(maxsize=8)
