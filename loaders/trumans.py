@@ -559,10 +559,13 @@ class TrumansRelease:
             some = ", ".join(list(self._segment_index)[:5])
             raise KeyError(f"segment {name!r} not in {self.path('seg_name.npy')} (e.g. {some})") from None
 
+    @cached_property
+    def _starts(self) -> np.ndarray:
+        return np.array([s.start for s in self.segments], dtype=np.int64)
+
     def segment_of(self, frame: int) -> Segment:
         """The segment holding global frame ``frame``."""
-        starts = [s.start for s in self.segments]
-        i = int(np.searchsorted(starts, frame, side="right")) - 1
+        i = int(np.searchsorted(self._starts, frame, side="right")) - 1
         if frame < 0 or frame >= len(self) or i < 0:
             raise IndexError(f"frame {frame} out of range [0, {len(self)})")
         return self.segments[i]

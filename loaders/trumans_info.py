@@ -68,8 +68,13 @@ def _count(rep: ReleaseReport, what: str, items: list[str], limit: int = 5) -> s
     return f"{what}: {', '.join(items[:limit])}{more}"
 
 
-def inspect_release(root: str | Path, *, deep: bool = False) -> ReleaseReport:
-    """Check a release folder; ``deep=True`` also decodes every video frame (slow)."""
+def inspect_release(root: str | Path, *, deep: bool = False, quick: bool = False) -> ReleaseReport:
+    """Check a release folder.
+
+    Default: headers of every array, every scene/chair file's presence, every per-segment pickle loaded
+    and every video opened (frame count, size, last needed frame decoded). ``quick=True`` only checks that
+    per-segment files exist; ``deep=True`` also decodes every video frame (slow, exact counts).
+    """
     root = Path(root)
     rep = ReleaseReport(root)
     if not root.is_dir():
@@ -200,6 +205,8 @@ def inspect_release(root: str | Path, *, deep: bool = False) -> ReleaseReport:
                     rep.missing.append(str(p.relative_to(root)))
                     rep.errors.append(f"{p}: missing")
                     continue
+                if quick:
+                    continue
                 try:
                     d = rel.smplx_result(s.name, in_cam=in_cam)
                     if len(d["global_orient"]) < need:
@@ -213,7 +220,7 @@ def inspect_release(root: str | Path, *, deep: bool = False) -> ReleaseReport:
         if not p.is_file():
             rep.missing.append(str(p.relative_to(root)))
             rep.errors.append(f"{p}: video missing")
-        elif not s.is_augmented or p.name.startswith(s.name):
+        elif not quick and (not s.is_augmented or p.name.startswith(s.name)):
             try:
                 with rel.video(s.name) as vr:
                     n = vr.count_frames() if deep else vr.reported_frame_count

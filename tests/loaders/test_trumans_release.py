@@ -478,3 +478,18 @@ def test_object_arrays_and_plain_pickles_are_read_safely(tmp_path):
     (root / "Actions" / "s1.txt").write_text("0\t5\tpick up the cup\r\n12\t30\tput\tit down\n")
     assert r.actions("s1") == [Action(0, 5, "pick up the cup"), Action(12, 30, "put\tit down")]
     assert r.actions("s2_augment3") == [] and not r.has_actions("s2")
+
+
+def test_truncated_pickle(trumans_synth, tmp_path, capsys):
+    root = _copy(trumans_synth, tmp_path)
+    seg = trumans_synth.segments[1]["name"]
+    p = root / "smplx_result_in_cam" / f"{seg}_smplx_results.pkl"
+    p.write_bytes(p.read_bytes()[:5000])
+    r = TrumansRelease(root)
+    with pytest.raises(DataError, match=f"{seg}_smplx_results.pkl: not a readable pickle"):
+        follow_cameras(r, seg)
+    code, out = _info(root, capsys)
+    assert code == 1 and f"error: {p}: not a readable pickle" in out
+    from trumans_vision.cli import main
+
+    assert main(["info", "--quick", str(root)]) == 0  # --quick only checks presence

@@ -8,6 +8,8 @@ import argparse
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("root", nargs="?", help="a TRUMANS release folder (Data_release/); omit for toolkit info")
     parser.add_argument("--deep", action="store_true", help="decode every video frame (slow, exact frame counts)")
+    parser.add_argument("--quick", action="store_true",
+                        help="only check that per-segment pickles and videos exist (do not open them)")
     parser.add_argument("--quiet", action="store_true", help="print only errors, warnings and the summary")
 
 
@@ -29,7 +31,7 @@ def run(args: argparse.Namespace) -> int:
 
     if not Path(args.root).is_dir():
         raise FileNotFoundError(f"{args.root}: TRUMANS release folder not found")
-    rep = inspect_release(args.root, deep=args.deep)
+    rep = inspect_release(args.root, deep=args.deep, quick=args.quick)
     for line in rep.lines():
         if args.quiet and line.startswith(("present:", "missing:")):
             continue
