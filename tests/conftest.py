@@ -11,8 +11,6 @@ def trumans_synth(tmp_path_factory):
 
     Treat the folder as read-only; tests that damage files copy it first.
     """
-    import torch
     from trumans_vision.renderers.synth import synth_release
 
-    torch.set_num_threads(1)
     return synth_release(tmp_path_factory.mktemp("trumans") / "Data_release", frames=40, seed=0)

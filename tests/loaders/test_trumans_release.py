@@ -493,3 +493,14 @@ def test_truncated_pickle(trumans_synth, tmp_path, capsys):
     from trumans_vision.cli import main
 
     assert main(["info", "--quick", str(root)]) == 0  # --quick only checks presence
+
+
+def test_look_at_matches_the_renderers_definition():
+    from trumans_vision.loaders.trumans_cameras import look_at
+    from trumans_vision.renderers.views import look_at as look_at_r
+
+    rng = np.random.default_rng(5)
+    eye, target = rng.normal(size=(8, 3)), rng.normal(size=(8, 3))
+    np.testing.assert_allclose(look_at(eye, target), look_at_r(eye, target).double().numpy(), atol=1e-6)
+    T = look_at([0.0, 1.0, 3.0], [0.0, 1.0, 0.0])  # OpenCV axes: x right, y down, z forward
+    np.testing.assert_allclose(T[:3, :3] @ [1.0, 2.0, 0.0] + T[:3, 3], [1.0, -1.0, 3.0], atol=1e-12)
