@@ -2,7 +2,8 @@
 
 ``trumans-vision models`` prints the summary of the cached mannequins (generating them on first use);
 ``trumans-vision models mannequin --out DIR`` writes the six files as ``smplx.create(DIR, ...)`` reads
-them (DIR/smplx/SMPLX_{NEUTRAL,MALE,FEMALE}.npz, DIR/smpl/SMPL_{NEUTRAL,MALE,FEMALE}.pkl).
+them (DIR/smplx/SMPLX_{NEUTRAL,MALE,FEMALE}.npz, DIR/smpl/SMPL_{NEUTRAL,MALE,FEMALE}.pkl);
+``trumans-vision models correspondence --out DIR`` writes the SMPL <-> SMPL-X vertex maps.
 """
 
 from __future__ import annotations
@@ -16,6 +17,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     m = sub.add_parser("mannequin", help="write the mannequin model files to a folder",
                        description="Write the six mannequin model files under --out and print their summary.")
     m.add_argument("--out", required=True, type=Path, help="output folder (smplx/ and smpl/ are created in it)")
+    c = sub.add_parser("correspondence", help="write the SMPL <-> SMPL-X vertex correspondences",
+                       description="Write smpl2smplx.npz and smplx2smpl.npz (sparse vertex maps) for the body "
+                                   "models in --model-path (default: $TRUMANS_VISION_BODY_MODELS, else the "
+                                   "mannequins).")
+    c.add_argument("--out", required=True, type=Path, help="output folder")
+    c.add_argument("--model-path", type=Path, default=None, help="body-model folder (smplx.create layout)")
 
 
 def summary_lines(root: Path) -> list[str]:
@@ -46,6 +53,12 @@ def run(args: argparse.Namespace) -> int:
     """Print the summary (and write the files for ``mannequin``); exit 0."""
     from ..body.mannequin import mannequin_dir, write_mannequins
 
+    if getattr(args, "models_command", None) == "correspondence":
+        from ..contact.transfer import write_correspondences
+
+        for name, path in write_correspondences(args.out, args.model_path).items():
+            print(f"wrote {name}: {path}")
+        return 0
     if getattr(args, "models_command", None) == "mannequin":
         out = Path(args.out)
         if out.exists() and not out.is_dir():
