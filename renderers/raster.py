@@ -21,15 +21,13 @@ import torch
 
 from trumans_vision._checks import check_dtype, check_shape
 
+from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, tiled_index
 from ._clip import _dist, clip_planes, clip_triangles
 
 __all__ = ["Fragments", "rasterize", "interpolate"]
 
-SUBPIXEL_BITS = 8          # vertex snapping: 1/256 pixel
 GUARD_PIXELS = 4096.0      # guard band beyond the image kept after clipping (bounds integer magnitudes)
-TILE = 16                  # large triangles are rasterized in TILE x TILE pixel tiles
-CHUNK = 1 << 18            # candidate (triangle, pixel) pairs evaluated at once: bounds memory
-_LOW32 = (1 << 32) - 1
+RESOLVE_CHUNK = 1 << 16    # pixels resolved at once
 
 
 @dataclass
@@ -62,20 +60,30 @@ def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
 def _face_setup(v: torch.Tensor, faces: torch.Tensor, Kinv: torch.Tensor):
     """Per-face plane data in pixel-index coordinates (pixel (u, v) centre at u + 0.5, v + 0.5).
 
-    Returns ``lin (F, 3, 3)``: rows (den, w1, w2) as (c_u, c_v, c_0) linear forms of the pixel index, with
-    ``b1 = w1 / den``, ``b2 = w2 / den`` the perspective-correct barycentrics of the ray through the pixel
-    centre, ``zplane (F, 3)``: the linear form of 1 / depth, and ``An (F,)`` = A . n (n = (B-A) x (C-A)),
-    positive for back faces. Written relative to vertex A so distant small faces stay precise in float32.
+    With d the ray through a pixel centre and n = (B - A) x (C - A): 1 / depth = d . n / (A . n) and the
+    perspective-correct barycentrics are b1 = d . ((C - A) x A) * depth / (A . n), b2 = d . (A x (B - A))
+    * depth / (A . n) (all linear in the pixel index (u, v) up to the depth factor; written relative to
+    vertex A so distant small faces stay precise in float32).
+    Returns ``table (F + 1, 8)``: row 0 is the background (zeros), row f + 1 holds face f's forms (c_u,
+    c_v, c_0) of b1 / depth (columns 0-2) and b2 / depth (3-5), and 1 (6); ``zplane (3, F)``: the form of
+    1 / depth; ``An (F,)`` = A . n, positive for back faces.
     """
-    a, b, c = v[faces[:, 0]], v[faces[:, 1]], v[faces[:, 2]]
+    vt = v.T.contiguous()
+    a, b, c = vt[:, faces[:, 0]], vt[:, faces[:, 1]], vt[:, faces[:, 2]]      # (3, F)
     e1, e2 = b - a, c - a
-    n = _cross(e1, e2)
-    An = (a * n).sum(-1)
-    rows = torch.stack([n, _cross(e2, a), _cross(a, e1)], 1)      # (F, 3, 3): den, w1, w2 as 3-vectors
-    lin = rows @ Kinv                                              # coefficients of (u + .5, v + .5, 1)
-    lin = torch.cat([lin[..., :2], (lin[..., 2] + 0.5 * (lin[..., 0] + lin[..., 1]))[..., None]], -1)
-    zplane = lin[:, 0] / An[:, None]
-    return lin, zplane, An
+    n = _cross(e1.T, e2.T).T
+    An = a[0] * n[0] + a[1] * n[1] + a[2] * n[2]
+    k00, k01, k02, k11, k12 = (float(Kinv[0, 0]), float(Kinv[0, 1]), float(Kinv[0, 2]), float(Kinv[1, 1]),
+                               float(Kinv[1, 2]))
+    table = torch.zeros(faces.shape[0] + 1, 8, dtype=torch.float32, device=v.device)
+    zplane = torch.empty(3, faces.shape[0], dtype=torch.float32, device=v.device)
+    for q, dst in ((n, zplane), (_cross(e2.T, a.T).T, table[1:, 0:3].T), (_cross(a.T, e1.T).T, table[1:, 3:6].T)):
+        cu = q[0] * k00
+        cv = q[0] * k01 + q[1] * k11
+        c0 = q[0] * k02 + q[1] * k12 + q[2] + 0.5 * (cu + cv)
+        dst[0], dst[1], dst[2] = cu / An, cv / An, c0 / An
+    table[1:, 6] = 1.0
+    return table, zplane, An
 
 
 def _project(p: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
@@ -86,129 +94,139 @@ def _project(p: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
 
 
 def _snap(uv: torch.Tensor) -> torch.Tensor:
-    return torch.round(uv * float(1 << SUBPIXEL_BITS)).to(torch.int64)
+    return torch.round(uv * float(1 << SUB)).to(torch.int64)
 
 
-def _raster_setup(XY: torch.Tensor, fid: torch.Tensor, height: int, width: int):
-    """Integer edge functions and pixel bounding boxes of screen triangles ``XY (N, 3, 2)`` (snapped ints).
+class _Workspace:
+    """Buffers reused across calls of the same image size and device (allocation dominated large frames)."""
 
-    Edge k of a counter-clockwise (positive area in x-right/y-down pixel axes) triangle is
-    ``E = A * px + B * py + C`` in subpixel units, >= 0 inside; C already holds the -1 bias of edges that
-    are not top-left, so the coverage test is ``E >= 0`` everywhere.
+    _cache: dict = {}
+
+    def __init__(self, height: int, width: int, device: torch.device):
+        self.nty, self.ntx = (height + TILE - 1) // TILE + 1, (width + TILE - 1) // TILE + 1
+        n = self.nty * self.ntx * TT
+        self.zbuf = torch.empty(n, dtype=torch.int64, device=device)
+        rows = torch.arange(self.nty * TILE, device=device)
+        cols = torch.arange(self.ntx * TILE, device=device)
+        rp, cp = tiled_index(rows, cols, self.ntx)
+        idx = (rp[:, None] + cp[None, :]).reshape(-1)
+        self.u = torch.empty(n, dtype=torch.float32, device=device)
+        self.v = torch.empty(n, dtype=torch.float32, device=device)
+        self.u[idx] = cols.float().repeat(self.nty * TILE)
+        self.v[idx] = rows.float().repeat_interleave(self.ntx * TILE)
+        self.depth = torch.empty(n, dtype=torch.float32, device=device)
+        self.face = torch.empty(n, dtype=torch.int64, device=device)
+        self.bary = torch.empty(n, 3, dtype=torch.float32, device=device)
+        self.scratch = Scratch(device)
+        self.g = torch.empty(RESOLVE_CHUNK, 8, dtype=torch.float32, device=device)
+        self.kb = torch.empty(RESOLVE_CHUNK, dtype=torch.int64, device=device)
+        self.r = torch.empty(RESOLVE_CHUNK, dtype=torch.float32, device=device)
+        self.ib = torch.empty(RESOLVE_CHUNK, dtype=torch.int64, device=device)
+
+    @classmethod
+    def get(cls, height: int, width: int, device: torch.device) -> _Workspace:
+        key = (height, width, str(device))
+        ws = cls._cache.get(key)
+        if ws is None:
+            if len(cls._cache) >= 4:
+                cls._cache.pop(next(iter(cls._cache)))
+            ws = cls._cache[key] = cls(height, width, device)
+        return ws
+
+    def untile(self, x: torch.Tensor, height: int, width: int, out: torch.Tensor | None = None) -> torch.Tensor:
+        """Copy a tiled buffer ``x (tiles * TT, *tail)`` into an image ``(height, width, *tail)``."""
+        tail = tuple(x.shape[1:])
+        if out is None:
+            out = torch.empty((height, width) + tail, dtype=x.dtype, device=x.device)
+        t = x.view(self.nty, self.ntx, TILE, TILE, *tail)
+        rest = tuple(range(4, 4 + len(tail)))
+        hy, wx = height // TILE, width // TILE
+        h16, w16, rh, rw = hy * TILE, wx * TILE, height - hy * TILE, width - wx * TILE
+        if hy and wx:
+            out[:h16, :w16].unflatten(1, (wx, TILE)).unflatten(0, (hy, TILE)).copy_(
+                t[:hy, :wx].permute(0, 2, 1, 3, *rest))
+        if hy and rw:
+            out[:h16, w16:].unflatten(0, (hy, TILE)).copy_(t[:hy, wx, :, :rw])
+        if rh and wx:
+            out[h16:, :w16].unflatten(1, (wx, TILE)).copy_(t[hy, :wx, :rh].permute(1, 0, 2, *(r - 1 for r in rest)))
+        if rh and rw:
+            out[h16:, w16:].copy_(t[hy, wx, :rh, :rw])
+        return out
+
+
+def _resolve(ws: _Workspace, table: torch.Tensor) -> None:
+    """Depth, face id and barycentrics of the winning face of every pixel, in the tiled layout.
+
+    Depth comes from the key (1 / z bits); barycentrics b1 = w1'(u, v) * depth, b2 = w2'(u, v) * depth with
+    the face's linear forms w' = w / (A . n) gathered from ``table`` (row 0 = background: all zero).
     """
-    X, Y = XY[..., 0], XY[..., 1]
-    area = (X[:, 1] - X[:, 0]) * (Y[:, 2] - Y[:, 0]) - (Y[:, 1] - Y[:, 0]) * (X[:, 2] - X[:, 0])
+    n = ws.zbuf.numel()
+    for c0 in range(0, n, RESOLVE_CHUNK):
+        c1 = min(c0 + RESOLVE_CHUNK, n)
+        k = c1 - c0
+        s = slice(c0, c1)
+        key = ws.zbuf[s]
+        ib = torch.bitwise_and(key, LOW32, out=ws.ib[:k])
+        ib.neg_().add_(LOW32)                                       # table row: 0 = background
+        g = torch.index_select(table, 0, ib, out=ws.g[:k])           # (k, 8)
+        hi = torch.bitwise_right_shift(key, 32, out=ws.kb[:k])
+        depth = ws.depth[s]
+        depth.view(torch.int32).copy_(hi)                           # the float32 bits of 1 / z
+        depth.clamp_(min=1e-30).reciprocal_()
+        u, v = ws.u[s], ws.v[s]
+        b = ws.bary[s]
+        for j in (1, 2):
+            w = torch.mul(g[:, 3 * j - 3], u, out=ws.r[:k])
+            w.addcmul_(g[:, 3 * j - 2], v)
+            w += g[:, 3 * j - 1]
+            torch.mul(w, depth, out=b[:, j])
+        torch.sub(g[:, 6], b[:, 1], out=b[:, 0])
+        b[:, 0] -= b[:, 2]
+        depth *= g[:, 6]
+        torch.sub(ib, 1, out=ws.face[s])
+
+
+def _draw(ws, XY, fid, zplane, height, width):
+    if fid.numel() == 0:
+        return
+    X, Y = XY[..., 0].T, XY[..., 1].T                                # (3, N)
+    area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
     flip = area < 0
-    X = torch.where(flip[:, None], X[:, [0, 2, 1]], X)
-    Y = torch.where(flip[:, None], Y[:, [0, 2, 1]], Y)
-    h = 1 << (SUBPIXEL_BITS - 1)
-    lo_x = -((h - X.amin(1)) >> SUBPIXEL_BITS)
-    hi_x = (X.amax(1) - h) >> SUBPIXEL_BITS
-    lo_y = -((h - Y.amin(1)) >> SUBPIXEL_BITS)
-    hi_y = (Y.amax(1) - h) >> SUBPIXEL_BITS
+    X = torch.where(flip, X[[0, 2, 1]], X)
+    Y = torch.where(flip, Y[[0, 2, 1]], Y)
+    lo_x = -((HALF - torch.minimum(torch.minimum(X[0], X[1]), X[2])) >> SUB)
+    hi_x = (torch.maximum(torch.maximum(X[0], X[1]), X[2]) - HALF) >> SUB
+    lo_y = -((HALF - torch.minimum(torch.minimum(Y[0], Y[1]), Y[2])) >> SUB)
+    hi_y = (torch.maximum(torch.maximum(Y[0], Y[1]), Y[2]) - HALF) >> SUB
+    small = ((hi_x - lo_x) < TILE) & ((hi_y - lo_y) < TILE)         # unclipped box: int32-safe windows
     lo_x, lo_y = lo_x.clamp(min=0), lo_y.clamp(min=0)
     hi_x, hi_y = hi_x.clamp(max=width - 1), hi_y.clamp(max=height - 1)
     ok = (area != 0) & (lo_x <= hi_x) & (lo_y <= hi_y)
-    X, Y, fid = X[ok], Y[ok], fid[ok]
-    lo_x, hi_x, lo_y, hi_y = lo_x[ok], hi_x[ok], lo_y[ok], hi_y[ok]
-    i, j = [0, 1, 2], [1, 2, 0]
-    Xi, Yi, Xj, Yj = X[:, i], Y[:, i], X[:, j], Y[:, j]
-    dx, dy = Xj - Xi, Yj - Yi
-    top_left = ((dy == 0) & (dx > 0)) | (dy < 0)
-    A = Yi - Yj
-    B = dx
-    C = Xi * Yj - Yi * Xj - (~top_left).to(torch.int64)
-    return dict(A=A, B=B, C=C, fid=fid, lo_x=lo_x, hi_x=hi_x, lo_y=lo_y, hi_y=hi_y)
-
-
-# ------------------------------------------------------------------------------------------ evaluation
-def _eval_windows(zbuf, ox, oy, sy, sx, A, B, C, zpl, fkey, wp):
-    """Depth-test ``sy x sx`` pixel windows at integer origins ``(ox, oy) (T,)`` into flat ``zbuf``."""
-    dev = ox.device
-    s, h = SUBPIXEL_BITS, 1 << (SUBPIXEL_BITS - 1)
-    step = max(1, CHUNK // (sy * sx))
-    ar_x = torch.arange(sx, device=dev)
-    ar_y = torch.arange(sy, device=dev)
-    for c0 in range(0, ox.shape[0], step):
-        sl = slice(c0, c0 + step)
-        cols = ox[sl, None] + ar_x                      # (T, sx) pixel indices
-        rows = oy[sl, None] + ar_y                      # (T, sy)
-        px = (cols << s) + h
-        py = (rows << s) + h
-        a, b, c = A[sl], B[sl], C[sl]
-        m = None
-        for k in range(3):
-            e = (b[:, k, None] * py + c[:, k, None])[:, :, None] + (a[:, k, None] * px)[:, None, :]
-            m = e if m is None else m | e
-        zp = zpl[sl]
-        invz = (zp[:, 1, None] * rows + zp[:, 2, None])[:, :, None] + (zp[:, 0, None] * cols)[:, None, :]
-        key = (invz.view(torch.int32).to(torch.int64) << 32) | fkey[sl, None, None]
-        key = torch.where(m >= 0, key, -1)
-        idx = (rows * wp)[:, :, None] + cols[:, None, :]
-        zbuf.scatter_reduce_(0, idx.reshape(-1), key.reshape(-1), "amax")
-
-
-def _next_pow2(x: torch.Tensor) -> torch.Tensor:
-    p = torch.ones_like(x)
-    for _ in range(5):
-        p = torch.where(p < x, p * 2, p)
-    return p
-
-
-def _rasterize_setup_tris(tri_setup, zplane, zbuf, wp):
-    st = tri_setup
-    fid = st["fid"]
-    if fid.numel() == 0:
-        return
-    zpl = zplane[fid]
-    fkey = _LOW32 - fid
-    wx = st["hi_x"] - st["lo_x"] + 1
-    wy = st["hi_y"] - st["lo_y"] + 1
-    small = (wx <= TILE) & (wy <= TILE)
-    # small triangles: one window of (next power of two) size at the bounding box corner
-    bx, by = _next_pow2(wx), _next_pow2(wy)
-    code = torch.where(small, by * 64 + bx, 0)
-    for cval in torch.unique(code[small]).tolist():
-        sel = torch.nonzero(code == cval).squeeze(1)
-        sy, sx = cval // 64, cval % 64
-        _eval_windows(zbuf, st["lo_x"][sel], st["lo_y"][sel], sy, sx, st["A"][sel], st["B"][sel], st["C"][sel],
-                      zpl[sel], fkey[sel], wp)
-    # large triangles: TILE x TILE tiles of the bounding box that are not entirely outside an edge
-    big = torch.nonzero(~small).squeeze(1)
-    if big.numel() == 0:
-        return
-    t0x, t1x = st["lo_x"][big] // TILE, st["hi_x"][big] // TILE
-    t0y, t1y = st["lo_y"][big] // TILE, st["hi_y"][big] // TILE
-    ntx = t1x - t0x + 1
-    cnt = ntx * (t1y - t0y + 1)
-    tri = torch.repeat_interleave(torch.arange(big.numel(), device=big.device), cnt)
-    start = torch.cumsum(cnt, 0) - cnt
-    k = torch.arange(tri.numel(), device=big.device) - start[tri]
-    ox = (t0x[tri] + k % ntx[tri]) * TILE
-    oy = (t0y[tri] + k // ntx[tri]) * TILE
-    g = big[tri]
-    A, B, C = st["A"][g], st["B"][g], st["C"][g]
-    s, h = SUBPIXEL_BITS, 1 << (SUBPIXEL_BITS - 1)
-    px0, px1 = ((ox << s) + h)[:, None], (((ox + TILE - 1) << s) + h)[:, None]
-    py0, py1 = ((oy << s) + h)[:, None], (((oy + TILE - 1) << s) + h)[:, None]
-    emax = C + torch.maximum(A * px0, A * px1) + torch.maximum(B * py0, B * py1)
-    keep = torch.nonzero((emax >= 0).all(1)).squeeze(1)
-    g = g[keep]
-    _eval_windows(zbuf, ox[keep], oy[keep], TILE, TILE, A[keep], B[keep], C[keep], zpl[g], fkey[g], wp)
+    zpl = zplane[:, fid]                                             # (3, N)
+    fkey = LOW32 - (fid + 1)
+    sm = torch.nonzero(ok & small).squeeze(1)
+    if sm.numel():
+        raster_small(ws.zbuf, ws.scratch, X[:, sm], Y[:, sm], lo_x[sm], lo_y[sm], hi_x[sm] - lo_x[sm] + 1,
+                     hi_y[sm] - lo_y[sm] + 1, zpl[:, sm], fkey[sm], ws.ntx)
+    lg = torch.nonzero(ok & ~small).squeeze(1)
+    if lg.numel():
+        raster_large(ws.zbuf.view(-1, TT), ws.scratch, X[:, lg], Y[:, lg], lo_x[lg], hi_x[lg], lo_y[lg], hi_y[lg],
+                     zpl[:, lg], fkey[lg], ws.ntx)
 
 
 # -------------------------------------------------------------------------------------------- one view
 def _rasterize_one(v, faces, K, height, width, near, cull_backfaces):
     dev = v.device
-    Kd = K.to(torch.float64)
-    Kinv = torch.linalg.inv(Kd).to(torch.float32)
+    Kinv = torch.linalg.inv(K.to(torch.float64)).to(torch.float32)
     K = K.to(torch.float32)
-    lin, zplane, An = _face_setup(v, faces, Kinv)
-    good = torch.isfinite(zplane).all(1) & (An != 0)
+    table, zplane, An = _face_setup(v, faces, Kinv)
+    good = torch.isfinite(zplane).all(0) & (An != 0)
     if cull_backfaces:
         good &= An < 0
     planes = clip_planes(K, height, width, near, GUARD_PIXELS)
-    vin = torch.stack([_dist(v, planes[p]) >= 0 for p in range(planes.shape[0])], 1).all(1)
+    vin = _dist(v, planes[0]) >= 0
+    for p in range(1, planes.shape[0]):
+        vin &= _dist(v, planes[p]) >= 0
     fin = vin[faces].all(1)
     fast = torch.nonzero(good & fin).squeeze(1)
     slow = torch.nonzero(good & ~fin).squeeze(1)
@@ -220,26 +238,11 @@ def _rasterize_one(v, faces, K, height, width, near, cull_backfaces):
         ctri, cfid = clip_triangles(v[faces[slow]], slow, planes)
         XY = torch.cat([XY, _snap(_project(ctri, K))])
         fid = torch.cat([fid, cfid])
-    hp = (height + TILE - 1) // TILE * TILE + TILE
-    wp = (width + TILE - 1) // TILE * TILE + TILE
-    zbuf = torch.full((hp * wp,), -1, dtype=torch.int64, device=dev)
-    st = _raster_setup(XY, fid, height, width)
-    _rasterize_setup_tris(st, zplane, zbuf, wp)
-
-    z = zbuf.view(hp, wp)[:height, :width]
-    hit = z >= 0
-    face_id = torch.where(hit, _LOW32 - (z & _LOW32), -1)
-    invz = (z >> 32).to(torch.int32).view(torch.float32)
-    depth = torch.where(hit, 1.0 / invz, 0.0)
-    fc = face_id.clamp(min=0)
-    L = lin[fc]                                                     # (H, W, 3, 3)
-    uu = torch.arange(width, device=dev, dtype=torch.float32)[None, :, None]
-    vv = torch.arange(height, device=dev, dtype=torch.float32)[:, None, None]
-    vals = L[..., 0] * uu + L[..., 1] * vv + L[..., 2]               # (H, W, 3): den, w1, w2
-    b12 = vals[..., 1:] / vals[..., :1]
-    bary = torch.cat([1.0 - b12.sum(-1, keepdim=True), b12], -1)
-    bary = torch.where(hit[..., None], bary, 0.0)
-    return depth, face_id, bary
+    ws = _Workspace.get(height, width, dev)
+    ws.zbuf.fill_(LOW32)                                             # background: 1/z = 0, table row 0
+    _draw(ws, XY, fid, zplane, height, width)
+    _resolve(ws, table)
+    return ws.untile(ws.depth, height, width), ws.untile(ws.face, height, width), ws.untile(ws.bary, height, width)
 
 
 # ----------------------------------------------------------------------------------------------- public
