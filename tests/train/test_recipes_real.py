@@ -1,7 +1,8 @@
-"""Shipped recipes on the real loaders: 3DPW / DAMON fixtures (exact official layouts) and, when the
-renderer is there, a TRUMANS rendered dataset from `trumans-vision synth` + `trumans-vision render`."""
+"""Shipped mixing recipes on the real loaders: 3DPW / DAMON fixtures in their exact official layouts and
+a TRUMANS rendered dataset made by `trumans-vision render` from the synthetic release (tests/conftest.py)."""
 
 import importlib
+import importlib.util
 import json
 
 import pytest
@@ -18,8 +19,6 @@ def _available(module: str, name: str) -> bool:
 
 
 HAS_BODY = _available("trumans_vision.body", "BodyModel")
-needs_body = pytest.mark.skipif(not HAS_BODY, reason="trumans_vision.body.BodyModel not there yet (the peer "
-                                "fixtures and loaders pose mannequins)")
 
 
 @pytest.fixture(autouse=True)
@@ -39,51 +38,69 @@ def _log(run):
     return [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
 
 
-@needs_body
-def test_mesh_3dpw_recipe_trains_and_eval_prints_table4(tmp_path, capsys):
+HAS_TRUMANS = HAS_BODY and _available("trumans_vision.loaders.trumans_frames", "TrumansFrames") and \
+    importlib.util.find_spec("trumans_vision.cli.render") is not None
+needs_trumans = pytest.mark.skipif(not HAS_TRUMANS, reason="TrumansFrames / `trumans-vision render` not there yet")
+pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
+
+
+@pytest.fixture(scope="module")
+def rendered(trumans_synth, tmp_path_factory):
+    """One segment of the synthetic release rendered by the CLI: follow view, RGB, SMPL-X contact."""
+    out = tmp_path_factory.mktemp("trumans_rendered") / "rendered"
+    seg = trumans_synth.segments[0]["name"]
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        assert main(["render", str(trumans_synth.root), str(out), "--views", "follow", "--modalities", "rgb",
+                     "--contact", "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"]) == 0
+    finally:
+        torch.set_num_threads(n)
+    return out
+
+
+@needs_trumans
+def test_mesh_3dpw_trumans_2to1_trains_and_eval_prints_table4(rendered, tmp_path, capsys):
     from tests.fixtures.peers import write_pw3d
 
     root = tmp_path / "3DPW"
     write_pw3d(root, "train")
     write_pw3d(root, "test", seed=1)
     run = tmp_path / "run"
-    assert main(["train", "mesh_3dpw", "--out", str(run), "--root", f"3dpw={root}", "--set", "train.steps=16",
-                 *SHORT]) == 0
+    roots = ["--root", f"3dpw={root}", "--root", f"trumans={rendered}"]
+    assert main(["train", "mesh_3dpw_trumans_2to1", "--out", str(run), *roots, "--set", "train.steps=12",
+                 "--set", "train.batch_size=3", *SHORT]) == 0  # 2 x 3DPW + 1 x TRUMANS per batch
     log = _log(run)
     assert sum(x["loss"] for x in log[-3:]) < 0.8 * sum(x["loss"] for x in log[:3])
     capsys.readouterr()
     assert main(["eval", str(run / "checkpoint.pt"), "--dataset", "3dpw", "--protocol", "3dpw-official",
-                 "--root", f"3dpw={root}", "--no-progress", "--json", str(tmp_path / "r.json")]) == 0
+                 *roots, "--no-progress", "--json", str(tmp_path / "r.json")]) == 0
     table = capsys.readouterr().out
-    assert "Table 4 layout" in table and "3DPW" in table and "PA-MPJPE" in table
+    assert "Table 4 layout: mesh estimation on 3dpw (test), protocol 3dpw-official" in table
+    assert "3DPW + TRUMANS (2:1)" in table and "PA-MPJPE" in table
     res = json.loads((tmp_path / "r.json").read_text())[0]
-    # the fixture's frame with an all-zero 2D pose and the one without a valid camera pose do not count
-    assert 0 < res["n"] < 9 and res["mpjpe"] > 0 and res["pa_mpjpe"] <= res["mpjpe"] + 1e-6
+    # of the fixture's 9 samples, the all-zero 2D pose and the invalid camera pose do not count
+    assert res["n"] == 7 and res["mpjpe"] > 0 and res["pa_mpjpe"] <= res["mpjpe"] + 1e-6
 
 
-@needs_body
-def test_contact_damon_recipe_trains_and_eval_prints_table5(tmp_path, capsys):
+@needs_trumans
+def test_contact_damon_trumans_1to1_trains_and_eval_prints_table5(rendered, tmp_path, capsys):
     from tests.fixtures.peers import write_damon
 
     root = tmp_path / "DAMON"
     write_damon(root, n=4, file="hot_dca_trainval.npz")
     write_damon(root, n=3, file="hot_dca_test.npz", seed=5)
     run = tmp_path / "run"
-    assert main(["train", "contact_damon", "--out", str(run), "--root", f"damon={root}",
-                 "--set", "train.steps=12", *SHORT]) == 0
+    roots = ["--root", f"damon={root}", "--root", f"trumans={rendered}"]
+    assert main(["train", "contact_damon_trumans_1to1", "--out", str(run), *roots,
+                 "--set", "train.steps=10", *SHORT]) == 0  # 2 x DAMON + 2 x TRUMANS per batch
     log = _log(run)
     assert log[-1]["contact"] < 0.8 * log[0]["contact"]
     capsys.readouterr()
-    assert main(["eval", str(run / "checkpoint.pt"), "--dataset", "damon", "--protocol", "deco",
-                 "--root", f"damon={root}", "--no-progress"]) == 0
+    assert main(["eval", str(run / "checkpoint.pt"), "--dataset", "damon", "--protocol", "deco", *roots,
+                 "--no-progress"]) == 0
     table = capsys.readouterr().out
-    assert "Table 5 layout" in table and "DAMON (DECO)" in table and "FN geo. (cm)" in table
-
-
-HAS_TRUMANS = HAS_BODY and _available("trumans_vision.loaders.trumans_frames", "TrumansFrames") and \
-    importlib.util.find_spec("trumans_vision.cli.render") is not None
-
-
-@pytest.mark.skipif(not HAS_TRUMANS, reason="TrumansFrames / `trumans-vision render` not there yet")
-def test_mesh_3dpw_trumans_recipe(tmp_path, capsys):  # pragma: no cover - enabled when the renderer lands
-    pytest.skip("wire to the render CLI once its arguments are fixed")
+    assert "Table 5 layout: contact estimation on damon (test), protocol deco" in table
+    assert "DAMON + TRUMANS (1:1)" in table and "FN geo. (cm)" in table
+    row = table.splitlines()[3].split()
+    assert row[-1] == "3" and 0 <= float(row[-4]) <= 1  # 3 test images; F1 in [0, 1]

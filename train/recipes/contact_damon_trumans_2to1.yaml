@@ -8,7 +8,7 @@ body_model: smplx
 image_size: 224
 datasets:
   damon: {loader: DAMON, split: train, root: null, args: {body_model: smplx}}
-  trumans: {loader: TrumansFrames, root: null, args: {views: [follow], body_model: smplx}}
+  trumans: {loader: TrumansFrames, root: null, args: {views: [follow], modalities: [rgb], body_model: smplx}}
 ratios: "damon:2,trumans:1"
 epoch_of: damon
 model: {name: builtin, args: {backbone: resnet18, backbone_weights: null}}

@@ -8,7 +8,7 @@ body_model: smplx
 image_size: 224
 datasets:
   rich: {loader: RICH, split: train, root: null, args: {body_model: smplx}}
-  trumans: {loader: TrumansFrames, root: null, args: {views: [follow], body_model: smplx}}
+  trumans: {loader: TrumansFrames, root: null, args: {views: [follow], modalities: [rgb], body_model: smplx}}
 ratios: "rich:2,trumans:1"
 epoch_of: rich
 model: {name: builtin, args: {backbone: resnet18, backbone_weights: null}}

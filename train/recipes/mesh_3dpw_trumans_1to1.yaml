@@ -7,7 +7,7 @@ body_model: smpl
 image_size: 224
 datasets:
   3dpw: {loader: PW3D, split: train, root: null, args: {body_model: smpl}}
-  trumans: {loader: TrumansFrames, root: null, args: {views: [follow], body_model: smpl}}
+  trumans: {loader: TrumansFrames, root: null, args: {views: [follow], modalities: [rgb], body_model: smpl}}
 ratios: "3dpw:1,trumans:1"
 epoch_of: 3dpw
 model: {name: builtin, args: {backbone: resnet18, backbone_weights: null, num_iters: 3}}
