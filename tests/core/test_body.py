@@ -225,8 +225,13 @@ def test_body_model_forward_and_checks(cache_env, monkeypatch):
     betas[1, 0] = 1.0
     rj = bm.rest_joints(betas)
     assert rj[1, 15, 1] > rj[0, 15, 1] + 0.01  # taller: the head joint rises
-    with pytest.raises(ValueError, match=r"^betas: expected shape \(2, 10\), got \(2, 16\)$"):
+    with pytest.raises(ValueError, match=r"^betas: expected shape \(B, 10\), got \(2, 16\)$"):
         bm({"betas": torch.zeros(2, 16)})
+    with pytest.raises(ValueError, match=r"^body_pose: expected shape \(3, 63\) or \(1, 63\), got \(2, 63\)$"):
+        bm({"betas": torch.zeros(3, 10), "body_pose": pose})
+    one = bm({"betas": betas[1:], "body_pose": pose})  # one shape for the whole batch
+    assert one.vertices.shape == (2, 10475, 3)
+    torch.testing.assert_close(one.vertices[1], bm({"betas": betas[1:], "body_pose": pose[1:]}).vertices[0])
     with pytest.raises(ValueError, match="unknown key"):
         bm({"left_hand": torch.zeros(1, 3)})
     with pytest.raises(ValueError, match="body_model"):

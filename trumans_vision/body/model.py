@@ -187,19 +187,16 @@ class BodyModel(torch.nn.Module):
             if not (v.is_floating_point()):
                 raise TypeError(f"{k}: expected a float tensor, got {str(v.dtype).replace('torch.', '')}")
             tensors[k] = v
-        if not tensors:
-            batch = 1
-        else:
-            first = next(iter(tensors.values()))
-            if first.ndim != 2:
-                k0 = next(iter(tensors))
-                raise ValueError(f"{k0}: expected shape (B, {widths[k0]}), got {tuple(first.shape)}")
-            batch = int(first.shape[0])
+        for k, v in tensors.items():
+            check_shape(k, v, ("B", widths[k]))
+        batch = max((int(v.shape[0]) for v in tensors.values()), default=1)
         out = {}
         for k, n in widths.items():
             if k in tensors:
-                check_shape(k, tensors[k], (batch, n))
-                out[k] = tensors[k].to(device=self.device, dtype=torch.float32)
+                v = tensors[k]
+                if v.shape[0] not in (1, batch):  # (1, n) blocks broadcast over the batch
+                    raise ValueError(f"{k}: expected shape ({batch}, {n}) or (1, {n}), got {tuple(v.shape)}")
+                out[k] = v.to(device=self.device, dtype=torch.float32).expand(batch, n)
             else:
                 out[k] = torch.zeros(batch, n, device=self.device, dtype=torch.float32)
         return out, batch
@@ -208,7 +205,8 @@ class BodyModel(torch.nn.Module):
         """Pose a batch. ``params``: dict of (B, n) float tensors named as smplx's arguments
         (``betas, global_orient, body_pose, transl`` and for smplx ``left_hand_pose, right_hand_pose,
         jaw_pose, leye_pose, reye_pose, expression``; hand poses are 45 axis-angle values); missing
-        blocks are zero. Returns :class:`BodyOutput` on ``self.device``."""
+        blocks are zero; a (1, n) block (e.g. one ``betas`` for a sequence) is broadcast over the batch.
+        Returns :class:`BodyOutput` on ``self.device``."""
         p, _ = self._prepare(params or {})
         out = self.smplx(**p, return_verts=True)
         return BodyOutput(vertices=out.vertices, joints=out.joints[:, : self.num_joints])
