@@ -220,7 +220,7 @@ def walk_and_sit(bm, parts, T: int, start_xz, walk_yaw: float, walk_dist: float 
     knee = float((0.5 * (j[4] + j[5])) @ f)
     back_thick = 0.04
     back_edge = back_most - 0.02 - back_thick
-    front_edge = knee - 0.10
+    front_edge = knee - 0.20  # clear of the calves while turning in front of the chair
     centre_f = 0.5 * (back_edge + front_edge)
     centre = centre_f * f + centre_l * lat
     m.fit = {"seat_centre_xz": centre[[0, 2]], "seat_height": height, "seat_depth": front_edge - back_edge,

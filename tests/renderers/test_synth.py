@@ -103,11 +103,14 @@ def test_seated_on_the_seat(rel, posed, trumans_synth):
     soles = np.concatenate([parts["left_foot_sole"], parts["right_foot_sole"]])
     assert v[f, soles, 1].min() < 1e-4 and v[f, parts["left_foot_sole"], 1].min() < 0.02  # feet on the floor
     assert v[f, parts["head"], 1].min() > shape.seat_height + 0.4
-    # no body vertex inside the backrest box
-    hw, hd = shape.seat_width / 2, shape.seat_depth / 2
-    in_back = ((np.abs(local[:, 0]) < hw) & (local[:, 2] > -hd) & (local[:, 2] < -hd + shape.back_thickness)
-               & (local[:, 1] > shape.seat_height) & (local[:, 1] < shape.seat_height + shape.back_height))
-    assert not in_back.any()
+    # no body vertex inside any piece of the chair (seat, legs, backrest) in any frame of the segment
+    seg_local = (v[a["start"]:a["stop"]] - T[:3, 3]) @ T[:3, :3]
+    for piece in sc.chair_pieces(shape):
+        lo, hi = piece.box
+        inside = np.all((seg_local > lo + 1e-4) & (seg_local < hi - 1e-4), axis=-1)
+        assert not inside.any(), (piece.name, np.flatnonzero(inside.any(axis=1)))
+    # and every vertex of every frame stays inside the room (x, z in [-2.5, 2.5] / [-3, 3])
+    assert np.abs(v[..., 0]).max() < 2.5 and np.abs(v[..., 2]).max() < 2.5
 
 
 def test_hand_on_the_table(rel, posed, trumans_synth):
