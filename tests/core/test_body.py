@@ -46,7 +46,7 @@ def cache_env(mq_root, tmp_path, monkeypatch):
 
 def _create(root, model_type, **kw):
     with contextlib.redirect_stdout(io.StringIO()):
-        return smplx.create(str(root), model_type=model_type, **kw)
+        return smplx.create(str(root), model_type=model_type, **kw).requires_grad_(False)
 
 
 def _load(root, model_type, gender="neutral"):
@@ -73,7 +73,7 @@ def test_smplx_create_counts(mq_root, model_type, nv, nf, nj):
     assert m.parents[:22].tolist() == expected
     # 1.70 m tall, soles at y = -0.93, pelvis joint at the origin
     y = out.vertices[0, :, 1]
-    assert abs(float((y.max() - y.min()).detach()) - 1.70) < 0.005
+    assert abs(float(y.max() - y.min()) - 1.70) < 0.005
     assert torch.allclose(out.joints[0, 0], torch.zeros(3), atol=1e-6)
 
 
@@ -100,7 +100,7 @@ def test_betas_change_height_and_girth(mq_root, model_type):
         betas = torch.zeros(1, 10)
         betas[0, 0] = float(b)
         y = m(betas=betas).vertices[0, :, 1]
-        heights.append(float((y.max() - y.min()).detach()))
+        heights.append(float(y.max() - y.min()))
         betas = torch.zeros(1, 10)
         betas[0, 1] = float(b)
         v = m(betas=betas).vertices[0]
