@@ -317,23 +317,24 @@ class VideoReader:
         self._pos += 1
         return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
 
-    def _seek(self, index: int) -> None:
+    def _seek(self, index: int) -> bool:
+        """Position the decoder so the next read returns frame ``index``; True when it used a seek."""
         import cv2
 
         cap = self._cap
         if 0 <= index - self._pos <= self.max_skip:
-            for _ in range(index - self._pos):
-                if not cap.grab():
-                    self.close()
-                    raise DataError(f"{self.path}: frame {self._pos} cannot be decoded (video truncated?)")
-                self._pos += 1
-            return
+            self._seek_forward(index)
+            return False
         cap.set(cv2.CAP_PROP_POS_FRAMES, index)
         if int(round(cap.get(cv2.CAP_PROP_POS_FRAMES))) == index:
             self._pos = index
-            self.seeks_verified += 1
-            return
-        self.seek_fallbacks += 1  # unreliable seek: decode forward from the start
+            return True
+        self._fallback(index)
+        return False
+
+    def _fallback(self, index: int) -> None:
+        """Unreliable seek: reopen and decode forward from frame 0."""
+        self.seek_fallbacks += 1
         self.close()
         self._open()
         self._seek_forward(index)
@@ -345,25 +346,47 @@ class VideoReader:
                 raise DataError(f"{self.path}: frame {self._pos} cannot be decoded (video truncated?)")
             self._pos += 1
 
+    def _timestamp_ok(self, index: int) -> bool:
+        """The frame just decoded carries the timestamp of frame ``index`` (within half a frame)."""
+        import cv2
+
+        fps = self._cap.get(cv2.CAP_PROP_FPS)
+        if not fps > 0:
+            return True
+        return abs(self._cap.get(cv2.CAP_PROP_POS_MSEC) - index * 1000.0 / fps) < 500.0 / fps
+
     def read(self, index: int) -> np.ndarray:
-        """Frame ``index`` (0-based) -> (H, W, 3) uint8 RGB."""
+        """Frame ``index`` (0-based) -> (H, W, 3) uint8 RGB.
+
+        After a seek the decoded frame's timestamp is checked; a mismatch falls back to sequential decoding.
+        """
         if index < 0:
             raise ValueError(f"index: expected >= 0, got {index}")
         if self._cap is None:
             self._open()
-        if index != self._pos:
-            self._seek(index)
-        return self._decode(index)
+        seeked = self._seek(index) if index != self._pos else False
+        frame = self._decode(index)
+        if seeked:
+            if self._timestamp_ok(index):
+                self.seeks_verified += 1
+            else:
+                self._fallback(index)
+                frame = self._decode(index)
+        return frame
 
     def frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
-        """Decode frames ``start..stop-1`` sequentially; ``stop=None`` reads to the end of the video."""
+        """Decode frames ``start..stop-1`` sequentially (one verified seek to ``start`` if needed);
+        ``stop=None`` reads to the end of the video. Frames are (H, W, 3) uint8 RGB."""
         import cv2
 
+        if stop is not None and start >= stop:
+            return
         if self._cap is None:
             self._open()
-        if start != self._pos:
-            self._seek(start)
         i = start
+        if start != self._pos:
+            yield self.read(start)
+            i += 1
         while stop is None or i < stop:
             if stop is not None:
                 yield self._decode(i)

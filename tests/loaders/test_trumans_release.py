@@ -261,6 +261,11 @@ def test_video_sequential_and_seeking(rel):
         for i in (30, 5, 38, 12):
             np.testing.assert_array_equal(vr.read(i), seq[i])
         assert vr.seeks_verified + vr.seek_fallbacks == 4
+        np.testing.assert_array_equal(np.stack(list(vr.frames(36, 39))), np.stack(seq[36:39]))
+        assert len(list(vr.frames(37))) == 3 and list(vr.frames(5, 5)) == []
+        vr._fallback(20)  # the path taken when a seek lands elsewhere: reopen, decode forward
+        np.testing.assert_array_equal(vr._decode(20), seq[20])
+        assert vr._timestamp_ok(20) and not vr._timestamp_ok(21)
     assert rel.video_path(rel.segments[2].name) == rel.video_path(a.name)
 
 
