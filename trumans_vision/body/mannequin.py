@@ -103,21 +103,17 @@ def _relax(x, faces, mirror, iters, step=0.5):
 def _body_surface(model_type: str):
     """Closed genus-0 body mesh with exactly the target vertex count: (V, 3) float64, faces, mirror."""
     target = _BODY_VERTS[model_type]
-    h = _H0[model_type]
-    for _attempt in range(16):
+    # voxel sizes tried in a fixed order around the tuned one: the first whose boundary is one closed
+    # genus-0 surface with 85-100 % of the target vertex count wins (edge splits add the rest)
+    steps = [0] + [s * k for k in range(1, 13) for s in (1, -1)]
+    for k in steps:
+        h = _H0[model_type] * (1.0 + 0.004 * k)
         inside, origin = _inside_grid(h)
         inside = _mesh.make_well_composed(inside)
         corners, faces, mirror = _mesh.voxel_surface(inside)
         ok, chi = _mesh.check_closed(faces)
-        n = len(corners)
-        if ok and chi == 2 and 0.85 * target <= n <= target:
+        if ok and chi == 2 and 0.85 * target <= len(corners) <= target:
             break
-        if n > target:
-            h *= np.sqrt(n / target) * 1.002
-        elif n < 0.85 * target:
-            h *= np.sqrt(n / (0.95 * target))
-        else:
-            h *= 0.995
     else:  # pragma: no cover - the parameters above are tuned
         raise RuntimeError(f"could not mesh the {model_type} mannequin body")
     x = _sdf.hand_warp(origin + corners * h)
