@@ -157,7 +157,7 @@ def _face_colors(pieces_colors: list[tuple[int, tuple]]) -> np.ndarray:
 
 
 def _render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static_c: np.ndarray,
-                  body_v: np.ndarray, body_f: np.ndarray, world_to_cam: np.ndarray) -> None:
+                  body_v: np.ndarray, body_f: np.ndarray, world_to_cam: np.ndarray, bar=None) -> None:
     """Shaded RGB frames (flat Lambert, head light) of the static scene + the body -> an mp4v .pkl.mp4."""
     import cv2
     import torch
@@ -193,6 +193,8 @@ def _render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static
                 img = torch.where((fid >= 0)[..., None], fc[fid.clamp_min(0)], bg)
                 rgb = (img.clamp(0, 1) * 255 + 0.5).to(torch.uint8).numpy()
                 writer.write(np.ascontiguousarray(rgb[..., ::-1]))
+                if bar is not None:
+                    bar.update(1)
         finally:
             writer.release()
 
@@ -406,9 +408,11 @@ def _synth(out: str | Path, *, frames: int, seed: int, video: bool, overwrite: b
         jobs = [(seg_a, mA, static_scene(scene_a, [(object_list[USED_CHAIR], chair_T, "chair"),
                                                    (object_list[STOOL], stool_T, "stool")], ["vase_01"])),
                 (seg_b, mB, static_scene(scene_b, [], ["bottle_01"]))]
-        for name, m, (sv, sf, scol) in tqdm(jobs, desc="synth videos", disable=not progress):
-            _render_video(out / "video_render" / f"{name}.pkl.mp4", sv, sf, scol, m.vertices, body_f,
-                          cameras[name])
+        with tqdm(total=sum(m.num_frames for _, m, _ in jobs), desc="synth video frames", unit="frame",
+                  disable=not progress) as bar:
+            for name, m, (sv, sf, scol) in jobs:
+                _render_video(out / "video_render" / f"{name}.pkl.mp4", sv, sf, scol, m.vertices, body_f,
+                              cameras[name], bar)
     timings["video"] = time.perf_counter() - t0 - sum(timings.values())
     timings["total"] = time.perf_counter() - t0
 
