@@ -810,13 +810,12 @@ class TrumansRelease:
         :func:`load_smplx_result`."""
         return load_smplx_result(self.pickle_path(segment, in_cam=in_cam))
 
-    def body_params(self, frames, *, source: str = "arrays") -> dict[str, np.ndarray]:
+    def body_params(self, frames) -> dict[str, np.ndarray]:
         """SMPL-X world-frame parameters for global ``frames`` from the frame arrays (float32, smplx names).
 
         ``jaw_pose`` and ``expression`` are not in the frame arrays: they are zero. ``betas`` are 10 zeros
         (the official code poses every frame with zero betas on the MALE model).
         """
-        check_choice("source", source, ("arrays",))
         fr = np.asarray(frames, dtype=np.int64)
         n = len(fr)
         g = lambda k: np.asarray(self.array(k)[fr], dtype=np.float32)  # noqa: E731
