@@ -165,6 +165,9 @@ def format_table(results: list[dict]) -> str:
         raise ValueError(f"format_table: one task, protocol and dataset per table, got {sorted(tasks)}")
     task, protocol, dataset, split = tasks.pop()
     cols = _COLUMNS[task]
+    titles = [r["title"] for r in results]
+    results = [dict(r, title=f"{r['title']} @ step {r['step']}") if titles.count(r["title"]) > 1 and "step" in r
+               else r for r in results]
     label_w = max(len("Training data"), *(len(r["title"]) for r in results))
     widths = [max(len(h), 8) for _, h, _ in cols]
     number = "Table 4" if task == "mesh" else "Table 5"

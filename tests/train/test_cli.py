@@ -49,20 +49,21 @@ def test_train_contact_recipe_lowers_loss(tmp_path, capsys):
     p = contact_recipe(tmp_path)
     out = tmp_path / "run"
     assert main(["train", str(p), "--out", str(out), "--root", f"damon={tmp_path}", "--root",
-                 f"trumans={tmp_path}", "--set", "train.steps=12", "--no-progress"]) == 0
+                 f"trumans={tmp_path}", "--set", "train.steps=8", "--no-progress"]) == 0
     summary = json.loads(capsys.readouterr().out.strip().splitlines()[-1])
-    assert summary["step"] == 12
+    assert summary["step"] == 8
     log = [json.loads(x) for x in (out / "log.jsonl").read_text().splitlines()]
-    assert len(log) == 12 and log[-1]["contact"] < 0.7 * log[0]["contact"]
+    assert len(log) == 8 and log[-1]["contact"] < 0.7 * log[0]["contact"]
     saved = yaml.safe_load((out / "recipe.yaml").read_text())
-    assert saved["train"]["steps"] == 12 and saved["name"] == "contact_syn"
-    # resume uses the run's saved recipe (12 steps: nothing to do) plus --set (extend to 16)
+    assert saved["train"]["steps"] == 8 and saved["name"] == "contact_syn"
+    # resume uses the run's saved recipe (8 steps: nothing to do) plus --set (extend to 10)
     assert main(["train", str(p), "--out", str(out), "--resume", "--root", f"damon={tmp_path}", "--root",
                  f"trumans={tmp_path}", "--no-progress"]) == 0
-    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["step"] == 12
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["step"] == 8
     assert main(["train", str(p), "--out", str(out), "--resume", "--root", f"damon={tmp_path}", "--root",
-                 f"trumans={tmp_path}", "--set", "train.steps=16", "--no-progress"]) == 0
-    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["step"] == 16
+                 f"trumans={tmp_path}", "--set", "train.steps=10", "--no-progress"]) == 0
+    assert json.loads(capsys.readouterr().out.strip().splitlines()[-1])["step"] == 10
+    assert len((out / "log.jsonl").read_text().splitlines()) == 10
 
 
 @pytest.mark.parametrize("args, msg", [

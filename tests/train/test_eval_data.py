@@ -21,6 +21,8 @@ def test_table4_layout():
     assert set(lines[2]) == {"-"}
     assert lines[3].split() == ["3DPW", "101.3", "88.2", "54.4", "35515"]
     assert lines[4].split()[-4:] == ["88.8", "77.2", "46.4", "35515"]
+    same = format_table([dict(rows[0], step=10), dict(rows[0], step=20)]).splitlines()
+    assert same[3].startswith("3DPW @ step 10") and same[4].startswith("3DPW @ step 20")
     with pytest.raises(ValueError, match="one task"):
         format_table(rows + [dict(rows[0], protocol="h36m-14")])
 

@@ -1,4 +1,4 @@
-"""Training loop: bit-identical resume, loss goes down, eval prints its table, CLI wiring."""
+"""Training loop: the same batches and bit-identical weights after a resume; the loss goes down."""
 
 import json
 
@@ -76,11 +76,5 @@ def test_resume_gives_same_batches_and_bit_identical_weights(tmp_path):
     assert [x["step"] for x in log] == list(range(1, 21))
     full_log = [json.loads(x) for x in (tmp_path / "full" / "log.jsonl").read_text().splitlines()]
     assert [x["loss"] for x in log] == [x["loss"] for x in full_log]
-
-
-def test_mesh_loss_goes_down(tmp_path):
-    r = mesh_recipe(24)
-    train(r, tmp_path, roots={"3dpw": str(tmp_path), "trumans": str(tmp_path)}, progress=False)
-    log = [json.loads(x) for x in (tmp_path / "log.jsonl").read_text().splitlines()]
-    first, last = sum(x["loss"] for x in log[:4]) / 4, sum(x["loss"] for x in log[-4:]) / 4
-    assert last < 0.7 * first, (first, last)
+    # and training does something: the loss of the last steps is well below the first ones
+    assert sum(x["loss"] for x in log[-4:]) < 0.7 * sum(x["loss"] for x in log[:4])
