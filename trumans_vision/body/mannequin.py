@@ -24,8 +24,10 @@ at those body places. Pose blend shapes (posedirs) are zero; shapedirs hold 10 s
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import io
+import logging
 import os
 import pickle
 import shutil
@@ -52,6 +54,7 @@ _H0 = {"smplx": 0.0196, "smpl": 0.0228}  # voxel sizes that give genus 0 just un
 _EYE_RINGS, _EYE_SEGS, _EYE_RADIUS = 17, 32, 0.0125
 _NUM_LEFTOVER = 15
 _ROOT_PARENT = 2 ** 32 - 1
+_log = logging.getLogger(__name__)
 
 
 def model_filename(model_type: str, gender: str) -> str:
@@ -563,30 +566,46 @@ def mannequin_dir() -> Path:
     """The cached mannequin folder (``<cache>/mannequins-v<N>-<source hash>``), generated on first use.
 
     Usable as ``smplx.create(mannequin_dir(), model_type="smplx", ...)``. Generation writes into a
-    temporary folder that is renamed into place, so concurrent first uses are safe.
+    temporary folder that is renamed into place under a file lock, so concurrent first uses (data
+    loader workers, parallel test runs) generate once and never see a partial folder.
     """
     final = _cache_folder()
     if _complete(final):
         return final
     final.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".mannequins-", dir=final.parent))
-    try:
-        t0 = time.perf_counter()
-        write_mannequins(tmp, use_cache=False)
-        (tmp / "README.txt").write_text(
-            "trumans-vision mannequin body models (generated, NOT the licensed SMPL/SMPL-X models).\n"
-            f"version {MANNEQUIN_VERSION}, generated in {time.perf_counter() - t0:.1f} s\n")
+    with _lock(final.parent / ".mannequins.lock"):  # one process generates, the others wait for it
+        if _complete(final):
+            return final
+        _log.info("generating the mannequin body models in %s (once, about ten seconds)", final)
+        tmp = Path(tempfile.mkdtemp(prefix=".mannequins-", dir=final.parent))
         try:
+            t0 = time.perf_counter()
+            write_mannequins(tmp, use_cache=False)
+            (tmp / "README.txt").write_text(
+                "trumans-vision mannequin body models (generated, NOT the licensed SMPL/SMPL-X models).\n"
+                f"version {MANNEQUIN_VERSION}, generated in {time.perf_counter() - t0:.1f} s\n")
+            if final.exists():  # an incomplete leftover
+                shutil.rmtree(final, ignore_errors=True)
             os.rename(tmp, final)
-        except OSError:
-            if not _complete(final):
-                if final.exists():
-                    shutil.rmtree(final, ignore_errors=True)
-                os.rename(tmp, final)
-    finally:
-        if tmp.exists():
-            shutil.rmtree(tmp, ignore_errors=True)
+        finally:
+            if tmp.exists():
+                shutil.rmtree(tmp, ignore_errors=True)
     return final
+
+
+@contextlib.contextmanager
+def _lock(path: Path):
+    try:
+        import fcntl
+    except ImportError:  # pragma: no cover - not POSIX: rely on the atomic rename alone
+        yield
+        return
+    with open(path, "a+") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
 
 
 def file_digest(path: str | Path) -> str:
