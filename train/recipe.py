@@ -93,6 +93,14 @@ def validate_recipe(r: dict) -> dict:
             raise ValueError(f"recipe datasets.{name}: expected a mapping with a 'loader'")
     if not r["ratios"]:
         r["ratios"] = ",".join(f"{n}:1" for n in r["datasets"])
+    from trumans_vision.train.mixing import parse_ratios
+
+    weights = parse_ratios(str(r["ratios"]) if not isinstance(r["ratios"], dict) else r["ratios"], r["datasets"])
+    missing = [n for n in r["datasets"] if n not in weights]
+    if missing:
+        raise ValueError(f"ratios: no weight for dataset {missing[0]!r} (recipe datasets: {', '.join(r['datasets'])})")
+    if r.get("epoch_of") is not None and r["epoch_of"] not in r["datasets"]:
+        raise ValueError(f"recipe epoch_of: unknown dataset {r['epoch_of']!r}; known: {', '.join(r['datasets'])}")
     for key in ("steps", "batch_size"):
         v = r["train"][key]
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
