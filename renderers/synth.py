@@ -204,7 +204,8 @@ def synth_release(out: str | Path, *, frames: int = DEFAULT_FRAMES, seed: int = 
     """Write the synthetic release into ``out`` and return what was written.
 
     Args:
-        out: target folder (created). An existing release there (seg_name.npy) is kept unless ``overwrite``.
+        out: target folder. It is built beside ``out`` and moved into place when complete; an existing
+            non-empty ``out`` is kept (FileExistsError) unless ``overwrite``.
         frames: frames per segment (>= 30); three segments are written (A, B, A_augment1).
         seed: picks scene names, start positions and the unused chair shapes.
         video: render the two ``.pkl.mp4`` videos (the slowest step).
@@ -219,13 +220,47 @@ def synth_release(out: str | Path, *, frames: int = DEFAULT_FRAMES, seed: int = 
     if threads is not None:
         torch.set_num_threads(int(threads))
     try:
-        return _synth(out, frames=frames, seed=seed, video=video, overwrite=overwrite, progress=progress)
+        return _synth_atomic(Path(out), frames=frames, seed=seed, video=video, overwrite=overwrite,
+                             progress=progress)
     finally:
         torch.set_num_threads(old)
 
 
-def _synth(out: str | Path, *, frames: int, seed: int, video: bool, overwrite: bool,
-           progress: bool) -> SynthRelease:
+def _synth_atomic(out: Path, *, overwrite: bool, **kw) -> SynthRelease:
+    """Build the release in a sibling folder and move it into place only when complete, so a killed or
+    failing run never leaves a half-written release (nor damages the one already there)."""
+    import os
+    import shutil
+
+    if out.exists() and not out.is_dir():
+        raise NotADirectoryError(f"{out}: exists and is not a folder")
+    if out.is_dir() and any(out.iterdir()):
+        if (out / "seg_name.npy").exists():
+            if not overwrite:
+                raise FileExistsError(f"{out}: already holds a release (seg_name.npy); pass overwrite=True / --force")
+        elif not overwrite:
+            raise FileExistsError(f"{out}: exists and is not empty; pass overwrite=True / --force")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = out.with_name(f".{out.name}.partial-{os.getpid()}")
+    if tmp.exists():
+        shutil.rmtree(tmp)
+    try:
+        info = _synth(tmp, **kw)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+    old = None
+    if out.exists():
+        old = out.with_name(f".{out.name}.old-{os.getpid()}")
+        os.replace(out, old)
+    os.replace(tmp, out)
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+    info.root = out
+    return info
+
+
+def _synth(out: str | Path, *, frames: int, seed: int, video: bool, progress: bool) -> SynthRelease:
     """The body of :func:`synth_release` (threads already set)."""
     import torch
     from tqdm import tqdm
@@ -237,8 +272,6 @@ def _synth(out: str | Path, *, frames: int, seed: int, video: bool, overwrite: b
     if frames < 30:
         raise ValueError(f"frames: expected at least 30 frames per segment, got {frames}")
     out = Path(out)
-    if (out / "seg_name.npy").exists() and not overwrite:
-        raise FileExistsError(f"{out}: already holds a release (seg_name.npy); pass overwrite=True / --force")
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     timings: dict[str, float] = {}

@@ -157,6 +157,18 @@ def test_deterministic_for_a_seed(tmp_path, trumans_synth):
     assert (a.root / "scene_list.npy").read_bytes() != (c.root / "scene_list.npy").read_bytes()
     with pytest.raises(FileExistsError, match="already holds a release"):
         synth_release(tmp_path / "a", frames=30, seed=3, video=False)
+    (tmp_path / "e").mkdir()
+    (tmp_path / "e" / "notes.txt").write_text("mine")
+    with pytest.raises(FileExistsError, match="exists and is not empty"):
+        synth_release(tmp_path / "e", frames=30, video=False)
+    # a failing run leaves neither a partial folder nor damage to the release already there
+    before = (a.root / "human_pose.npy").read_bytes()
+    with pytest.raises(ValueError, match="frames"):
+        synth_release(tmp_path / "a", frames=12, overwrite=True)
+    assert (a.root / "human_pose.npy").read_bytes() == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["a", "b", "e"]
+    d = synth_release(tmp_path / "a", frames=31, seed=3, video=False, overwrite=True)
+    assert d.root == tmp_path / "a" and np.load(d.root / "human_pose.npy").shape == (93, 63)
     with pytest.raises(ValueError, match="frames"):
         synth_release(tmp_path / "d", frames=10)
 
