@@ -23,7 +23,7 @@ SUB = 8                     # subpixel bits
 HALF = 1 << (SUB - 1)
 TILE = 16
 TT = TILE * TILE
-CHUNK = 1 << 17             # candidate pixels per evaluation step (bounds memory, stays in cache)
+CHUNK = 1 << 19             # candidate pixels per evaluation step (bounds memory)
 LOW32 = (1 << 32) - 1
 
 
@@ -79,48 +79,64 @@ def _edges(X: torch.Tensor, Y: torch.Tensor):
     return yi - yj, dx, xi * yj - yi * xj - (~top_left).to(X.dtype)
 
 
+def _scatter_windows(zflat, sc, A, B, C, z0, za, zb, fk, ox, oy, size, ntx, int64_edges):
+    """Depth-test size x size windows at (ox, oy) (t,) into the flat tiled z-buffer with scatter(amax).
+
+    A, B, C (3, t): edge functions relative to the window corner pixel centre offset (E at window pixel
+    (r, c) = C + A * c * 256 + B * r * 256 with the corner's value in C); z0, za, zb (t,): 1/z at the corner
+    and its steps per column / row; fk (t,) low key bits.
+    """
+    dev = A.device
+    t = A.shape[1]
+    if int64_edges:
+        ebuf, mbuf, sh = sc.e64, sc.m64, 63
+        step = torch.arange(size, device=dev, dtype=torch.int64) << SUB
+    else:
+        ebuf, mbuf, sh = sc.e32, sc.m32, 31
+        step = torch.arange(size, device=dev, dtype=torch.int32) << SUB
+    erow = (B[:, None, :] * step[None, :, None] + C[:, None, :])[:, :, None, :]     # (3, S, 1, t)
+    ecol = (A[:, None, :] * step[None, :, None])[:, None, :, :]                     # (3, 1, S, t)
+    e = torch.add(erow, ecol, out=_buf(ebuf, 3, size, size, t))
+    m = torch.bitwise_or(e[0], e[1], out=_buf(mbuf, size, size, t))
+    m |= e[2]
+    m >>= sh                                                                        # -1 outside, 0 inside
+    ar = torch.arange(size, device=dev)
+    zrow = (z0[None, :] + zb[None, :] * ar[:, None])[:, None, :]
+    zcol = (za[None, :] * ar[:, None])[None, :, :]
+    zf = torch.add(zrow, zcol, out=_buf(sc.zf, size, size, t))
+    key = _keys_into(_buf(sc.key, size, size, t), zf, fk)
+    key |= m
+    rpart, cpart = tiled_index(oy[None, :] + ar[:, None], ox[None, :] + ar[:, None], ntx)
+    idx = torch.add(rpart[:, None, :], cpart[None, :, :], out=_buf(sc.idx, size, size, t))
+    zflat.scatter_reduce_(0, idx.view(-1), key.view(-1), "amax")
+
+
 def raster_small(zflat, sc, X, Y, lo_x, lo_y, wx, wy, zpl, fkey, ntx):
-    """Small triangles. X, Y (3, T) int64 snapped ccw vertices; windows at (lo_x, lo_y) (T,) covering
-    (wx, wy) pixels; zpl (3, T) = (a, b, c) of 1/z = a u + b v + c; fkey (T,) low key bits."""
-    dev = X.device
-    code = _next_pow2(wy) * 32 + _next_pow2(wx)
-    order = torch.argsort(code)
-    uniq, counts = torch.unique_consecutive(code[order], return_counts=True)
+    """Small triangles. X, Y (3, T) int64 snapped ccw vertices; square power-of-two windows at
+    (lo_x, lo_y) (T,) covering (wx, wy) pixels; zpl (3, T) = (a, b, c) of 1/z = a u + b v + c."""
+    size = _next_pow2(torch.maximum(wx, wy))
+    order = torch.argsort(size)
+    sizes, counts = torch.unique_consecutive(size[order], return_counts=True)
+    X, Y, ox, oy, zpl, fk = X[:, order], Y[:, order], lo_x[order], lo_y[order], zpl[:, order], fkey[order]
+    # vertices relative to the window corner in subpixel units: small, exact in int32
+    xl = (X - (ox << SUB)).to(torch.int32)
+    yl = (Y - (oy << SUB)).to(torch.int32)
+    A, B, C = _edges(xl, yl)
+    C += A * HALF + B * HALF                                # E at the first pixel centre of the window
+    z0 = zpl[2] + zpl[0] * ox + zpl[1] * oy
     st = 0
-    for cval, cnt in zip(uniq.tolist(), counts.tolist()):
-        sy, sx = cval // 32, cval % 32
-        step = max(1, CHUNK // (sy * sx))
-        pc = torch.arange(sx, device=dev, dtype=torch.int32)
-        pr = torch.arange(sy, device=dev, dtype=torch.int32)
+    for size_, cnt in zip(sizes.tolist(), counts.tolist()):
+        step = max(1, CHUNK // (size_ * size_))
         for c0 in range(st, st + cnt, step):
-            sel = order[c0:min(c0 + step, st + cnt)]
-            t = sel.numel()
-            ox, oy = lo_x[sel], lo_y[sel]
-            # vertices relative to the window corner in subpixel units: small, exact in int32
-            xl = (X[:, sel] - (ox << SUB)).to(torch.int32)
-            yl = (Y[:, sel] - (oy << SUB)).to(torch.int32)
-            A, B, C = _edges(xl, yl)                                        # (3, t) int32
-            erow = (B[:, None, :] * (pr * (1 << SUB) + HALF)[None, :, None] + C[:, None, :])[:, :, None, :]
-            ecol = (A[:, None, :] * (pc * (1 << SUB) + HALF)[None, :, None])[:, None, :, :]
-            e = torch.add(erow, ecol, out=_buf(sc.e32, 3, sy, sx, t))
-            m = torch.bitwise_or(e[0], e[1], out=_buf(sc.m32, sy, sx, t))
-            m |= e[2]
-            m >>= 31                                                        # -1 outside, 0 inside
-            zp = zpl[:, sel]
-            z0 = zp[2] + zp[0] * ox + zp[1] * oy
-            zrow = (z0[None, :] + zp[1][None, :] * pr[:, None])[:, None, :]
-            zcol = (zp[0][None, :] * pc[:, None])[None, :, :]
-            zf = torch.add(zrow, zcol, out=_buf(sc.zf, sy, sx, t))
-            key = _keys_into(_buf(sc.key, sy, sx, t), zf, fkey[sel])
-            key |= m
-            rpart, cpart = tiled_index(oy[None, :] + pr[:, None], ox[None, :] + pc[:, None], ntx)
-            idx = torch.add(rpart[:, None, :], cpart[None, :, :], out=_buf(sc.idx, sy, sx, t))
-            zflat.scatter_reduce_(0, idx.view(-1), key.view(-1), "amax")
+            s = slice(c0, min(c0 + step, st + cnt))
+            _scatter_windows(zflat, sc, A[:, s], B[:, s], C[:, s], z0[s], zpl[0, s], zpl[1, s], fk[s], ox[s], oy[s],
+                             size_, ntx, False)
         st += cnt
 
 
-def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx):
-    """Large triangles (same arguments as :func:`raster_small`, boxes given by lo/hi pixel bounds)."""
+def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx, fresh=True):
+    """Large triangles (same arguments as :func:`raster_small`, boxes given by lo/hi pixel bounds);
+    ``fresh``: the buffer holds only background (nothing drawn yet)."""
     dev = X.device
     A, B, C = _edges(X, Y)                                                  # (3, T) int64
     t0x, t0y = lo_x >> 4, lo_y >> 4
@@ -128,74 +144,71 @@ def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx):
     cnt = ntx_t * ((hi_y >> 4) - t0y + 1)
     tri = torch.repeat_interleave(torch.arange(X.shape[1], device=dev), cnt)
     k = torch.arange(tri.numel(), device=dev) - (torch.cumsum(cnt, 0) - cnt)[tri]
-    tx = t0x[tri] + k % ntx_t[tri]
-    ty = t0y[tri] + k // ntx_t[tri]
+    ntx_p = ntx_t[tri]
+    tx = t0x[tri] + k % ntx_p
+    ty = t0y[tri] + k // ntx_p
     ox, oy = tx * TILE, ty * TILE
     a, b, c = A[:, tri], B[:, tri], C[:, tri]                               # (3, P)
-    px0, px1 = (ox << SUB) + HALF, ((ox + TILE - 1) << SUB) + HALF
-    py0, py1 = (oy << SUB) + HALF, ((oy + TILE - 1) << SUB) + HALF
-    ax0, ax1, by0, by1 = a * px0, a * px1, b * py0, b * py1
-    emax = c + torch.maximum(ax0, ax1) + torch.maximum(by0, by1)
-    emin = c + torch.minimum(ax0, ax1) + torch.minimum(by0, by1)
+    # E at the tile's first pixel centre, and the extreme values over the tile's pixel centres
+    ec = c + a * ((ox << SUB) + HALF) + b * ((oy << SUB) + HALF)
+    da, db = a * ((TILE - 1) << SUB), b * ((TILE - 1) << SUB)
+    emax = ec + da.clamp(min=0) + db.clamp(min=0)
+    emin = ec + da.clamp(max=0) + db.clamp(max=0)
     live = (emax[0] >= 0) & (emax[1] >= 0) & (emax[2] >= 0)
     full = (emin[0] >= 0) & (emin[1] >= 0) & (emin[2] >= 0)
-    keep = torch.nonzero(live).squeeze(1)
-    if keep.numel() == 0:
-        return
-    tri, ox, oy, full = tri[keep], ox[keep], oy[keep], full[keep]
-    a, b, c = a[:, keep], b[:, keep], c[:, keep]
-    tid = (oy >> 4) * ntx + (ox >> 4)
     zp = zpl[:, tri]
     z0 = zp[2] + zp[0] * ox + zp[1] * oy                                    # 1/z at the tile's first pixel
     # occlusion: a pair whose nearest point is behind the farthest point of a tile-filling pair is hidden
     zr1 = z0 + zp[1] * (TILE - 1)
     zc1 = zp[0] * (TILE - 1)
-    corners = torch.stack([z0, z0 + zc1, zr1, zr1 + zc1])
-    zmin, zmax = corners.amin(0), corners.amax(0)
+    zmax = torch.maximum(torch.maximum(z0, z0 + zc1), torch.maximum(zr1, zr1 + zc1))
+    zmin = torch.minimum(torch.minimum(z0, z0 + zc1), torch.minimum(zr1, zr1 + zc1))
+    tid = ty * ntx + tx
     occ = torch.zeros(ztiles.shape[0], dtype=zmin.dtype, device=dev)
     occ.scatter_reduce_(0, tid[full], zmin[full], "amax")
-    vis = torch.nonzero(zmax >= occ[tid] * (1.0 - 1e-6)).squeeze(1)
-    if vis.numel() < tid.numel():
-        tri, ox, oy, full, tid, z0 = tri[vis], ox[vis], oy[vis], full[vis], tid[vis], z0[vis]
-        a, b, c, zp = a[:, vis], b[:, vis], c[:, vis], zp[:, vis]
-    # layers: rank of each pair among the pairs of its tile
-    order = torch.argsort(tid, stable=True)
-    tid_s = tid[order]
-    first = torch.ones_like(tid_s, dtype=torch.bool)
-    first[1:] = tid_s[1:] != tid_s[:-1]
-    pos = torch.arange(tid_s.numel(), device=dev)
-    rank = pos - torch.cummax(torch.where(first, pos, 0), 0).values
-    lorder = torch.argsort(rank, stable=True)
-    pairs = order[lorder]
-    _, counts = torch.unique_consecutive(rank[lorder], return_counts=True)
-    ar = torch.arange(TILE, device=dev)
-    step = CHUNK // TT
-    st = 0
-    for n_layer in counts.tolist():
-        for c0 in range(st, st + n_layer, step):
-            sel = pairs[c0:min(c0 + step, st + n_layer)]
-            t = sel.numel()
-            zrow = (z0[sel, None] + zp[1, sel, None] * ar)[:, :, None]
-            zcol = (zp[0, sel, None] * ar)[:, None, :]
-            zf = torch.add(zrow, zcol, out=_buf(sc.zf, t, TILE, TILE))
-            key = _keys_into(_buf(sc.key, t, TILE, TILE), zf, fkey[tri[sel]][:, None, None])
-            part = torch.nonzero(~full[sel]).squeeze(1)
-            if part.numel():
-                ps = sel[part]
-                n = ps.numel()
-                # int64 edge functions relative to the tile corner: E = E(corner) + A dpx + B dpy
-                ecorner = (a[:, ps] * ((ox[ps] << SUB) + HALF) + b[:, ps] * ((oy[ps] << SUB) + HALF)
-                           + c[:, ps])                                      # (3, n)
-                erow = (ecorner[:, :, None] + b[:, ps, None] * (ar << SUB))[:, :, :, None]
-                ecol = (a[:, ps, None] * (ar << SUB))[:, :, None, :]
-                e = torch.add(erow, ecol, out=_buf(sc.e64, 3, n, TILE, TILE))
-                m = torch.bitwise_or(e[0], e[1], out=_buf(sc.m64, n, TILE, TILE))
-                m |= e[2]
-                m >>= 63
-                key[part] |= m
-            tids = tid[sel]
-            key2 = key.view(t, TT)
-            cur = torch.index_select(ztiles, 0, tids, out=_buf(sc.cur, t, TT))
-            torch.maximum(cur, key2, out=cur)
-            ztiles.index_copy_(0, tids, cur)
-        st += n_layer
+    vis = live & (zmax >= occ[tid] * (1.0 - 1e-6))
+    fk = fkey[tri]
+    # partial tiles and the rare deep layers of full tiles: scatter; int64 edge functions
+    part = torch.nonzero(vis & ~full).squeeze(1)
+    # full tiles: layers with one triangle per tile, dense row maximum (no edge test)
+    fs = torch.nonzero(vis & full).squeeze(1)
+    if fs.numel():
+        tid_f = tid[fs]
+        order = torch.argsort(tid_f, stable=True)
+        tid_s = tid_f[order]
+        first = torch.ones_like(tid_s, dtype=torch.bool)
+        first[1:] = tid_s[1:] != tid_s[:-1]
+        pos = torch.arange(tid_s.numel(), device=dev)
+        rank = pos - torch.cummax(torch.where(first, pos, 0), 0).values
+        lorder = torch.argsort(rank, stable=True)
+        pairs = fs[order[lorder]]
+        _, counts = torch.unique_consecutive(rank[lorder], return_counts=True)
+        ar = torch.arange(TILE, device=dev)
+        step = CHUNK // TT
+        st = 0
+        for layer, n_layer in enumerate(counts.tolist()):
+            if n_layer < 64:                                    # thin layers: cheaper through the scatter path
+                part = torch.cat([part, pairs[st:]])
+                break
+            for c0 in range(st, st + n_layer, step):
+                sel = pairs[c0:min(c0 + step, st + n_layer)]
+                t = sel.numel()
+                zrow = (z0[sel, None] + zp[1, sel, None] * ar)[:, :, None]
+                zcol = (zp[0, sel, None] * ar)[:, None, :]
+                zf = torch.add(zrow, zcol, out=_buf(sc.zf, t, TILE, TILE))
+                key = _keys_into(_buf(sc.key, t, TILE, TILE), zf, fk[sel][:, None, None]).view(t, TT)
+                tids = tid[sel]
+                if layer == 0 and fresh:                        # buffer holds only background there
+                    ztiles.index_copy_(0, tids, key)
+                    continue
+                cur = torch.index_select(ztiles, 0, tids, out=_buf(sc.cur, t, TT))
+                torch.maximum(cur, key, out=cur)
+                ztiles.index_copy_(0, tids, cur)
+            st += n_layer
+    if part.numel():
+        step = CHUNK // TT
+        zflat = ztiles.view(-1)
+        for c0 in range(0, part.numel(), step):
+            ps = part[c0:c0 + step]
+            _scatter_windows(zflat, sc, a[:, ps], b[:, ps], ec[:, ps], z0[ps], zp[0, ps], zp[1, ps], fk[ps], ox[ps],
+                             oy[ps], TILE, ntx, True)

@@ -27,7 +27,7 @@ from ._clip import _dist, clip_planes, clip_triangles
 __all__ = ["Fragments", "rasterize", "interpolate"]
 
 GUARD_PIXELS = 4096.0      # guard band beyond the image kept after clipping (bounds integer magnitudes)
-RESOLVE_CHUNK = 1 << 16    # pixels resolved at once
+RESOLVE_CHUNK = 1 << 17    # pixels resolved at once
 
 
 @dataclass
@@ -57,7 +57,7 @@ def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
                         a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
 
 
-def _face_setup(v: torch.Tensor, faces: torch.Tensor, Kinv: torch.Tensor):
+def _face_setup(v: torch.Tensor, faces_t: torch.Tensor, Kinv: torch.Tensor):
     """Per-face plane data in pixel-index coordinates (pixel (u, v) centre at u + 0.5, v + 0.5).
 
     With d the ray through a pixel centre and n = (B - A) x (C - A): 1 / depth = d . n / (A . n) and the
@@ -69,14 +69,14 @@ def _face_setup(v: torch.Tensor, faces: torch.Tensor, Kinv: torch.Tensor):
     1 / depth; ``An (F,)`` = A . n, positive for back faces.
     """
     vt = v.T.contiguous()
-    a, b, c = vt[:, faces[:, 0]], vt[:, faces[:, 1]], vt[:, faces[:, 2]]      # (3, F)
+    a, b, c = vt[:, faces_t[0]], vt[:, faces_t[1]], vt[:, faces_t[2]]             # (3, F)
     e1, e2 = b - a, c - a
     n = _cross(e1.T, e2.T).T
     An = a[0] * n[0] + a[1] * n[1] + a[2] * n[2]
     k00, k01, k02, k11, k12 = (float(Kinv[0, 0]), float(Kinv[0, 1]), float(Kinv[0, 2]), float(Kinv[1, 1]),
                                float(Kinv[1, 2]))
-    table = torch.zeros(faces.shape[0] + 1, 8, dtype=torch.float32, device=v.device)
-    zplane = torch.empty(3, faces.shape[0], dtype=torch.float32, device=v.device)
+    table = torch.zeros(faces_t.shape[1] + 1, 8, dtype=torch.float32, device=v.device)
+    zplane = torch.empty(3, faces_t.shape[1], dtype=torch.float32, device=v.device)
     for q, dst in ((n, zplane), (_cross(e2.T, a.T).T, table[1:, 0:3].T), (_cross(a.T, e1.T).T, table[1:, 3:6].T)):
         cu = q[0] * k00
         cv = q[0] * k01 + q[1] * k11
@@ -186,10 +186,10 @@ def _resolve(ws: _Workspace, table: torch.Tensor) -> None:
         torch.sub(ib, 1, out=ws.face[s])
 
 
-def _draw(ws, XY, fid, zplane, height, width):
+def _draw(ws, X, Y, fid, zplane, height, width):
+    """Depth-test screen triangles X, Y (3, N) (snapped subpixel ints) of faces ``fid`` into ``ws.zbuf``."""
     if fid.numel() == 0:
         return
-    X, Y = XY[..., 0].T, XY[..., 1].T                                # (3, N)
     area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
     flip = area < 0
     X = torch.where(flip, X[[0, 2, 1]], X)
@@ -204,22 +204,23 @@ def _draw(ws, XY, fid, zplane, height, width):
     ok = (area != 0) & (lo_x <= hi_x) & (lo_y <= hi_y)
     zpl = zplane[:, fid]                                             # (3, N)
     fkey = LOW32 - (fid + 1)
-    sm = torch.nonzero(ok & small).squeeze(1)
-    if sm.numel():
-        raster_small(ws.zbuf, ws.scratch, X[:, sm], Y[:, sm], lo_x[sm], lo_y[sm], hi_x[sm] - lo_x[sm] + 1,
-                     hi_y[sm] - lo_y[sm] + 1, zpl[:, sm], fkey[sm], ws.ntx)
+    # large triangles first: their first layer of full tiles is written without reading the buffer
     lg = torch.nonzero(ok & ~small).squeeze(1)
     if lg.numel():
         raster_large(ws.zbuf.view(-1, TT), ws.scratch, X[:, lg], Y[:, lg], lo_x[lg], hi_x[lg], lo_y[lg], hi_y[lg],
                      zpl[:, lg], fkey[lg], ws.ntx)
+    sm = torch.nonzero(ok & small).squeeze(1)
+    if sm.numel():
+        raster_small(ws.zbuf, ws.scratch, X[:, sm], Y[:, sm], lo_x[sm], lo_y[sm], hi_x[sm] - lo_x[sm] + 1,
+                     hi_y[sm] - lo_y[sm] + 1, zpl[:, sm], fkey[sm], ws.ntx)
 
 
 # -------------------------------------------------------------------------------------------- one view
-def _rasterize_one(v, faces, K, height, width, near, cull_backfaces):
+def _rasterize_one(v, faces, faces_t, K, height, width, near, cull_backfaces, out):
     dev = v.device
     Kinv = torch.linalg.inv(K.to(torch.float64)).to(torch.float32)
     K = K.to(torch.float32)
-    table, zplane, An = _face_setup(v, faces, Kinv)
+    table, zplane, An = _face_setup(v, faces_t, Kinv)
     good = torch.isfinite(zplane).all(0) & (An != 0)
     if cull_backfaces:
         good &= An < 0
@@ -227,27 +228,30 @@ def _rasterize_one(v, faces, K, height, width, near, cull_backfaces):
     vin = _dist(v, planes[0]) >= 0
     for p in range(1, planes.shape[0]):
         vin &= _dist(v, planes[p]) >= 0
-    fin = vin[faces].all(1)
+    fin = vin[faces_t[0]] & vin[faces_t[1]] & vin[faces_t[2]]
     fast = torch.nonzero(good & fin).squeeze(1)
     slow = torch.nonzero(good & ~fin).squeeze(1)
-    uv = _project(v, K)
-    XYv = _snap(torch.where(vin[:, None], uv, 0.0))
-    XY = XYv[faces[fast]]
-    fid = fast
+    uv = _snap(torch.where(vin[:, None], _project(v, K), 0.0)).T.contiguous()   # (2, V)
+    ft = faces_t[:, fast]
+    X, Y, fid = uv[0][ft], uv[1][ft], fast                           # (3, N)
     if slow.numel():
         ctri, cfid = clip_triangles(v[faces[slow]], slow, planes)
-        XY = torch.cat([XY, _snap(_project(ctri, K))])
+        cuv = _snap(_project(ctri, K))                               # (M, 3, 2)
+        X = torch.cat([X, cuv[..., 0].T], 1)
+        Y = torch.cat([Y, cuv[..., 1].T], 1)
         fid = torch.cat([fid, cfid])
     ws = _Workspace.get(height, width, dev)
     ws.zbuf.fill_(LOW32)                                             # background: 1/z = 0, table row 0
-    _draw(ws, XY, fid, zplane, height, width)
+    _draw(ws, X, Y, fid, zplane, height, width)
     _resolve(ws, table)
-    return ws.untile(ws.depth, height, width), ws.untile(ws.face, height, width), ws.untile(ws.bary, height, width)
+    ws.untile(ws.depth, height, width, out[0])
+    ws.untile(ws.face, height, width, out[1])
+    ws.untile(ws.bary, height, width, out[2])
 
 
 # ----------------------------------------------------------------------------------------------- public
 def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, image_size=(484, 648), *,
-              near: float = 0.01, cull_backfaces: bool = False) -> Fragments:
+              near: float = 0.01, cull_backfaces: bool = False, out: Fragments | None = None) -> Fragments:
     """Rasterize a triangle mesh seen by a pinhole camera.
 
     Args:
@@ -258,6 +262,8 @@ def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, 
         image_size: (H, W) in pixels.
         near: near-plane distance in metres; geometry with z < near is clipped away.
         cull_backfaces: drop faces whose front side looks away from the camera.
+        out: optional preallocated :class:`Fragments` of the right shapes and dtypes to write into (saves
+            the allocation of the outputs in a render loop).
 
     Returns:
         :class:`Fragments` with depth (..., H, W), face_id (..., H, W), bary (..., H, W, 3); ``...`` is
@@ -289,12 +295,25 @@ def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, 
     if faces.numel() and (int(faces.min()) < 0 or int(faces.max()) >= verts.shape[1]):
         raise ValueError(f"faces: expected indices in [0, {verts.shape[1]}), got [{int(faces.min())}, "
                          f"{int(faces.max())}]")
-    outs = [_rasterize_one(verts[i].to(torch.float32), faces, Ks[i].to(verts.device), height, width, near,
-                           cull_backfaces) for i in range(nb)]
-    depth, face_id, bary = (torch.stack(x) for x in zip(*outs))
-    if not batched:
-        depth, face_id, bary = depth[0], face_id[0], bary[0]
-    return Fragments(depth=depth, face_id=face_id, bary=bary)
+    faces_t = faces.T.contiguous()
+    lead = (nb,) if batched else ()
+    if out is None:
+        out = Fragments(depth=torch.empty(lead + (height, width), dtype=torch.float32, device=verts.device),
+                        face_id=torch.empty(lead + (height, width), dtype=torch.int64, device=verts.device),
+                        bary=torch.empty(lead + (height, width, 3), dtype=torch.float32, device=verts.device))
+    else:
+        for name, want, dt in (("depth", lead + (height, width), torch.float32),
+                               ("face_id", lead + (height, width), torch.int64),
+                               ("bary", lead + (height, width, 3), torch.float32)):
+            got = getattr(out, name)
+            if tuple(got.shape) != want or got.dtype != dt or got.device != verts.device:
+                raise ValueError(f"out.{name}: expected {tuple(want)} {str(dt)[6:]} on {verts.device}, got "
+                                 f"{tuple(got.shape)} {str(got.dtype)[6:]} on {got.device}")
+    for i in range(nb):
+        views = (out.depth, out.face_id, out.bary) if not batched else (out.depth[i], out.face_id[i], out.bary[i])
+        _rasterize_one(verts[i].to(torch.float32), faces, faces_t, Ks[i].to(verts.device), height, width, near,
+                       cull_backfaces, views)
+    return out
 
 
 def interpolate(attributes: torch.Tensor, faces: torch.Tensor, fragments: Fragments) -> torch.Tensor:
