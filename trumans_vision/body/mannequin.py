@@ -385,8 +385,8 @@ def _geometry(model_type: str) -> dict:
     nbf = len(bfaces)
     eye_slices_new = []
     if model_type == "smplx":
-        eye_sets = [np.sort(inv[np.arange(s.start, s.stop)]) for s in eye_slices]
-        eye_slices_new = eye_sets
+        eye_slices_new = [np.sort(inv[np.arange(s.start, s.stop)]) for s in eye_slices]
+        assert all(e[-1] - e[0] + 1 == len(e) for e in eye_slices_new)  # each eyeball stays one block
     assert (mirror[mirror] == np.arange(nv)).all()
 
     # smooth rest-surface quantities shared by the shape space
@@ -572,7 +572,17 @@ def mannequin_dir() -> Path:
     final = _cache_folder()
     if _complete(final):
         return final
-    final.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        final.parent.mkdir(parents=True, exist_ok=True)
+        if not os.access(final.parent, os.W_OK):
+            raise PermissionError(f"{final.parent} is not writable")
+    except OSError as e:  # read-only home: fall back to a per-user temporary folder
+        fallback = Path(tempfile.gettempdir()) / f"trumans_vision-{os.getuid() if hasattr(os, 'getuid') else 0}"
+        _log.warning("cannot use the cache folder (%s); using %s", e, fallback)
+        final = fallback / final.name
+        if _complete(final):
+            return final
+        final.parent.mkdir(parents=True, exist_ok=True)
     with _lock(final.parent / ".mannequins.lock"):  # one process generates, the others wait for it
         if _complete(final):
             return final
