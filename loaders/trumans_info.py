@@ -244,6 +244,12 @@ def inspect_release(root: str | Path, *, deep: bool = False, quick: bool = False
                                         f"{len(miss_pose)} segment(s)", miss_pose))
     nseg = sum(not s.is_augmented for s in segs)
     rep.present.append(f"{nseg - len(miss_actions)} of {nseg} original segments with Actions")
+    for folder, pattern in (("smplx_result", "*_smplx_results.pkl"), ("smplx_result_in_cam", "*_smplx_results.pkl"),
+                            ("video_render", "*.pkl.mp4"), ("Object_all/Object_pose", "*.npy"),
+                            ("Object_all/Object_mesh", "*.obj"), ("Scene_occ_render", "*")):
+        d = root / folder
+        n = sum(1 for _ in d.glob(pattern)) if d.is_dir() else 0
+        rep.present.append(f"{folder}/: {n} file(s)")
     if (root / "Recordings_blend").is_dir():
         rep.present.append("Recordings_blend/")
     return rep
