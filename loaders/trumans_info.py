@@ -12,6 +12,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from trumans_vision._checks import DataError
 from trumans_vision.loaders.trumans import (
     FRAME_ARRAYS,
     GRID_SHAPE,
@@ -20,8 +22,6 @@ from trumans_vision.loaders.trumans import (
     OTHER_ARRAYS,
     TrumansRelease,
 )
-
-from trumans_vision._checks import DataError
 
 __all__ = ["ReleaseReport", "inspect_release"]
 

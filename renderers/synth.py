@@ -29,6 +29,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
 from trumans_vision.renderers import synth_scenes as sc
 from trumans_vision.renderers.synth_motion import walk_and_sit, walk_and_touch
 
@@ -99,6 +100,7 @@ def follow_camera_path(pelvis: np.ndarray, side: np.ndarray, *, distance: float 
     """Follow-camera world_to_cam (T, 4, 4) float64: an exponentially smoothed pelvis target, the eye
     ``distance`` m away along the horizontal unit ``side`` and ``above`` m higher (OpenCV axes)."""
     import torch
+
     from trumans_vision.renderers.views import look_at
 
     s = np.array(pelvis, dtype=np.float64)
@@ -161,9 +163,9 @@ def _render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static
     """Shaded RGB frames (flat Lambert, head light) of the static scene + the body -> an mp4v .pkl.mp4."""
     import cv2
     import torch
-    from trumans_vision.renderers import rasterize
 
     from trumans_vision.io import atomic_write
+    from trumans_vision.renderers import rasterize
 
     H, W = VIDEO_SIZE
     nb = len(body_f)

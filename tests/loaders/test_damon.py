@@ -141,6 +141,7 @@ def test_object_array_with_code_is_refused(tmp_path):
 
 def test_extras_collate_after_a_crop(damon):
     from torch.utils.data import DataLoader
+
     from trumans_vision.loaders.damon import DAMON
     from trumans_vision.loaders.transforms import CropAroundBox
 

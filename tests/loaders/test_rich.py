@@ -99,9 +99,9 @@ def test_image_extension_per_capture_and_camera_filter(rich):
 def test_pca_hands_match_smplx_with_pca(rich):
     """The expanded 45-value hands pose the same mesh as smplx's own PCA path (flat_hand_mean=False)."""
     import smplx
-    from trumans_vision.loaders.rich import RICH
 
     from trumans_vision.body import mannequin_dir
+    from trumans_vision.loaders.rich import RICH
 
     root, truth = rich
     s = RICH(root, "train", cameras=[0])[0]  # camera 0 = reference frame: parameters as in the file

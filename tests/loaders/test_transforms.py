@@ -4,6 +4,8 @@ import numpy as np
 import pytest
 import torch
 from torch.utils.data import default_collate
+
+from tests.fixtures.peers import marker_centroid, write_pw3d, write_rich
 from trumans_vision.loaders.transforms import (
     COCO18_FLIP,
     ColorJitter,
@@ -15,8 +17,6 @@ from trumans_vision.loaders.transforms import (
     crop_resize,
     hflip,
 )
-
-from tests.fixtures.peers import marker_centroid, write_pw3d, write_rich
 from trumans_vision.sample import make_sample, validate_sample
 
 torch.set_num_threads(1)
@@ -230,10 +230,9 @@ def test_damon_extras_follow_crops_and_flips(tmp_path):
     pytest.importorskip("trumans_vision.body", reason="needs the body models")
     import json
 
-    from trumans_vision.loaders.damon import DAMON
-
     from tests.fixtures.peers import write_damon
     from trumans_vision.body import flip_map
+    from trumans_vision.loaders.damon import DAMON
 
     write_damon(tmp_path, n=1)
     s = DAMON(tmp_path, "train", extras=True)[0]

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+
 from trumans_vision.loaders.trumans import PICKLE_KEYS, load_smplx_result
 
 REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "real"

@@ -9,6 +9,8 @@ import shutil
 import numpy as np
 import pytest
 import torch
+
+from trumans_vision._checks import DataError
 from trumans_vision.loaders.trumans import (
     GRID_SHAPE,
     PICKLE_KEYS,
@@ -31,8 +33,6 @@ from trumans_vision.loaders.trumans_cameras import (
     rest_pelvis,
     video_root_in_camera,
 )
-
-from trumans_vision._checks import DataError
 
 
 @pytest.fixture(scope="module")

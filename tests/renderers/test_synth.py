@@ -8,6 +8,7 @@ import math
 import numpy as np
 import pytest
 import torch
+
 from trumans_vision.loaders.trumans import TrumansRelease
 from trumans_vision.renderers import synth_scenes as sc
 from trumans_vision.renderers.synth import synth_release
