@@ -34,7 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
             continue
         mod = importlib.import_module(modname)
         help_line = (mod.__doc__ or name).strip().splitlines()[0]
-        p = sub.add_parser(name, help=help_line, description=(mod.__doc__ or "").strip())
+        p = sub.add_parser(name, help=help_line, description=(mod.__doc__ or "").strip(),
+                           formatter_class=argparse.RawDescriptionHelpFormatter)
         mod.add_arguments(p)
         p.set_defaults(_run=mod.run)
     return parser
