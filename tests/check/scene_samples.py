@@ -9,11 +9,11 @@ import math
 
 import numpy as np
 import torch
+
+from trumans_vision.geometry import move_body_to_camera
 from trumans_vision.renderers import rasterize
 from trumans_vision.renderers.synth_scenes import ChairShape, chair_pieces, room_pieces, table_pieces
 from trumans_vision.renderers.views import intrinsics_from_fov, look_at
-
-from trumans_vision.geometry import move_body_to_camera
 from trumans_vision.sample import make_sample
 
 COLOURS = {"human": (225, 172, 140), "floor": (150, 108, 70), "wall": (205, 198, 180), "chair": (125, 62, 40),
@@ -121,7 +121,7 @@ def build_samples(n: int, *, seed: int = 0, image_size=(240, 320), model=None):
         allf = np.concatenate([faces_b, scene_f + len(vc)])
         fid_inst = np.concatenate([np.ones(len(faces_b), np.int32), scene_id])
         frags = rasterize(torch.as_tensor(allv), torch.as_tensor(allf), torch.as_tensor(K, dtype=torch.float32),
-                          image_size=(h, w))
+                          image_size=(h, w), cull_backfaces=True)  # every piece is closed
         fid = frags.face_id.numpy()
         seg = np.where(fid >= 0, fid_inst[np.maximum(fid, 0)], 0).astype(np.int32)
         # flat Lambert shading per face with a light at the camera, plus a little texture noise

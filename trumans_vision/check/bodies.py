@@ -78,12 +78,17 @@ def pose_body(body: dict, cache: BodyCache) -> PosedBody:
     )
 
 
-def render_depth(vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, image_size: tuple[int, int]):
-    """Rasterize a mesh in the camera frame; returns (depth (H, W) float32 m, 0 = none; face_id (H, W) int64)."""
+def render_depth(vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, image_size: tuple[int, int], *,
+                 cull_backfaces: bool = True):
+    """Rasterize a mesh in the camera frame; returns (depth (H, W) float32 m, 0 = none; face_id (H, W) int64).
+
+    The body meshes are closed and outward-facing, so culling back faces (half the work) changes nothing.
+    """
     from trumans_vision.renderers import rasterize
 
     frags = rasterize(torch.as_tensor(vertices, dtype=torch.float32), torch.as_tensor(faces, dtype=torch.int64),
-                      torch.as_tensor(K, dtype=torch.float32), image_size=tuple(int(s) for s in image_size))
+                      torch.as_tensor(K, dtype=torch.float32), image_size=tuple(int(s) for s in image_size),
+                      cull_backfaces=cull_backfaces)
     return frags.depth.numpy().astype(np.float32), frags.face_id.numpy()
 
 
@@ -118,7 +123,7 @@ def body_views(posed: PosedBody, contact: np.ndarray | None, size: int = 240):
         T = look_at(centre + sign * fwd * dist, centre, up).double().numpy()
         vc = v @ T[:3, :3].T + T[:3, 3]
         frags = rasterize(torch.as_tensor(vc, dtype=torch.float32), faces, torch.as_tensor(K),
-                          image_size=(size, size))
+                          image_size=(size, size), cull_backfaces=True)
         # Lambert shading with a head light
         e0 = vc[posed.faces[:, 1]] - vc[posed.faces[:, 0]]
         e1 = vc[posed.faces[:, 2]] - vc[posed.faces[:, 0]]

@@ -17,6 +17,8 @@ from .scores import SCORES
 
 __all__ = ["write_report"]
 
+_BINARY = ("schema", "finite", "bad_frame")  # 0/1 scores: counted in the table, no histogram
+
 _CSS = """
 body{font-family:-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:16px 24px;color:#222;background:#fafafa}
 h1{font-size:22px;margin:4px 0 2px} h2{font-size:17px;margin:22px 0 8px;border-bottom:1px solid #ddd}
@@ -71,6 +73,7 @@ def write_report(report, *, title: str = "trumans-vision label check") -> Path:
     out = Path(report.out_dir)
     names = _used_scores(report)
     frames = report.worst()
+    hist_names = [k for k in names if k not in _BINARY]
     summary = {}
     for k in names:
         vals = [f.scores[k] for f in report.frames if f.scores.get(k) is not None]
@@ -79,8 +82,9 @@ def write_report(report, *, title: str = "trumans-vision label check") -> Path:
             "evaluated": len(vals), "flagged": int(sum(v < SCORES[k].threshold for v in vals)),
             "min": float(np.min(vals)), "median": float(np.median(vals)),
         }
-        score_histogram(out / "plots" / f"hist_{k}.png", vals, title=SCORES[k].title,
-                        threshold=SCORES[k].threshold)
+        if k in hist_names:
+            score_histogram(out / "plots" / f"hist_{k}.png", vals, title=SCORES[k].title,
+                            threshold=SCORES[k].threshold)
     payload = {"title": title, "num_frames": len(report.frames),
                "num_flagged": sum(1 for f in report.frames if f.flagged),
                "scores": summary, "frames": [frame_dict(f) for f in frames]}
@@ -102,8 +106,8 @@ def write_report(report, *, title: str = "trumans-vision label check") -> Path:
                      f'<td class="num">{s["evaluated"]}</td>'
                      f'<td class="num{" bad" if s["flagged"] else ""}">{s["flagged"]}</td>'
                      f'<td class="num">{s["min"]:.3f}</td><td class="num">{s["median"]:.3f}</td></tr>')
-    parts.append("</table><h2>Histograms</h2><div class=\"hist\">")
-    parts += [f'<img src="plots/hist_{k}.png" alt="histogram of {k}" width="300" height="190">' for k in names]
+    parts.append("</table><h2>Histograms</h2><div class=\"hist\">" if hist_names else "</table><div>")
+    parts += [f'<img src="plots/hist_{k}.png" alt="histogram of {k}" width="270" height="171">' for k in hist_names]
     parts.append("</div><h2>Frames, worst first</h2>")
     head = "".join(f'<th title="{html.escape(SCORES[k].measures)}">{html.escape(SCORES[k].title)}</th>'
                    for k in names)
@@ -132,6 +136,8 @@ _CAPTIONS = {
             "2D keypoints of the sample (magenta crosses)",
     "contact": "Contact-labelled vertices on the image (red: visible, orange: hidden) and on the body alone, "
                "front and back (red)",
+    "contact_image": "Contact-labelled vertices on the image (red: visible, orange: hidden); the front and back "
+                     "views are drawn for the worst frames only",
     "segmentation": "Segmentation boundaries, one colour per instance (legend below)",
     "depth": "Observed depth (turbo colour map, near = blue) and its residual against the rendered body depth "
              "(observed - rendered, +-10 cm: red = observed nearer, blue = farther, grey = no observed depth)",
@@ -159,7 +165,9 @@ def _frame_page(f, rank: int, n: int, frames) -> str:
     if f.notes:
         parts.append("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(x)}</li>" for x in f.notes) + "</ul>")
     parts.append('<h2>Pictures</h2><div class="pics">')
-    for name in ("body", "contact", "segmentation", "depth"):
+    for name in ("body", "contact", "contact_image", "segmentation", "depth"):
+        if name == "contact_image" and "contact" in f.pictures:
+            continue
         if name in f.pictures:
             src = "../" + f.pictures[name]
             parts.append(f'<figure><img src="{src}" alt="{name}"><figcaption>{_CAPTIONS[name]}</figcaption></figure>')

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import heapq
 import json
 import math
 from collections.abc import Callable, Iterable
@@ -120,11 +121,13 @@ def _flag(x) -> bool:
 
 def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | None = None,
                  bad_frames: Callable[[dict], bool] | None = None, floor: str | None = "auto",
-                 pictures: bool = True) -> tuple[FrameResult, np.ndarray]:
+                 pictures: bool = True, max_size: int | None = 720) -> tuple[FrameResult, np.ndarray, tuple | None]:
     """Score one sample (and draw its pictures under ``out_dir/frames`` when ``pictures``).
 
-    Returns the :class:`FrameResult` (without the colour score, which needs the whole set) and the
-    frame's colour features (6,) for :func:`trumans_vision.check.scores.colour_scores`.
+    Images larger than ``max_size`` pixels on the long side are checked at that size (K scaled).
+    Returns the :class:`FrameResult` (without the colour score, which needs the whole set), the
+    frame's colour features (6,) for :func:`trumans_vision.check.scores.colour_scores`, and what
+    :func:`draw_contact_views` needs later (or None): the posed body and its contact labels.
     """
     from trumans_vision.sample import validate_sample
 
@@ -152,9 +155,18 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
             res.notes.append("listed in bad_frames (broken motion capture)")
 
     image = torch.as_tensor(sample["image"])
-    h, w = int(image.shape[-2]), int(image.shape[-1])
+    h0, w0 = int(image.shape[-2]), int(image.shape[-1])
     img = image.numpy()
     K = torch.as_tensor(sample["K"], dtype=torch.float64).numpy()
+    f = min(1.0, max_size / max(h0, w0)) if max_size else 1.0
+    h, w = (max(1, round(h0 * f)), max(1, round(w0 * f))) if f < 1 else (h0, w0)
+    if f < 1:  # work at a smaller size: continuous pixel coordinates scale exactly (centres at +0.5)
+        import cv2
+
+        res.notes.append(f"checked at {w}x{h} (image {w0}x{h0})")
+        img = cv2.resize(np.ascontiguousarray(img.transpose(1, 2, 0)), (w, h), interpolation=cv2.INTER_AREA)
+        img = np.ascontiguousarray(img.transpose(2, 0, 1))
+        K = np.diag([w / w0, h / h0, 1.0]) @ K
     w2c = torch.as_tensor(sample["world_to_cam"], dtype=torch.float64).numpy()
     has_seg = _flag(sample.get("has_segmentation"))
     has_depth = _flag(sample.get("has_depth"))
@@ -162,11 +174,20 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
     has_kp = _flag(sample.get("has_keypoints2d"))
     seg = torch.as_tensor(sample["segmentation"]).numpy() if has_seg else None
     depth = torch.as_tensor(sample["depth"], dtype=torch.float32).numpy()[0] if has_depth else None
+    if f < 1:
+        import cv2
+
+        if seg is not None:
+            seg = cv2.resize(seg, (w, h), interpolation=cv2.INTER_NEAREST)
+        if depth is not None:
+            depth = cv2.resize(depth, (w, h), interpolation=cv2.INTER_NEAREST)
     human_ids, res.instances = _human_ids(meta.get("instances", "{}"))
     human = np.isin(seg, human_ids) if (seg is not None and human_ids) else None
     if seg is not None and not human_ids:
         res.notes.append("segmentation has no instance of class 'human'")
-    kp = torch.as_tensor(sample["keypoints2d"], dtype=torch.float64).numpy() if has_kp else None
+    kp = torch.as_tensor(sample["keypoints2d"], dtype=torch.float64).numpy().copy() if has_kp else None
+    if kp is not None and f < 1:
+        kp[:, :2] *= [w / w0, h / h0]
 
     posed = None
     if _flag(sample.get("has_body")) and finite:
@@ -228,9 +249,12 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
             res.scores["contact_floor"], res.raw["contact_floor"] = S.floor_contact(contact, soles, floor_d[soles])
     feats = S.colour_features(img, human if human is not None else (body_mask if body_mask.any() else None))
 
+    later = None
     if pictures and out_dir is not None:
         _draw(res, out_dir, img, posed, body_mask, body_depth, depth, seg, kp, K, contact)
-    return res, feats
+        if contact is not None and posed is not None:
+            later = (posed, contact, h)
+    return res, feats, later
 
 
 def _visible(v: np.ndarray, K: np.ndarray, body_depth: np.ndarray, tol: float = 0.02) -> np.ndarray:
@@ -282,8 +306,7 @@ def _draw(res: FrameResult, out_dir: Path, img, posed, body_mask, body_depth, de
             q = v @ K.T
             cuv = q[:, :2] / q[:, 2:3]
         vis = _visible(v, K, body_depth)
-        front, back = body_views(posed, contact, size=max(160, min(320, rgb.shape[0])))
-        put("contact", O.hstack([O.contact_overlay(rgb, cuv, vis), front, back], height=rgb.shape[0]))
+        put("contact_image", O.contact_overlay(rgb, cuv, vis))
     if seg is not None:
         put("segmentation", O.segmentation_overlay(rgb, seg))
     if depth is not None or body_mask.any():
@@ -291,15 +314,36 @@ def _draw(res: FrameResult, out_dir: Path, img, posed, body_mask, body_depth, de
         put("depth", O.hstack([dmap, rmap]))
 
 
+def draw_contact_views(res: FrameResult, out_dir: Path, later: tuple) -> None:
+    """Render the front and back views of the body with its contact labels (two rasterizations) and
+    write the frame's ``contact`` picture: the image with the labels, then the two views."""
+    from . import overlays as O
+
+    posed, contact, h = later
+    front, back = body_views(posed, contact, size=max(160, min(320, h)))
+    pics = [front, back]
+    if "contact_image" in res.pictures:
+        import cv2
+
+        im = cv2.imread(str(Path(out_dir) / res.pictures["contact_image"]), cv2.IMREAD_COLOR)[..., ::-1]
+        pics.insert(0, im)
+    name = f"{res.key}_contact.png"
+    O.write_png(Path(out_dir) / "frames" / name, O.hstack(pics, height=h))
+    res.pictures["contact"] = f"frames/{name}"
+
+
 def run_check(samples: Iterable[dict], out_dir: str | Path, *, bad_frames=None, model_path=None,
               device: str = "cpu", pictures: bool = True, floor: str | None = "auto", progress: bool = True,
-              total: int | None = None, title: str = "trumans-vision label check", write: bool = True) -> Report:
+              total: int | None = None, title: str = "trumans-vision label check", write: bool = True,
+              contact_views: int = 50, max_size: int | None = 720) -> Report:
     """Check every sample of ``samples`` and write the HTML report under ``out_dir``.
 
     samples: any iterable of schema dicts (:mod:`trumans_vision.sample`); a sample may also carry
     ``bad_frame`` (bool) and ``world_body`` (a body dict in the world frame, posed and moved by
     ``world_to_cam`` to check the in-camera body). bad_frames: a set of ``(sequence, frame)`` pairs or
     a callable ``meta -> bool``. floor: ``"auto"`` (world y = 0 for TRUMANS datasets), ``"y0"`` or None.
+    contact_views: how many of the worst frames with contact labels also get front and back renders
+    of the labelled body (two rasterizations each). max_size: long side (pixels) frames are checked at.
     Returns a :class:`Report`; ``out_dir/index.html`` opens from the file system.
 
     Example::
@@ -316,12 +360,18 @@ def run_check(samples: Iterable[dict], out_dir: str | Path, *, bad_frames=None, 
         def bad_frames(meta, _listed=listed):
             return (str(meta.get("sequence", "")), int(meta.get("frame", -1))) in _listed
     cache = BodyCache(model_path=model_path, device=device)
-    frames, feats = [], []
+    frames, feats, heap = [], [], []
     for i, sample in enumerate(tqdm(samples, total=total, disable=not progress, desc="check", unit="frame")):
-        r, f = check_sample(sample, f"{i:06d}", cache, out_dir=out_dir, bad_frames=bad_frames, floor=floor,
-                            pictures=pictures and write)
+        r, f, later = check_sample(sample, f"{i:06d}", cache, out_dir=out_dir, bad_frames=bad_frames,
+                                   floor=floor, pictures=pictures and write, max_size=max_size)
         frames.append(r)
         feats.append(f)
+        if later is not None and contact_views > 0:  # keep the worst frames' bodies for their views
+            heapq.heappush(heap, (-r.margin, i, later))
+            if len(heap) > contact_views:
+                heapq.heappop(heap)
+    for _, i, later in sorted(heap, reverse=True):
+        draw_contact_views(frames[i], out_dir, later)
     by_ds: dict[str, list[int]] = {}
     for i, r in enumerate(frames):
         by_ds.setdefault(r.dataset, []).append(i)

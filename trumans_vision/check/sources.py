@@ -31,8 +31,11 @@ def _indices(n: int, every: int, limit: int | None) -> list[int]:
 
 
 def open_samples(dataset: str, root: str | Path, *, split: str | None = None, every: int = 1,
-                 limit: int | None = None, model_path=None) -> tuple[Iterator[dict], int]:
-    """(iterator of samples, their count) for ``dataset`` under ``root``; every ``every``-th, at most ``limit``."""
+                 limit: int | None = None, model_path=None, views=None) -> tuple[Iterator[dict], int]:
+    """(iterator of samples, their count) for ``dataset`` under ``root``; every ``every``-th, at most ``limit``.
+
+    ``views`` (rendered TRUMANS only): view names to check; default every view in the manifest.
+    """
     check_choice("dataset", dataset, DATASETS)
     root = Path(root)
     if not root.exists():
@@ -47,7 +50,16 @@ def open_samples(dataset: str, root: str | Path, *, split: str | None = None, ev
 
     cls = getattr(L, _LOADERS[dataset])
     kwargs = {} if split is None else {"split": split}
-    if model_path is not None:
+    if dataset == "trumans":  # every rendered view and label modality unless told otherwise
+        import json
+
+        man_path = root / "manifest.json"
+        if not man_path.is_file():
+            raise FileNotFoundError(f"{man_path}: rendered dataset manifest not found (run trumans-vision render)")
+        man = json.loads(man_path.read_text())
+        kwargs["views"] = tuple(views) if views else tuple(man.get("views", ("follow",)))
+        kwargs["modalities"] = tuple(m for m in man.get("modalities", ("rgb",)) if m in ("rgb", "depth", "seg"))
+    elif model_path is not None:
         kwargs["model_path"] = model_path
     ds = cls(root, **kwargs)
     idx = _indices(len(ds), every, limit)

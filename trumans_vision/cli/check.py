@@ -24,6 +24,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--fail-under", type=float, default=None, metavar="SCORE",
                         help="exit 1 when any score of any frame is below SCORE (0..1)")
     parser.add_argument("--model-path", default=None, help="folder with SMPL/SMPL-X files (mannequins otherwise)")
+    parser.add_argument("--views", default=None,
+                        help="rendered TRUMANS: comma list of views to check (default: every rendered view)")
     parser.add_argument("--no-pictures", action="store_true", help="scores and tables only")
 
 
@@ -35,7 +37,8 @@ def run(args: argparse.Namespace) -> int:
         raise ValueError(f"--fail-under: expected a score in [0, 1], got {args.fail_under}")
     out = Path(args.out) if args.out else Path(f"check_{args.dataset.replace('-', '_')}")
     samples, total = open_samples(args.dataset, args.root, split=args.split, every=args.every, limit=args.limit,
-                                  model_path=args.model_path)
+                                  model_path=args.model_path,
+                                  views=[v for v in args.views.split(",") if v] if args.views else None)
     report = run_check(samples, out, total=total, model_path=args.model_path, pictures=not args.no_pictures,
                        title=f"trumans-vision check: {args.dataset} {Path(args.root).name}")
     flagged = report.flagged()
