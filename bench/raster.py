@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import statistics
 import time
 
@@ -112,12 +113,18 @@ def bench_ours(v_world, faces, K, w2c, size, frames, device):
 
     for _ in range(3):
         frags = frame()
-    ts = []
+    return _timed(frame, frames), frags
+
+
+def _timed(frame, frames):
+    """Median wall ms and median process CPU ms (all threads) per frame."""
+    ts, cs = [], []
     for _ in range(frames):
-        a = time.perf_counter()
+        a, c = time.perf_counter(), time.process_time()
         frame()
         ts.append(time.perf_counter() - a)
-    return statistics.median(ts) * 1e3, frags
+        cs.append(time.process_time() - c)
+    return statistics.median(ts) * 1e3, statistics.median(cs) * 1e3
 
 
 # ------------------------------------------------------------------------------------------- moderngl
@@ -190,14 +197,10 @@ class Peer:
 
         for _ in range(3):
             out = frame()
-        ts = []
-        for _ in range(frames):
-            a = time.perf_counter()
-            frame()
-            ts.append(time.perf_counter() - a)
+        timing = _timed(frame, frames)
         for obj in (vao, vbo, ibo, fbo, tex_bz, tex_face, depth_rb):
             obj.release()
-        return statistics.median(ts) * 1e3, out
+        return timing, out
 
 
 def main(argv=None) -> int:
@@ -219,17 +222,21 @@ def main(argv=None) -> int:
             peer = Peer()
         except Exception as e:  # noqa: BLE001 - any EGL failure means: no peer on this machine
             print(f"moderngl/EGL peer skipped: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, device {device}, BODY = {body_name} "
-          f"({len(bf)} faces), peer = {peer.renderer if peer else 'none'}")
-    print(f"{'scene':<10} {'size':>10} {'faces':>7} {'ours ms':>9} {'moderngl ms':>12} {'ratio':>7}")
+          f"({len(bf)} faces), peer = {peer.renderer if peer else 'none'}, load average {load:.1f} on "
+          f"{os.cpu_count()} CPUs")
+    print("median ms per frame: wall (cpu = process CPU time over all threads)")
+    print(f"{'scene':<10} {'size':>10} {'faces':>7} {'ours ms':>16} {'moderngl ms':>16} {'ratio':>7}")
     for name, (v, f) in scenes.items():
         for size in SIZES:
             K, w2c = camera(*size)
-            ours, frags = bench_ours(v, f, K, w2c, size, args.frames, device)
+            (ours, ours_cpu), frags = bench_ours(v, f, K, w2c, size, args.frames, device)
+            ostr = f"{ours:7.1f} ({ours_cpu:6.1f})"
             if peer is not None:
-                theirs, (bz, face) = peer.bench(v, f, K, w2c, size, args.frames)
+                (theirs, theirs_cpu), (bz, face) = peer.bench(v, f, K, w2c, size, args.frames)
                 ratio = f"{ours / theirs:7.2f}"
-                tstr = f"{theirs:12.1f}"
+                tstr = f"{theirs:7.1f} ({theirs_cpu:6.1f})"
                 extra = ""
                 if args.check:
                     d_ours = frags.depth.cpu().numpy()
@@ -238,8 +245,8 @@ def main(argv=None) -> int:
                     cov = np.mean((d_ours > 0) == (bz[..., 3] > 0))
                     extra = f"  (depth agree {agree:.4f}, coverage agree {cov:.4f})"
             else:
-                ratio, tstr, extra = "      -", f"{'-':>12}", ""
-            print(f"{name:<10} {size[1]:>4}x{size[0]:<5} {len(f):>7} {ours:9.1f} {tstr} {ratio}{extra}")
+                ratio, tstr, extra = "      -", f"{'-':>16}", ""
+            print(f"{name:<10} {size[1]:>4}x{size[0]:<5} {len(f):>7} {ostr:>16} {tstr:>16} {ratio}{extra}")
     return 0
 
 

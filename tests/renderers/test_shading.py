@@ -1,0 +1,144 @@
+"""Shading helpers: normals, Lambert, segmentation, normal/depth images, contact colours, golden images."""
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from tests.renderers.meshes import box, uv_sphere
+from trumans_vision.renderers import rasterize
+from trumans_vision.renderers.shading import (
+    contact_colors,
+    depth_image,
+    face_normals,
+    instance_palette,
+    normal_image,
+    normal_map,
+    segmentation_image,
+    shade_lambert,
+    vertex_normals,
+)
+from trumans_vision.renderers.views import intrinsics_from_fov, look_at
+
+GOLDEN = Path(__file__).parent / "golden"
+REGEN = os.environ.get("TRUMANS_VISION_REGEN_GOLDEN") == "1"   # set to 1 to rewrite the golden PNGs
+K64 = torch.tensor([[60.0, 0.0, 32.0], [0.0, 60.0, 24.0], [0.0, 0.0, 1.0]])
+
+
+def _plane(z=2.0, tilt_deg=0.0):
+    """Square facing the camera (front side towards -z), rotated about the x axis by tilt_deg."""
+    t = math.radians(tilt_deg)
+    pts = torch.tensor([[-3.0, -3.0, 0.0], [3.0, -3.0, 0.0], [3.0, 3.0, 0.0], [-3.0, 3.0, 0.0]])
+    rot = torch.tensor([[1.0, 0, 0], [0, math.cos(t), -math.sin(t)], [0, math.sin(t), math.cos(t)]])
+    v = pts @ rot.T + torch.tensor([0.0, 0.0, z])
+    return v, torch.tensor([[0, 3, 2], [0, 2, 1]])
+
+
+def test_face_and_vertex_normals():
+    v, f = _plane()
+    fn = face_normals(v, f)
+    assert torch.allclose(fn, torch.tensor([[0.0, 0.0, -1.0]] * 2), atol=1e-6)   # faces the camera
+    vs, fs = uv_sphere(12, 1.0)
+    vn = vertex_normals(vs, fs)
+    assert ((vn * vs).sum(-1) > 0.98).all()                                      # outward on a unit sphere
+    assert torch.allclose(vn.norm(dim=-1), torch.ones(len(vs)), atol=1e-5)
+    assert vertex_normals(vs[None].repeat(2, 1, 1), fs).shape == (2, len(vs), 3)
+
+
+def test_lambert_values():
+    v, f = _plane(tilt_deg=0.0)
+    fr = rasterize(v, f, K64, (48, 64))
+    rgb = shade_lambert(fr, v, f, face_colors=torch.tensor([[1.0, 0.5, 0.0]] * 2), ambient=0.2)
+    assert rgb.shape == (3, 48, 64) and rgb.dtype == torch.uint8
+    assert rgb[:, 24, 32].tolist() == [255, 128, 0]                              # n . l = 1
+    v2, f2 = _plane(tilt_deg=60.0)
+    fr2 = rasterize(v2, f2, K64, (48, 64))
+    rgb2 = shade_lambert(fr2, v2, f2, smooth=False, ambient=0.2)
+    expect = round(0.75 * (0.2 + 0.8 * 0.5) * 255)
+    assert abs(int(rgb2[0, 24, 32]) - expect) <= 1
+    empty = rasterize(v + torch.tensor([100.0, 0, 0]), f, K64, (48, 64))
+    bg = shade_lambert(empty, v, f, background=(1, 2, 3))
+    assert bg[:, 0, 0].tolist() == [1, 2, 3]
+    with pytest.raises(ValueError, match="at most one"):
+        shade_lambert(fr, v, f, vertex_colors=torch.zeros(4, 3), face_colors=torch.zeros(2, 3))
+
+
+def test_segmentation_normals_depth_image():
+    vb, fb = box((0.0, 0.0, 3.0), (1.0, 1.0, 1.0))
+    vp, fp = _plane(z=5.0)
+    v = torch.cat([vb, vp])
+    f = torch.cat([fb, fp + len(vb)])
+    inst = torch.tensor([7] * len(fb) + [2] * len(fp), dtype=torch.int32)
+    fr = rasterize(v, f, K64, (48, 64))
+    seg = segmentation_image(inst, fr)
+    assert seg.dtype == torch.int32 and seg.shape == (48, 64)
+    assert seg[24, 32].item() == 7 and seg[2, 2].item() == 2
+    n = normal_map(fr, v, f, smooth=False)
+    assert n.shape == (3, 48, 64)
+    assert torch.allclose(n[:, 24, 32], torch.tensor([0.0, 0.0, -1.0]), atol=1e-5)
+    img = normal_image(fr, v, f, smooth=False)
+    assert img[:, 24, 32].tolist() == [128, 128, 0]
+    d = depth_image(fr.depth, near=2.0, far=6.0)
+    assert d.shape == (3, 48, 64) and d[0, 24, 32].item() == round(255 - 200 * 0.125)
+    with pytest.raises(ValueError, match="face_instance"):
+        segmentation_image(inst[:3], fr)
+
+
+def test_contact_colors_and_palette():
+    c = contact_colors(torch.tensor([0.0, 1.0, 0.5]))
+    assert torch.allclose(c[0], torch.tensor([0.78, 0.78, 0.78]))
+    assert torch.allclose(c[1], torch.tensor([0.9, 0.1, 0.1]))
+    assert torch.allclose(c[2], (c[0] + c[1]) / 2)
+    p = instance_palette(10)
+    assert p.shape == (10, 3) and (p >= 0).all() and (p <= 1).all()
+    assert len({tuple(x) for x in (p * 255).round().int().tolist()}) == 10
+
+
+# --------------------------------------------------------------------------------------------- golden
+def _golden_scene():
+    parts = [box((0.0, 1.5, 0.0), (5.0, 3.0, 5.0)), box((0.8, 0.4, -0.5), (0.8, 0.8, 0.6)),
+             uv_sphere(10, 0.35, (-0.5, 0.9, 0.3))]
+    vs, fs, inst, off = [], [], [], 0
+    for i, (v, f) in enumerate(parts):
+        if i == 0:
+            f = f[:, [0, 2, 1]]                                                  # room seen from inside
+        vs.append(v)
+        fs.append(f + off)
+        inst.append(torch.full((len(f),), i + 1, dtype=torch.int32))
+        off += len(v)
+    v, f, inst = torch.cat(vs), torch.cat(fs), torch.cat(inst)
+    w2c = look_at((1.6, 1.7, 2.2), (0.0, 0.8, 0.0))
+    K = intrinsics_from_fov(70.0, 96, 72)
+    v_cam = v @ w2c[:3, :3].T + w2c[:3, 3]
+    return v_cam, f, inst, K
+
+
+def _images(device):
+    v, f, inst, K = _golden_scene()
+    fr = rasterize(v.to(device), f, K.to(device), (72, 96))
+    seg = segmentation_image(inst, fr).cpu()
+    pal = (instance_palette(8) * 255).round().to(torch.uint8)
+    seg_rgb = torch.where(seg[None] > 0, pal[seg].permute(2, 0, 1), 0)
+    return {"depth": depth_image(fr.depth.cpu(), near=0.5, far=6.0),
+            "segmentation": seg_rgb,
+            "shading": shade_lambert(fr, v.to(device), f, face_colors=instance_palette(8)[inst], smooth=False).cpu()}
+
+
+@pytest.mark.parametrize("name", ["depth", "segmentation", "shading"])
+def test_golden_images(name, device):
+    import cv2
+
+    img = _images(device)[name].permute(1, 2, 0).numpy()
+    path = GOLDEN / f"{name}.png"
+    if REGEN and device.type == "cpu":
+        GOLDEN.mkdir(exist_ok=True)
+        cv2.imwrite(str(path), img[:, :, ::-1])
+    ref = cv2.imread(str(path), cv2.IMREAD_COLOR)
+    assert ref is not None, f"missing golden image {path}; run with TRUMANS_VISION_REGEN_GOLDEN=1"
+    ref = ref[:, :, ::-1].astype(int)
+    diff = np.abs(img.astype(int) - ref).max(-1)
+    # tolerance: a few edge pixels may flip between surfaces, values elsewhere within 2 levels
+    assert (diff > 2).mean() <= 0.01, (diff > 2).mean()
