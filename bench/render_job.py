@@ -28,16 +28,6 @@ import numpy as np
 import torch
 
 
-def _median_ms(fn, n: int) -> float:
-    fn()
-    ts = []
-    for _ in range(n):
-        t = time.perf_counter()
-        fn()
-        ts.append((time.perf_counter() - t) * 1000)
-    return statistics.median(ts)
-
-
 def bench_job(release: Path, out: Path, every: int) -> tuple[float, int]:
     from trumans_vision.renderers.regenerate import render_release
 
@@ -47,11 +37,10 @@ def bench_job(release: Path, out: Path, every: int) -> tuple[float, int]:
 
 
 def bench_contact(release: Path, repeats: int) -> None:
-    from trumans_vision.loaders.trumans import TrumansRelease
-    from trumans_vision.renderers.scene import load_segment_scene
-
     from trumans_vision.body import BodyModel
     from trumans_vision.contact.sdf import MeshPiece, signed_distances, sphere_mesh
+    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(release)
     seg = rel.segments[0]
@@ -84,22 +73,39 @@ def bench_contact(release: Path, repeats: int) -> None:
         print("contact vs Open3D: open3d not installed (pip install open3d); Open3D timings skipped")
     for name, vv, ff, pcs, pss in cases:
         ntri = sum(len(f) for f in ff)
-        ours_ms = _median_ms(lambda pcs=pcs, pss=pss: signed_distances(verts, pcs, pss), repeats)
-        ours = signed_distances(verts, pcs, pss)
-        line = (f"contact [{name}]: {len(verts)} vertices vs {ntri} triangles in {len(pcs)} pieces: "
-                f"ours {ours_ms:.1f} ms")
+        fns = {"ours": (lambda pcs=pcs, pss=pss: signed_distances(verts, pcs, pss))}
         if o3d is not None:
             scene = o3d.t.geometry.RaycastingScene()
-            allv = np.concatenate(vv).astype(np.float32)
-            allf = np.concatenate(ff).astype(np.uint32)  # already offset into allv
-            scene.add_triangles(o3d.core.Tensor(allv), o3d.core.Tensor(allf))
+            scene.add_triangles(o3d.core.Tensor(np.concatenate(vv).astype(np.float32)),
+                                o3d.core.Tensor(np.concatenate(ff).astype(np.uint32)))  # faces already offset
             q = o3d.core.Tensor(verts.astype(np.float32))
-            o3d_ms = _median_ms(lambda s=scene, q=q: s.compute_signed_distance(q), repeats)
-            theirs = scene.compute_signed_distance(q).numpy()
-            err = np.abs(np.minimum(np.abs(theirs), 0.1) - np.abs(ours)).max()
-            line += (f", Open3D {o3d_ms:.1f} ms (ours/Open3D = {ours_ms / o3d_ms:.2f}); max |unsigned| "
-                     f"difference (clamped 0.1 m) {err * 1000:.3f} mm")
+            fns["Open3D"] = (lambda s=scene, q=q: s.compute_signed_distance(q))
+        wall, cpu = _interleaved(fns, repeats)
+        line = (f"contact [{name}]: {len(verts)} vertices vs {ntri} triangles in {len(pcs)} pieces: "
+                f"ours {wall['ours']:.1f} ms wall / {cpu['ours']:.1f} ms CPU")
+        if o3d is not None:
+            theirs = fns["Open3D"]().numpy()
+            err = np.abs(np.minimum(np.abs(theirs), 0.1) - np.abs(fns["ours"]())).max()
+            line += (f"; Open3D {wall['Open3D']:.1f} ms wall / {cpu['Open3D']:.1f} ms CPU (ours/Open3D wall "
+                     f"{wall['ours'] / wall['Open3D']:.2f}); max |unsigned| difference (clamped 0.1 m) "
+                     f"{err * 1000:.3f} mm")
         print(line)
+
+
+def _interleaved(fns: dict, repeats: int) -> tuple[dict, dict]:
+    """Median wall and process-CPU milliseconds of each function, calls interleaved so that a busy
+    machine slows all of them alike."""
+    for f in fns.values():
+        f()
+    wall = {k: [] for k in fns}
+    cpu = {k: [] for k in fns}
+    for _ in range(repeats):
+        for k, f in fns.items():
+            t, c = time.perf_counter(), time.process_time()
+            f()
+            wall[k].append((time.perf_counter() - t) * 1000)
+            cpu[k].append((time.process_time() - c) * 1000)
+    return ({k: statistics.median(v) for k, v in wall.items()}, {k: statistics.median(v) for k, v in cpu.items()})
 
 
 class _PlainReads(torch.utils.data.Dataset):
@@ -157,6 +163,7 @@ def main() -> None:
     ap.add_argument("--threads", type=int, default=2)
     ap.add_argument("--repeats", type=int, default=10, help="timed repeats of the contact step")
     ap.add_argument("--passes", type=int, default=3, help="loader passes over the rendered set")
+    ap.add_argument("--contact-only", action="store_true", help="only the contact comparison (needs --release)")
     ap.add_argument("--release", default=None, help="use this release instead of synthesising one")
     ap.add_argument("--out", default=None, help="output folder (default: a temporary folder)")
     args = ap.parse_args()
@@ -172,6 +179,9 @@ def main() -> None:
         release = base / "release"
         synth_release(release, frames=args.frames)
         print(f"synthetic release: {args.frames} frames per segment in {time.perf_counter() - t:.1f} s")
+    if args.contact_only:
+        bench_contact(release, args.repeats)
+        return
     out = base / "rendered"
     fps, n = bench_job(release, out, args.every)
     print(f"full job (follow + ego, depth + seg + contact, 648x484, every {args.every}): {n} frames, "

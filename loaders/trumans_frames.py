@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import json
 import zlib
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -47,6 +48,7 @@ from trumans_vision._checks import DataError, check_choice
 __all__ = ["TrumansFrames", "SPLITS"]
 
 SPLITS = ("all", "train", "val")
+_SEGMENT_CACHE = 8  # per-process cache of segment files (body.npz, contact.npz)
 _EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
 _SMPLX_BLOCKS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression",
                  "betas", "transl")
@@ -152,12 +154,18 @@ class TrumansFrames(Dataset):
 
     # ---- lazily loaded per-segment files ---------------------------------------------------------
     def _seg_file(self, seg: str, name: str) -> dict:
+        """body.npz / contact.npz of a segment, kept for the last few segments used by this process."""
+        lru = self._cache.setdefault("segment_files", OrderedDict())
         key = (seg, name)
-        if key not in self._cache:
-            from trumans_vision.io import safe_load_npz
+        if key in lru:
+            lru.move_to_end(key)
+            return lru[key]
+        from trumans_vision.io import safe_load_npz
 
-            self._cache[key] = safe_load_npz(self.root / seg / f"{name}.npz")
-        return self._cache[key]
+        lru[key] = safe_load_npz(self.root / seg / f"{name}.npz")
+        while len(lru) > _SEGMENT_CACHE:
+            lru.popitem(last=False)
+        return lru[key]
 
     def _instances(self, seg: str, view: str) -> dict:
         key = (seg, view, "instances")

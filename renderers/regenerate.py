@@ -201,10 +201,10 @@ def _preflight(release, seg, frames, views_needing_video: bool) -> None:
 def _render_views(geo, views: dict, k: int, modalities, rgb_video, out, seg, fid, torch_faces):
     """Rasterize frame ``k`` in every view and write the modalities whose files are missing."""
     import cv2
-    from trumans_vision.renderers import rasterize
-    from trumans_vision.renderers.shading import normal_map, segmentation_image, shade_lambert
 
     from trumans_vision.io import atomic_write, write_exr, write_png16
+    from trumans_vision.renderers import rasterize
+    from trumans_vision.renderers.shading import normal_map, segmentation_image, shade_lambert
 
     v_world = torch.from_numpy(geo.vertices.astype(np.float32))
     inst = torch.from_numpy(geo.face_instance)
@@ -267,6 +267,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
     import time
 
     from tqdm import tqdm
+
     from trumans_vision.loaders.trumans import TrumansRelease
     from trumans_vision.loaders.trumans_cameras import cameras_for_views, parse_views
 

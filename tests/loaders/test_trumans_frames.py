@@ -36,7 +36,6 @@ def rendered(trumans_synth, tmp_path_factory, body):
 
 def test_index_and_schema(rendered):
     from trumans_vision.loaders import TrumansFrames
-
     from trumans_vision.sample import validate_sample
 
     ds = TrumansFrames(rendered, views=("follow", "ego"))
@@ -51,9 +50,8 @@ def test_index_and_schema(rendered):
 
 
 def test_pixels_equal_the_files(rendered):
-    from trumans_vision.loaders.trumans_frames import TrumansFrames
-
     from trumans_vision.io import read_exr, read_png16, safe_load_npz
+    from trumans_vision.loaders.trumans_frames import TrumansFrames
 
     ds = TrumansFrames(rendered, views=("ego",))
     s = ds[1]
@@ -73,9 +71,8 @@ def test_pixels_equal_the_files(rendered):
 
 
 def test_camera_frame_body_reproduces_the_rendered_body(rendered, body):
-    from trumans_vision.loaders.trumans_frames import TrumansFrames
-
     from trumans_vision.io import safe_load_npz
+    from trumans_vision.loaders.trumans_frames import TrumansFrames
 
     ds = TrumansFrames(rendered, views=("follow", "ego"))
     for i in (1, 6):
@@ -106,10 +103,9 @@ def test_bbox_is_the_human_segment(rendered):
 
 
 def test_contact_and_rethreshold(rendered):
-    from trumans_vision.loaders.trumans_frames import TrumansFrames
-
     from trumans_vision.contact.sdf import unpack_labels
     from trumans_vision.io import safe_load_npz
+    from trumans_vision.loaders.trumans_frames import TrumansFrames
 
     ds = TrumansFrames(rendered, views=("follow",))
     s = ds[1]
@@ -139,7 +135,6 @@ def test_dataloader_two_workers_matches_direct_indexing(rendered):
 
 def test_smpl_topology(rendered):
     from trumans_vision.loaders.trumans_frames import TrumansFrames
-
     from trumans_vision.sample import validate_sample
 
     s = TrumansFrames(rendered, views=("follow",), body_model="smpl")[1]

@@ -70,11 +70,10 @@ def _phase_frames(seg: dict, phase: str) -> np.ndarray:
 
 
 def test_sitting_mannequin_touches_the_seat_not_with_the_head(trumans_synth, body):
-    from trumans_vision.loaders.trumans import TrumansRelease
-    from trumans_vision.renderers.scene import load_segment_scene
-
     from trumans_vision.body import body_part_vertices
     from trumans_vision.contact.sdf import signed_distances
+    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(trumans_synth.root)
     info = trumans_synth.segments[0]
@@ -103,10 +102,9 @@ def test_sitting_mannequin_touches_the_seat_not_with_the_head(trumans_synth, bod
 
 
 def test_standing_soles_touch_the_floor(trumans_synth, body):
+    from trumans_vision.body import body_part_vertices
     from trumans_vision.loaders.trumans import TrumansRelease
     from trumans_vision.renderers.scene import load_segment_scene
-
-    from trumans_vision.body import body_part_vertices
 
     rel = TrumansRelease(trumans_synth.root)
     info = trumans_synth.segments[1]

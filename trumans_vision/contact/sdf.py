@@ -52,6 +52,7 @@ __all__ = [
 
 DEFAULT_THRESHOLD = 0.02  # metres
 DEFAULT_CLAMP = 0.1  # metres
+_BRUTE_PAIRS = 60_000  # point-triangle pairs below which a piece is evaluated without its tree
 _FOUR_PI = 4.0 * np.pi
 
 
@@ -66,7 +67,8 @@ class MeshPiece:
     leaves), ``leaf`` (M,) leaf row or -1. ``leaf_tris`` (L, S) triangle rows per leaf, padded with the
     far degenerate row F of ``tris`` (per-triangle component arrays). ``vertex_tris`` (V, 8) some
     triangles around each vertex; ``kd`` a KD-tree over the vertices; ``near_keys`` the sorted keys of
-    the grid cells (size ``1.5 * cell_clamp``) within one cell of the surface.
+    the grid cells (size ``1.5 * cell_clamp``) within one cell of the surface; ``far_keys`` the same
+    for the radii ``cell_clamp * 2, 4, 8`` (a point outside such a set is at least that far away).
     """
 
     name: str
@@ -79,6 +81,7 @@ class MeshPiece:
     kd: cKDTree | None = field(repr=False, default=None)
     near_keys: np.ndarray = field(repr=False, default=None)
     cell_clamp: float = DEFAULT_CLAMP
+    far_keys: list = field(repr=False, default_factory=list)
 
     @classmethod
     def build(cls, vertices, faces, name: str = "", *, leaf_size: int = 8, max_leaf_extent: float = 0.25,
@@ -114,7 +117,8 @@ class MeshPiece:
         sel = rank < 8
         vertex_tris[vid[sel], rank[sel]] = fid[sel]
         return cls(name, v, f, nodes, _tri_arrays(tri), leaf_tris, vertex_tris, cKDTree(v),
-                   _near_cells(tri, 1.5 * cell_clamp), float(cell_clamp))
+                   _near_cells(tri, 1.5 * cell_clamp), float(cell_clamp),
+                   [(cell_clamp * m, _near_cells(tri, 1.5 * cell_clamp * m)) for m in (2, 4, 8)])
 
     @property
     def num_triangles(self) -> int:
@@ -140,6 +144,9 @@ class MeshPiece:
         if not len(pi):
             return ub
         # a tight upper bound: exact distance to the triangles around the nearest vertex
+        if len(pi) * self.num_triangles <= _BRUTE_PAIRS:  # small piece: all triangles at once, no tree walk
+            ub[pi] = np.minimum(ub[pi], np.sqrt(_tri_dist2(self.tris, p[pi], None).min(1)))
+            return ub
         dv, vi = self.kd.query(p[pi], distance_upper_bound=2.0 * clamp)
         has = dv < np.inf
         d0 = np.sqrt(_tri_dist2(self.tris, p[pi[has]], self.vertex_tris[vi[has]]).min(1))
@@ -184,13 +191,23 @@ class MeshPiece:
         if free_radius is None or not len(todo):
             w[todo] = self._winding_eval(p[todo], beta)
             return w
-        r = np.asarray(free_radius, dtype=np.float64)
-        for level in range(3):
+        r = np.asarray(free_radius, dtype=np.float64).copy()
+        if clamp <= self.cell_clamp:  # raise the lower bound of far points with the coarse cell sets
+            q = p[todo]
+            for radius, keys in self.far_keys:
+                ck = _cell_keys(q, 1.5 * radius)
+                pos = np.minimum(np.searchsorted(keys, ck), len(keys) - 1)
+                far = keys[pos] != ck
+                r[todo[far]] = np.maximum(r[todo[far]], radius)
+                if not far.any():
+                    break
+        radii = [m * self.cell_clamp for m in (8, 4, 2)] if clamp <= self.cell_clamp else []
+        for rad in radii + [clamp, clamp / 2, clamp / 4]:
             if len(todo) < 64:
                 break
-            s = clamp / (2**level) / np.sqrt(3.0)  # a cell's diagonal = the free radius asked of its representative
+            s = rad / np.sqrt(3.0)  # a cell's diagonal = the free radius asked of its representative
             keys = _cell_keys(p[todo], s)
-            cand = r[todo] >= s * np.sqrt(3.0)
+            cand = r[todo] >= rad
             if not cand.any():
                 continue
             rk, first = np.unique(keys[cand], return_index=True)
@@ -208,6 +225,8 @@ class MeshPiece:
         w = np.zeros(len(p))
         if not len(p):
             return w
+        if len(p) * self.num_triangles <= _BRUTE_PAIRS:  # small piece: exact over all triangles
+            return _tri_solid(self.tris, p, None).sum(1) / _FOUR_PI
         center, radius, avec = nd["center"], nd["radius"], nd["area_vec"]
         left, right, leaf = nd["left"], nd["right"], nd["leaf"]
         pi = np.arange(len(p))
@@ -310,45 +329,58 @@ def _tri_arrays(tri: np.ndarray) -> dict:
     out = {f"x{k}{j}": np.ascontiguousarray(padded[:, k, j]) for k in range(3) for j in range(3)}
     out.update({f"e0{j}": np.ascontiguousarray(e0[:, j]) for j in range(3)})
     out.update({f"e1{j}": np.ascontiguousarray(e1[:, j]) for j in range(3)})
-    out.update(a=a, b=b, c=c, inv_det=np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0), ok=ok)
+    ff = a - 2 * b + c
+    inv = lambda x: 1.0 / np.maximum(x, 1e-30)  # noqa: E731
+    out.update(a=a, b=b, c=c, ff=ff, inv_a=inv(a), inv_c=inv(c), inv_ff=inv(ff),
+               inv_det=np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0), ok=ok)
     return out
 
 
-def _tri_dist2(t: dict, p: np.ndarray, idx: np.ndarray) -> np.ndarray:
-    """Squared exact distances (P, S) from points ``p`` (P, 3) to triangles ``idx`` (P, S) of ``t``.
+def _take(t: dict, idx: np.ndarray | None):
+    """Gather per-triangle arrays at ``idx`` (P, S), or all real triangles as (1, F) views when None."""
+    if idx is None:
+        return lambda k: t[k][None, :-1]
+    return lambda k: t[k][idx]
+
+
+def _tri_dist2(t: dict, p: np.ndarray, idx: np.ndarray | None) -> np.ndarray:
+    """Squared exact distances (P, S) from points ``p`` (P, 3) to triangles ``idx`` (P, S) of ``t``
+    (``idx=None``: every triangle, (P, F)).
 
     From the scalar products of ``w = p - v0`` with ``e0 = v1 - v0``, ``e1 = v2 - v0``: the plane
     projection when it falls inside the triangle, else the nearest of the three edges."""
-    wx = p[:, 0, None] - t["x00"][idx]
-    wy = p[:, 1, None] - t["x01"][idx]
-    wz = p[:, 2, None] - t["x02"][idx]
-    d = wx * t["e00"][idx] + wy * t["e01"][idx] + wz * t["e02"][idx]
-    e = wx * t["e10"][idx] + wy * t["e11"][idx] + wz * t["e12"][idx]
+    g = _take(t, idx)
+    wx = p[:, 0, None] - g("x00")
+    wy = p[:, 1, None] - g("x01")
+    wz = p[:, 2, None] - g("x02")
+    d = wx * g("e00") + wy * g("e01") + wz * g("e02")
+    e = wx * g("e10") + wy * g("e11") + wz * g("e12")
     ww = wx * wx + wy * wy + wz * wz
-    a, b, c = t["a"][idx], t["b"][idx], t["c"][idx]
-    inv_det = t["inv_det"][idx]
+    a, b, c = g("a"), g("b"), g("c")
+    inv_det = g("inv_det")
     s = (c * d - b * e) * inv_det
     u = (a * e - b * d) * inv_det
-    inside = t["ok"][idx] & (s >= 0) & (u >= 0) & (s + u <= 1)
+    inside = g("ok") & (s >= 0) & (u >= 0) & (s + u <= 1)
     plane = ww - 2 * s * d - 2 * u * e + s * s * a + 2 * s * u * b + u * u * c
-    t0 = np.clip(d / np.maximum(a, 1e-30), 0, 1)
-    best = ww - 2 * t0 * d + t0 * t0 * a
-    t1 = np.clip(e / np.maximum(c, 1e-30), 0, 1)
-    best = np.minimum(best, ww - 2 * t1 * e + t1 * t1 * c)
-    ff = a - 2 * b + c
+    t0 = np.minimum(np.maximum(d * g("inv_a"), 0.0), 1.0)
+    best = ww - t0 * (2 * d - t0 * a)
+    t1 = np.minimum(np.maximum(e * g("inv_c"), 0.0), 1.0)
+    best = np.minimum(best, ww - t1 * (2 * e - t1 * c))
+    ff = g("ff")
     dot = e - d - b + a
-    t2 = np.clip(dot / np.maximum(ff, 1e-30), 0, 1)
-    best = np.minimum(best, ww - 2 * d + a - 2 * t2 * dot + t2 * t2 * ff)
+    t2 = np.minimum(np.maximum(dot * g("inv_ff"), 0.0), 1.0)
+    best = np.minimum(best, ww - 2 * d + a - t2 * (2 * dot - t2 * ff))
     return np.maximum(np.where(inside, plane, best), 0.0)
 
 
-def _tri_solid(t: dict, p: np.ndarray, idx: np.ndarray) -> np.ndarray:
+def _tri_solid(t: dict, p: np.ndarray, idx: np.ndarray | None) -> np.ndarray:
     """Signed solid angles (P, S) of triangles ``idx`` (P, S) seen from points ``p`` (P, 3)
     (van Oosterom-Strackee)."""
     px, py, pz = p[:, 0, None], p[:, 1, None], p[:, 2, None]
-    ax, ay, az = t["x00"][idx] - px, t["x01"][idx] - py, t["x02"][idx] - pz
-    bx, by, bz = t["x10"][idx] - px, t["x11"][idx] - py, t["x12"][idx] - pz
-    cx, cy, cz = t["x20"][idx] - px, t["x21"][idx] - py, t["x22"][idx] - pz
+    g = _take(t, idx)
+    ax, ay, az = g("x00") - px, g("x01") - py, g("x02") - pz
+    bx, by, bz = g("x10") - px, g("x11") - py, g("x12") - pz
+    cx, cy, cz = g("x20") - px, g("x21") - py, g("x22") - pz
     la = np.sqrt(ax * ax + ay * ay + az * az)
     lb = np.sqrt(bx * bx + by * by + bz * bz)
     lc = np.sqrt(cx * cx + cy * cy + cz * cz)
