@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 import torch
-from trumans_vision.renderers import Fragments, interpolate, rasterize
 
 from tests.renderers.meshes import box, grid_plane, inside_margin, ray_cast, uv_sphere
+from trumans_vision.renderers import Fragments, interpolate, rasterize
 
 K64 = torch.tensor([[60.0, 0.0, 32.0], [0.0, 60.0, 24.0], [0.0, 0.0, 1.0]])
 
