@@ -152,7 +152,8 @@ def bench_loader(out: Path, passes: int) -> None:
         paths.append(tuple(str(ds.path(seg, view, m, fid)) for m in ("rgb", "depth", "seg")))
     ours = _loader_rate(ds, passes)
     plain = _loader_rate(_PlainReads(paths), passes)
-    print(f"loader (2 workers, {len(ds)} samples, rgb+depth+seg at 648x484): TrumansFrames {ours:.1f} samples/s, "
+    h, w = ds[0]["image"].shape[-2:]
+    print(f"loader (2 workers, {len(ds)} samples, rgb+depth+seg at {w}x{h}): TrumansFrames {ours:.1f} samples/s, "
           f"plain OpenCV/OpenImageIO reads {plain:.1f} samples/s, ratio {ours / plain:.2f} (target >= 0.85)")
 
 

@@ -74,8 +74,10 @@ class TrumansFrames(Dataset):
         segments: optional list of segment names to keep.
         contact_threshold: re-threshold the stored signed distances (m, below the stored clamp);
             None uses the stored labels.
-        bbox: ``"auto"`` (human pixels of the segmentation when rendered, else projected vertices),
-            ``"segmentation"`` or ``"vertices"``.
+        bbox: ``"auto"`` / ``"segmentation"``: box of the visible human pixels when segmentation was
+            rendered (zeros when the person is not visible, e.g. in most ego frames), else of the
+            projected vertices; ``"vertices"``: always the projected posed vertices (poses the body
+            model per sample, slower).
     """
 
     def __init__(self, root: str | Path, views: Sequence[str] = ("follow",),
@@ -252,10 +254,12 @@ class TrumansFrames(Dataset):
         box = None
         if use_seg:
             human = [int(k) for k, v in instances.items() if v.get("class") == "human"]
-            ys, xs = np.nonzero(np.isin(seg_np, human))
+            mask = seg_np == human[0] if len(human) == 1 else np.isin(seg_np, human)
+            rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
+            ys, xs = (rows, cols) if len(rows) else (np.zeros(0, int), np.zeros(0, int))
             if len(xs):
                 box = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], np.float32)
-            elif self.bbox_mode == "segmentation":
+            else:  # the person is not visible in this view (e.g. ego): no box
                 box = np.zeros(4, np.float32)
         if box is None:
             box = self._vertex_box(params, K, image.shape[-2:])
