@@ -62,6 +62,11 @@ def _keys_into(key: torch.Tensor, invz: torch.Tensor, fkey: torch.Tensor) -> tor
     return key
 
 
+def take(i: torch.Tensor, *xs: torch.Tensor):
+    """``x[..., i]`` for each x via index_select (much cheaper than advanced indexing on CPU)."""
+    return [x.index_select(x.dim() - 1, i) for x in xs]
+
+
 def _next_pow2(x: torch.Tensor) -> torch.Tensor:
     p = torch.ones_like(x)
     for _ in range(4):
@@ -116,8 +121,8 @@ def raster_small(zflat, sc, X, Y, lo_x, lo_y, wx, wy, zpl, fkey, ntx):
     (lo_x, lo_y) (T,) covering (wx, wy) pixels; zpl (3, T) = (a, b, c) of 1/z = a u + b v + c."""
     size = _next_pow2(torch.maximum(wx, wy))
     order = torch.argsort(size)
-    sizes, counts = torch.unique_consecutive(size[order], return_counts=True)
-    X, Y, ox, oy, zpl, fk = X[:, order], Y[:, order], lo_x[order], lo_y[order], zpl[:, order], fkey[order]
+    sizes, counts = torch.unique_consecutive(size.index_select(0, order), return_counts=True)
+    X, Y, ox, oy, zpl, fk = take(order, X, Y, lo_x, lo_y, zpl, fkey)
     # vertices relative to the window corner in subpixel units: small, exact in int32
     xl = (X - (ox << SUB)).to(torch.int32)
     yl = (Y - (oy << SUB)).to(torch.int32)
@@ -143,12 +148,12 @@ def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx, fresh
     ntx_t = (hi_x >> 4) - t0x + 1
     cnt = ntx_t * ((hi_y >> 4) - t0y + 1)
     tri = torch.repeat_interleave(torch.arange(X.shape[1], device=dev), cnt)
-    k = torch.arange(tri.numel(), device=dev) - (torch.cumsum(cnt, 0) - cnt)[tri]
-    ntx_p = ntx_t[tri]
-    tx = t0x[tri] + k % ntx_p
-    ty = t0y[tri] + k // ntx_p
+    k = torch.arange(tri.numel(), device=dev) - (torch.cumsum(cnt, 0) - cnt).index_select(0, tri)
+    ntx_p = ntx_t.index_select(0, tri)
+    tx = t0x.index_select(0, tri) + k % ntx_p
+    ty = t0y.index_select(0, tri) + k // ntx_p
     ox, oy = tx * TILE, ty * TILE
-    a, b, c = A[:, tri], B[:, tri], C[:, tri]                               # (3, P)
+    a, b, c = take(tri, A, B, C)                                            # (3, P)
     # E at the tile's first pixel centre, and the extreme values over the tile's pixel centres
     ec = c + a * ((ox << SUB) + HALF) + b * ((oy << SUB) + HALF)
     da, db = a * ((TILE - 1) << SUB), b * ((TILE - 1) << SUB)
@@ -156,7 +161,7 @@ def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx, fresh
     emin = ec + da.clamp(max=0) + db.clamp(max=0)
     live = (emax[0] >= 0) & (emax[1] >= 0) & (emax[2] >= 0)
     full = (emin[0] >= 0) & (emin[1] >= 0) & (emin[2] >= 0)
-    zp = zpl[:, tri]
+    zp = zpl.index_select(1, tri)
     z0 = zp[2] + zp[0] * ox + zp[1] * oy                                    # 1/z at the tile's first pixel
     # occlusion: a pair whose nearest point is behind the farthest point of a tile-filling pair is hidden
     zr1 = z0 + zp[1] * (TILE - 1)
@@ -167,22 +172,22 @@ def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx, fresh
     occ = torch.zeros(ztiles.shape[0], dtype=zmin.dtype, device=dev)
     occ.scatter_reduce_(0, tid[full], zmin[full], "amax")
     vis = live & (zmax >= occ[tid] * (1.0 - 1e-6))
-    fk = fkey[tri]
+    fk = fkey.index_select(0, tri)
     # partial tiles and the rare deep layers of full tiles: scatter; int64 edge functions
     part = torch.nonzero(vis & ~full).squeeze(1)
     # full tiles: layers with one triangle per tile, dense row maximum (no edge test)
     fs = torch.nonzero(vis & full).squeeze(1)
     if fs.numel():
-        tid_f = tid[fs]
+        tid_f = tid.index_select(0, fs)
         order = torch.argsort(tid_f, stable=True)
-        tid_s = tid_f[order]
+        tid_s = tid_f.index_select(0, order)
         first = torch.ones_like(tid_s, dtype=torch.bool)
         first[1:] = tid_s[1:] != tid_s[:-1]
         pos = torch.arange(tid_s.numel(), device=dev)
         rank = pos - torch.cummax(torch.where(first, pos, 0), 0).values
         lorder = torch.argsort(rank, stable=True)
-        pairs = fs[order[lorder]]
-        _, counts = torch.unique_consecutive(rank[lorder], return_counts=True)
+        pairs = fs[order.index_select(0, lorder)]
+        _, counts = torch.unique_consecutive(rank.index_select(0, lorder), return_counts=True)
         ar = torch.arange(TILE, device=dev)
         step = CHUNK // TT
         st = 0
@@ -196,8 +201,8 @@ def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx, fresh
                 zrow = (z0[sel, None] + zp[1, sel, None] * ar)[:, :, None]
                 zcol = (zp[0, sel, None] * ar)[:, None, :]
                 zf = torch.add(zrow, zcol, out=_buf(sc.zf, t, TILE, TILE))
-                key = _keys_into(_buf(sc.key, t, TILE, TILE), zf, fk[sel][:, None, None]).view(t, TT)
-                tids = tid[sel]
+                key = _keys_into(_buf(sc.key, t, TILE, TILE), zf, fk.index_select(0, sel)[:, None, None]).view(t, TT)
+                tids = tid.index_select(0, sel)
                 if layer == 0 and fresh:                        # buffer holds only background there
                     ztiles.index_copy_(0, tids, key)
                     continue
@@ -210,5 +215,4 @@ def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx, fresh
         zflat = ztiles.view(-1)
         for c0 in range(0, part.numel(), step):
             ps = part[c0:c0 + step]
-            _scatter_windows(zflat, sc, a[:, ps], b[:, ps], ec[:, ps], z0[ps], zp[0, ps], zp[1, ps], fk[ps], ox[ps],
-                             oy[ps], TILE, ntx, True)
+            _scatter_windows(zflat, sc, *take(ps, a, b, ec, z0, zp[0], zp[1], fk, ox, oy), TILE, ntx, True)

@@ -21,7 +21,7 @@ import torch
 
 from trumans_vision._checks import check_dtype, check_shape
 
-from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, tiled_index
+from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, take, tiled_index
 from ._clip import _dist, clip_planes, clip_triangles
 
 __all__ = ["Fragments", "rasterize", "interpolate"]
@@ -202,17 +202,16 @@ def _draw(ws, X, Y, fid, zplane, height, width):
     lo_x, lo_y = lo_x.clamp(min=0), lo_y.clamp(min=0)
     hi_x, hi_y = hi_x.clamp(max=width - 1), hi_y.clamp(max=height - 1)
     ok = (area != 0) & (lo_x <= hi_x) & (lo_y <= hi_y)
-    zpl = zplane[:, fid]                                             # (3, N)
+    zpl = zplane.index_select(1, fid)                                # (3, N)
     fkey = LOW32 - (fid + 1)
     # large triangles first: their first layer of full tiles is written without reading the buffer
     lg = torch.nonzero(ok & ~small).squeeze(1)
     if lg.numel():
-        raster_large(ws.zbuf.view(-1, TT), ws.scratch, X[:, lg], Y[:, lg], lo_x[lg], hi_x[lg], lo_y[lg], hi_y[lg],
-                     zpl[:, lg], fkey[lg], ws.ntx)
+        raster_large(ws.zbuf.view(-1, TT), ws.scratch, *take(lg, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey), ws.ntx)
     sm = torch.nonzero(ok & small).squeeze(1)
     if sm.numel():
-        raster_small(ws.zbuf, ws.scratch, X[:, sm], Y[:, sm], lo_x[sm], lo_y[sm], hi_x[sm] - lo_x[sm] + 1,
-                     hi_y[sm] - lo_y[sm] + 1, zpl[:, sm], fkey[sm], ws.ntx)
+        Xs, Ys, lxs, lys, hxs, hys, zps, fks = take(sm, X, Y, lo_x, lo_y, hi_x, hi_y, zpl, fkey)
+        raster_small(ws.zbuf, ws.scratch, Xs, Ys, lxs, lys, hxs - lxs + 1, hys - lys + 1, zps, fks, ws.ntx)
 
 
 # -------------------------------------------------------------------------------------------- one view
@@ -232,10 +231,12 @@ def _rasterize_one(v, faces, faces_t, K, height, width, near, cull_backfaces, ou
     fast = torch.nonzero(good & fin).squeeze(1)
     slow = torch.nonzero(good & ~fin).squeeze(1)
     uv = _snap(torch.where(vin[:, None], _project(v, K), 0.0)).T.contiguous()   # (2, V)
-    ft = faces_t[:, fast]
-    X, Y, fid = uv[0][ft], uv[1][ft], fast                           # (3, N)
+    ft = faces_t.index_select(1, fast)
+    X = uv[0].index_select(0, ft.reshape(-1)).view(3, -1)           # (3, N)
+    Y = uv[1].index_select(0, ft.reshape(-1)).view(3, -1)
+    fid = fast
     if slow.numel():
-        ctri, cfid = clip_triangles(v[faces[slow]], slow, planes)
+        ctri, cfid = clip_triangles(v[faces.index_select(0, slow)], slow, planes)
         cuv = _snap(_project(ctri, K))                               # (M, 3, 2)
         X = torch.cat([X, cuv[..., 0].T], 1)
         Y = torch.cat([Y, cuv[..., 1].T], 1)
