@@ -50,6 +50,8 @@ def clip_triangles(tri: torch.Tensor, fid: torch.Tensor, planes: torch.Tensor) -
             break
         d = _dist(tri, plane)
         inside = d >= 0
+        if bool(inside.all()):                      # plane not crossed: nothing to do
+            continue
         nin = inside.sum(1)
         keep = nin == 3
         pieces, ids = [tri[keep]], [fid[keep]]

@@ -26,7 +26,7 @@ from ._clip import _dist, clip_planes, clip_triangles
 
 __all__ = ["Fragments", "rasterize", "interpolate"]
 
-GUARD_PIXELS = 4096.0      # guard band beyond the image kept after clipping (bounds integer magnitudes)
+GUARD_PIXELS = float(1 << 20)  # guard band beyond the image kept after clipping: int64 edge terms < 2**59
 RESOLVE_CHUNK = 1 << 17    # pixels resolved at once
 
 

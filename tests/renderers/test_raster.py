@@ -291,3 +291,15 @@ def test_input_errors():
         rasterize(v, f, K64, (0, 64))
     with pytest.raises(ValueError, match="near"):
         rasterize(v, f, K64, (48, 64), near=0.0)
+
+
+def test_huge_triangle_clipped_by_guard_band(device):
+    # a 20 km ground triangle through the camera's feet: crosses the near plane and the guard band
+    v = torch.tensor([[-1e4, 0.4, -1e4], [1e4, 0.4, -1e4], [0.0, 0.4, 1e4]])
+    f = torch.tensor([[0, 1, 2]])
+    fr = rasterize(v.to(device), f, K64.to(device), (48, 64))
+    ref, _ = ray_cast(v, f, K64, 48, 64)
+    cover = fr.mask.cpu().numpy()
+    assert cover.sum() > 600 and (cover != (ref > 0)).sum() <= 2
+    both = cover & (ref > 0)
+    assert np.abs(fr.depth.cpu().numpy()[both] - ref[both]).max() / ref[both].max() < 1e-4
