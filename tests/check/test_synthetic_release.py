@@ -68,7 +68,7 @@ def checked(rendered, tmp_path_factory):
     from trumans_vision.check import run_check
     from trumans_vision.loaders import TrumansFrames
 
-    ds = TrumansFrames(rendered, views=("orbit_0", "orbit_1", "orbit_2", "orbit_3"))
+    ds = TrumansFrames(rendered, views=tuple(f"orbit_{k}" for k in range(4)))
     samples = [ds[i] for i in range(len(ds))]
     assert len(samples) >= 50
     for i, (kind, _) in PLANTS.items():
@@ -156,7 +156,7 @@ def test_cli_check_fail_under(rendered, tmp_path, capsys):
     out = tmp_path / "cli_report"
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rc = main(["check", str(rendered), "--dataset", "trumans", "--limit", "3", "--every", "5",
+        rc = main(["check", str(rendered), "--dataset", "trumans", "--limit", "3", "--every", "9",
                    "--out", str(out), "--fail-under", "0.3"])
     text = capsys.readouterr().out
     assert rc == 0, text
@@ -167,7 +167,7 @@ def test_cli_check_fail_under(rendered, tmp_path, capsys):
     # means all equal the set's medians
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        rc = main(["check", str(rendered), "--dataset", "trumans", "--limit", "3", "--every", "5",
+        rc = main(["check", str(rendered), "--dataset", "trumans", "--limit", "3", "--every", "9",
                    "--out", str(out), "--fail-under", "0.999", "--no-pictures"])
     assert rc == 1
     assert "below --fail-under 0.999" in capsys.readouterr().out

@@ -121,12 +121,14 @@ def _flag(x) -> bool:
 
 def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | None = None,
                  bad_frames: Callable[[dict], bool] | None = None, floor: str | None = "auto",
-                 pictures: bool = True, max_size: int | None = 720) -> tuple[FrameResult, np.ndarray, tuple | None]:
+                 pictures: bool = True, max_size: int | None = 720
+                 ) -> tuple[FrameResult, np.ndarray | None, tuple | None]:
     """Score one sample (and draw its pictures under ``out_dir/frames`` when ``pictures``).
 
     Images larger than ``max_size`` pixels on the long side are checked at that size (K scaled).
     Returns the :class:`FrameResult` (without the colour score, which needs the whole set), the
-    frame's colour features (6,) for :func:`trumans_vision.check.scores.colour_scores`, and what
+    frame's colour features (6,) for :func:`trumans_vision.check.scores.colour_scores` (None when the
+    sample breaks the schema: then only ``schema``, ``finite`` and ``bad_frame`` are scored), and what
     :func:`draw_contact_views` needs later (or None): the posed body and its contact labels.
     """
     from trumans_vision.sample import validate_sample
@@ -153,6 +155,10 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
         res.scores["bad_frame"] = 0.0 if bad else 1.0
         if bad:
             res.notes.append("listed in bad_frames (broken motion capture)")
+
+    if res.scores["schema"] == 0.0:  # shapes cannot be trusted: only the flags above are scored
+        res.notes.append("the other scores are skipped: the sample breaks the schema")
+        return res, None, None
 
     image = torch.as_tensor(sample["image"])
     h0, w0 = int(image.shape[-2]), int(image.shape[-1])
@@ -374,7 +380,8 @@ def run_check(samples: Iterable[dict], out_dir: str | Path, *, bad_frames=None, 
         draw_contact_views(frames[i], out_dir, later)
     by_ds: dict[str, list[int]] = {}
     for i, r in enumerate(frames):
-        by_ds.setdefault(r.dataset, []).append(i)
+        if feats[i] is not None:
+            by_ds.setdefault(r.dataset, []).append(i)
     for idx in by_ds.values():
         if len(idx) < 3:
             continue  # no population to compare against
