@@ -99,14 +99,15 @@ def camera(height, width):
 
 
 # --------------------------------------------------------------------------------------------- ours
-def bench_ours(v_world, faces, K, w2c, size, frames, device):
+def bench_ours(v_world, faces, K, w2c, size, frames, device, reuse):
     vw = torch.from_numpy(v_world).to(device)
     f = torch.from_numpy(faces).to(device)
     K, w2c = K.to(device), w2c.to(device)
     R, t = w2c[:3, :3], w2c[:3, 3]
+    out = rasterize(vw @ R.T + t, f, K, size) if reuse else None
 
     def frame():
-        frags = rasterize(vw @ R.T + t, f, K, size)
+        frags = rasterize(vw @ R.T + t, f, K, size, out=out)
         if device.type == "cuda":
             torch.cuda.synchronize()
         return frags
@@ -173,7 +174,7 @@ class Peer:
         self.renderer = self.ctx.info.get("GL_RENDERER", "?")
         self.prog = self.ctx.program(vertex_shader=_VS, geometry_shader=_GS, fragment_shader=_FS)
 
-    def bench(self, v_world, faces, K, w2c, size, frames):
+    def bench(self, v_world, faces, K, w2c, size, frames, reuse):
         ctx, (height, width) = self.ctx, size
         vbo = ctx.buffer(reserve=v_world.nbytes)
         ibo = ctx.buffer(faces.astype(np.int32).tobytes())
@@ -186,11 +187,18 @@ class Peer:
         self.prog["proj"].write(np.ascontiguousarray(_gl_projection(K, height, width).T).tobytes())
         ctx.enable(ctx.DEPTH_TEST)
 
+        bz_buf = np.empty((height, width, 4), np.float32)
+        face_buf = np.empty((height, width), np.float32)
+
         def frame():
             vbo.write(v_world.tobytes())
             fbo.use()
             fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
             vao.render()
+            if reuse:
+                fbo.read_into(bz_buf, components=4, attachment=0, dtype="f4")
+                fbo.read_into(face_buf, components=1, attachment=1, dtype="f4")
+                return bz_buf, face_buf
             bz = np.frombuffer(fbo.read(components=4, attachment=0, dtype="f4"), np.float32)
             face = np.frombuffer(fbo.read(components=1, attachment=1, dtype="f4"), np.float32)
             return bz.reshape(height, width, 4), face.reshape(height, width)
@@ -210,6 +218,8 @@ def main(argv=None) -> int:
     ap.add_argument("--device", default="cpu")
     ap.add_argument("--no-peer", action="store_true")
     ap.add_argument("--check", action="store_true", help="also compare our depth with the peer's")
+    ap.add_argument("--no-reuse", action="store_true",
+                    help="allocate outputs every frame (default: both renderers read into preallocated buffers)")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
@@ -226,15 +236,16 @@ def main(argv=None) -> int:
     print(f"torch {torch.__version__}, threads {torch.get_num_threads()}, device {device}, BODY = {body_name} "
           f"({len(bf)} faces), peer = {peer.renderer if peer else 'none'}, load average {load:.1f} on "
           f"{os.cpu_count()} CPUs")
-    print("median ms per frame: wall (cpu = process CPU time over all threads)")
+    print("median ms per frame: wall (cpu = process CPU time over all threads); outputs "
+          + ("allocated per frame" if args.no_reuse else "read into preallocated buffers"))
     print(f"{'scene':<10} {'size':>10} {'faces':>7} {'ours ms':>16} {'moderngl ms':>16} {'ratio':>7}")
     for name, (v, f) in scenes.items():
         for size in SIZES:
             K, w2c = camera(*size)
-            (ours, ours_cpu), frags = bench_ours(v, f, K, w2c, size, args.frames, device)
+            (ours, ours_cpu), frags = bench_ours(v, f, K, w2c, size, args.frames, device, not args.no_reuse)
             ostr = f"{ours:7.1f} ({ours_cpu:6.1f})"
             if peer is not None:
-                (theirs, theirs_cpu), (bz, face) = peer.bench(v, f, K, w2c, size, args.frames)
+                (theirs, theirs_cpu), (bz, face) = peer.bench(v, f, K, w2c, size, args.frames, not args.no_reuse)
                 ratio = f"{ours / theirs:7.2f}"
                 tstr = f"{theirs:7.1f} ({theirs_cpu:6.1f})"
                 extra = ""

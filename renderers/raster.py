@@ -119,9 +119,11 @@ class _Workspace:
         self.bary = torch.empty(n, 3, dtype=torch.float32, device=device)
         self.scratch = Scratch(device)
         self.g = torch.empty(RESOLVE_CHUNK, 8, dtype=torch.float32, device=device)
-        self.kb = torch.empty(RESOLVE_CHUNK, dtype=torch.int64, device=device)
+        self.cb = torch.empty(RESOLVE_CHUNK, 3, dtype=torch.float32, device=device)
+        self.wt = torch.empty(n, dtype=torch.float32, device=device)
+        self.ibf = torch.empty(n, dtype=torch.int64, device=device)
+        self.kbf = torch.empty(n, dtype=torch.int64, device=device)
         self.r = torch.empty(RESOLVE_CHUNK, dtype=torch.float32, device=device)
-        self.ib = torch.empty(RESOLVE_CHUNK, dtype=torch.int64, device=device)
 
     @classmethod
     def get(cls, height: int, width: int, device: torch.device) -> _Workspace:
@@ -158,32 +160,51 @@ def _resolve(ws: _Workspace, table: torch.Tensor) -> None:
     """Depth, face id and barycentrics of the winning face of every pixel, in the tiled layout.
 
     Depth comes from the key (1 / z bits); barycentrics b1 = w1'(u, v) * depth, b2 = w2'(u, v) * depth with
-    the face's linear forms w' = w / (A . n) gathered from ``table`` (row 0 = background: all zero).
+    the face's linear forms w' = w / (A . n) gathered from ``table`` (row 0 = background: all zero). Tiles
+    won by a single face use its forms gathered once per tile; the others gather per pixel.
     """
-    n = ws.zbuf.numel()
-    for c0 in range(0, n, RESOLVE_CHUNK):
-        c1 = min(c0 + RESOLVE_CHUNK, n)
-        k = c1 - c0
-        s = slice(c0, c1)
-        key = ws.zbuf[s]
-        ib = torch.bitwise_and(key, LOW32, out=ws.ib[:k])
-        ib.neg_().add_(LOW32)                                       # table row: 0 = background
-        g = torch.index_select(table, 0, ib, out=ws.g[:k])           # (k, 8)
-        hi = torch.bitwise_right_shift(key, 32, out=ws.kb[:k])
-        depth = ws.depth[s]
-        depth.view(torch.int32).copy_(hi)                           # the float32 bits of 1 / z
-        depth.clamp_(min=1e-30).reciprocal_()
-        u, v = ws.u[s], ws.v[s]
-        b = ws.bary[s]
+    nt = ws.zbuf.numel() // TT
+    ib = torch.bitwise_and(ws.zbuf, LOW32, out=ws.ibf)
+    ib.neg_().add_(LOW32)                                           # table row: 0 = background
+    torch.sub(ib, 1, out=ws.face)
+    torch.bitwise_right_shift(ws.zbuf, 32, out=ws.kbf)
+    depth = ws.depth
+    depth.view(torch.int32).copy_(ws.kbf)                           # the float32 bits of 1 / z
+    depth.clamp_(min=1e-30).reciprocal_()
+    ibt = ib.view(nt, TT)
+    mn, mx = ibt.amin(1), ibt.amax(1)
+    tiles_p = torch.nonzero(mn != mx).squeeze(1)
+    pix = (tiles_p[:, None] * TT + torch.arange(TT, device=ib.device)).view(-1)
+    dpart = depth.index_select(0, pix)
+    # every tile with the forms of its first face (exact where a single face won the tile) ...
+    g = table.index_select(0, mn)                                   # (tiles, 8)
+    u, v, d = ws.u.view(nt, TT), ws.v.view(nt, TT), depth.view(nt, TT)
+    bary = ws.bary.view(nt, TT, 3)
+    w = ws.wt.view(nt, TT)
+    for j in (1, 2):
+        torch.mul(u, g[:, 3 * j - 3, None], out=w)
+        w.addcmul_(v, g[:, 3 * j - 2, None])
+        w += g[:, 3 * j - 1, None]
+        torch.mul(w, d, out=bary[:, :, j])
+    torch.sub(g[:, 6, None], bary[:, :, 1], out=bary[:, :, 0])
+    bary[:, :, 0] -= bary[:, :, 2]
+    d *= g[:, 6, None]
+    # ... then the tiles shared by several faces per pixel
+    for c0 in range(0, pix.numel(), RESOLVE_CHUNK):
+        px = pix[c0:c0 + RESOLVE_CHUNK]
+        k = px.numel()
+        g = torch.index_select(table, 0, ib.index_select(0, px), out=ws.g[:k])     # (k, 8)
+        u, v, d = ws.u.index_select(0, px), ws.v.index_select(0, px), dpart[c0:c0 + k]
+        cb = ws.cb[:k]
         for j in (1, 2):
             w = torch.mul(g[:, 3 * j - 3], u, out=ws.r[:k])
             w.addcmul_(g[:, 3 * j - 2], v)
             w += g[:, 3 * j - 1]
-            torch.mul(w, depth, out=b[:, j])
-        torch.sub(g[:, 6], b[:, 1], out=b[:, 0])
-        b[:, 0] -= b[:, 2]
-        depth *= g[:, 6]
-        torch.sub(ib, 1, out=ws.face[s])
+            torch.mul(w, d, out=cb[:, j])
+        torch.sub(g[:, 6], cb[:, 1], out=cb[:, 0])
+        cb[:, 0] -= cb[:, 2]
+        ws.bary.index_copy_(0, px, cb)
+        depth.index_copy_(0, px, d * g[:, 6])
 
 
 def _draw(ws, X, Y, fid, zplane, height, width):
