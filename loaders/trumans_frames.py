@@ -86,6 +86,7 @@ class TrumansFrames(Dataset):
                  segments: Sequence[str] | None = None, contact_threshold: float | None = None,
                  bbox: str = "auto"):
         self.root = Path(root)
+        self._root_str = str(self.root)
         man_path = self.root / "manifest.json"
         if not man_path.is_file():
             raise FileNotFoundError(f"{man_path}: rendered dataset manifest not found (run trumans-vision render)")
@@ -194,22 +195,24 @@ class TrumansFrames(Dataset):
             self._cache["smplx_model"] = BodyModel("smplx", gender=self.manifest.get("gender", "male"))
         return self._cache["smplx_model"]
 
-    def path(self, seg: str, view: str, modality: str, frame_id: int) -> Path:
-        """Path of one rendered file."""
-        return self.root / seg / view / modality / f"{int(frame_id):06d}.{_EXT[modality]}"
+    def path(self, seg: str, view: str, modality: str, frame_id: int) -> str:
+        """Path (str) of one rendered file."""
+        return f"{self._root_str}/{seg}/{view}/{modality}/{int(frame_id):06d}.{_EXT[modality]}"
 
     # ---- one sample ---------------------------------------------------------------------------------
     def _body(self, seg: str, t: int, T_wc: np.ndarray) -> tuple[dict, np.ndarray]:
-        from trumans_vision.geometry import move_body_to_camera
+        """World-frame parameters of row ``t`` moved into the camera ``T_wc`` (the formula of
+        :func:`trumans_vision.geometry.move_body_to_camera`, in float64 numpy for speed)."""
+        from scipy.spatial.transform import Rotation
 
         b = self._seg_file(seg, "body")
         j0 = np.asarray(b["pelvis_rest"], np.float64)
         params = {k: np.asarray(b[k][t], np.float32) for k in _SMPLX_BLOCKS if k in b}
-        orient, transl = move_body_to_camera(torch.from_numpy(params["global_orient"].astype(np.float64)),
-                                             torch.from_numpy(params["transl"].astype(np.float64)),
-                                             torch.from_numpy(T_wc.astype(np.float64)), torch.from_numpy(j0))
-        params["global_orient"] = orient.numpy().astype(np.float32)
-        params["transl"] = transl.numpy().astype(np.float32)
+        T = np.asarray(T_wc, np.float64)
+        R, tc = T[:3, :3], T[:3, 3]
+        Rg = Rotation.from_rotvec(params["global_orient"].astype(np.float64)).as_matrix()
+        params["global_orient"] = Rotation.from_matrix(R @ Rg).as_rotvec().astype(np.float32)
+        params["transl"] = (R @ (j0 + params["transl"].astype(np.float64)) + tc - j0).astype(np.float32)
         params["gender"] = str(b.get("gender", np.array("male")))
         if params["gender"] not in ("neutral", "male", "female"):
             params["gender"] = "neutral"
@@ -231,7 +234,7 @@ class TrumansFrames(Dataset):
         bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
         if bgr is None:
             raise FileNotFoundError(f"{p}: rendered image not found or unreadable")
-        image = torch.from_numpy(np.ascontiguousarray(bgr[:, :, ::-1])).permute(2, 0, 1).contiguous()
+        image = torch.from_numpy(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).contiguous()
         depth = seg_img = None
         if "depth" in self.modalities:
             depth = torch.from_numpy(read_exr(self.path(seg, view, "depth", fid))[:, :, 0]).unsqueeze(0)

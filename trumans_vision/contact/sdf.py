@@ -456,38 +456,61 @@ def scene_pieces(vertices, faces, name: str = "scene", *, leaf_size: int = 8) ->
             for i, (cv, cf) in enumerate(split_components(vertices, faces))]
 
 
-def _to_local(points: np.ndarray, pose) -> np.ndarray:
-    if pose is None:
-        return points
+def _rigid_pose(pose) -> np.ndarray:
+    """Check a (4, 4) piece-to-world transform: finite, rotation without scale or mirror."""
     T = np.asarray(pose, dtype=np.float64)
     check_shape("pose", T, (4, 4))
     if not np.isfinite(T).all():
         raise ValueError("pose: non-finite rigid transform")
-    R, t = T[:3, :3], T[:3, 3]
+    R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0:
         raise ValueError("pose: expected a rigid transform (rotation without scale or mirror)")
-    return (points - t) @ R  # R^T (p - t) for row vectors
+    return T
 
 
 def signed_distances(points, pieces: Sequence[MeshPiece], poses: Sequence | None = None, *,
-                     clamp: float = DEFAULT_CLAMP, beta: float = 2.0) -> np.ndarray:
+                     clamp: float = DEFAULT_CLAMP, beta: float = 2.0, threads: int | None = None) -> np.ndarray:
     """Clamped signed distances (N,) float32 metres from ``points`` (N, 3) (world frame) to ``pieces``.
 
     ``poses`` optionally gives one (4, 4) piece-to-world rigid transform (or None = identity) per
     piece. Negative = inside some piece (its winding number > 0.5), values in [-clamp, clamp].
+    ``threads``: worker threads over fixed chunks of the points (default 1).
     """
     p = np.asarray(points, dtype=np.float64)
     check_shape("points", p, (None, 3))
     if poses is not None and len(poses) != len(pieces):
         raise ValueError(f"poses: expected {len(pieces)} transforms (one per piece), got {len(poses)}")
+    poses = [None] * len(pieces) if poses is None else [None if T is None else _rigid_pose(T) for T in poses]
+    workers = _WORKERS if threads is None else max(1, int(threads))
+    if workers > 1 and len(p) >= 2048:
+        # fixed split of the points (same input, same split, same result); numpy releases the GIL
+        parts = np.array_split(np.arange(len(p)), workers)
+        out = list(_pool(workers).map(lambda idx: _signed(p[idx], pieces, poses, clamp, beta), parts))
+        return np.concatenate(out)
+    return _signed(p, pieces, poses, clamp, beta)
+
+
+def _signed(p, pieces, poses, clamp, beta) -> np.ndarray:
     dist = np.full(len(p), float(clamp))
     inside = np.zeros(len(p), dtype=bool)
-    for k, piece in enumerate(pieces):
-        q = _to_local(p, None if poses is None else poses[k])
+    for piece, T in zip(pieces, poses):
+        q = p if T is None else (p - T[:3, 3]) @ T[:3, :3]  # R^T (p - t) for row vectors
         dk = piece.distance(q, clamp)
         dist = np.minimum(dist, dk)
         inside |= piece.winding(q, beta, free_radius=dk, clamp=clamp) > 0.5
     return np.where(inside, -dist, dist).astype(np.float32)
+
+
+_WORKERS = 1  # measured: 2 threads over point chunks gave no speed-up on the 2-core machine (GIL, busy cores)
+_POOLS: dict = {}
+
+
+def _pool(n: int):
+    from concurrent.futures import ThreadPoolExecutor
+
+    if n not in _POOLS:
+        _POOLS[n] = ThreadPoolExecutor(max_workers=n, thread_name_prefix="contact")
+    return _POOLS[n]
 
 
 def contact_labels(signed, threshold: float = DEFAULT_THRESHOLD) -> np.ndarray:
