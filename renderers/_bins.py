@@ -25,6 +25,7 @@ TILE = 16
 TT = TILE * TILE
 CHUNK = 1 << 19             # candidate pixels per evaluation step (bounds memory)
 LOW32 = (1 << 32) - 1
+RECT_MIN_SAVING = 1 << 16   # a non-square window class must save this many candidates to be worth a launch
 
 
 class Scratch:
@@ -84,8 +85,8 @@ def _edges(X: torch.Tensor, Y: torch.Tensor):
     return yi - yj, dx, xi * yj - yi * xj - (~top_left).to(X.dtype)
 
 
-def _scatter_windows(zflat, sc, A, B, C, z0, za, zb, fk, ox, oy, size, ntx, int64_edges):
-    """Depth-test size x size windows at (ox, oy) (t,) into the flat tiled z-buffer with scatter(amax).
+def _scatter_windows(zflat, sc, A, B, C, z0, za, zb, fk, ox, oy, size, ntx, int64_edges, size_x=None):
+    """Depth-test size x size_x windows at (ox, oy) (t,) into the flat tiled z-buffer with scatter(amax).
 
     A, B, C (3, t): edge functions relative to the window corner pixel centre offset (E at window pixel
     (r, c) = C + A * c * 256 + B * r * 256 with the corner's value in C); z0, za, zb (t,): 1/z at the corner
@@ -93,35 +94,42 @@ def _scatter_windows(zflat, sc, A, B, C, z0, za, zb, fk, ox, oy, size, ntx, int6
     """
     dev = A.device
     t = A.shape[1]
-    if int64_edges:
-        ebuf, mbuf, sh = sc.e64, sc.m64, 63
-        step = torch.arange(size, device=dev, dtype=torch.int64) << SUB
-    else:
-        ebuf, mbuf, sh = sc.e32, sc.m32, 31
-        step = torch.arange(size, device=dev, dtype=torch.int32) << SUB
-    erow = (B[:, None, :] * step[None, :, None] + C[:, None, :])[:, :, None, :]     # (3, S, 1, t)
-    ecol = (A[:, None, :] * step[None, :, None])[:, None, :, :]                     # (3, 1, S, t)
-    e = torch.add(erow, ecol, out=_buf(ebuf, 3, size, size, t))
-    m = torch.bitwise_or(e[0], e[1], out=_buf(mbuf, size, size, t))
+    sy, sx = size, size if size_x is None else size_x
+    dt = torch.int64 if int64_edges else torch.int32
+    ebuf, mbuf, sh = (sc.e64, sc.m64, 63) if int64_edges else (sc.e32, sc.m32, 31)
+    step_r = torch.arange(sy, device=dev, dtype=dt) << SUB
+    step_c = torch.arange(sx, device=dev, dtype=dt) << SUB
+    erow = (B[:, None, :] * step_r[None, :, None] + C[:, None, :])[:, :, None, :]   # (3, sy, 1, t)
+    ecol = (A[:, None, :] * step_c[None, :, None])[:, None, :, :]                   # (3, 1, sx, t)
+    e = torch.add(erow, ecol, out=_buf(ebuf, 3, sy, sx, t))
+    m = torch.bitwise_or(e[0], e[1], out=_buf(mbuf, sy, sx, t))
     m |= e[2]
     m >>= sh                                                                        # -1 outside, 0 inside
-    ar = torch.arange(size, device=dev)
-    zrow = (z0[None, :] + zb[None, :] * ar[:, None])[:, None, :]
-    zcol = (za[None, :] * ar[:, None])[None, :, :]
-    zf = torch.add(zrow, zcol, out=_buf(sc.zf, size, size, t))
-    key = _keys_into(_buf(sc.key, size, size, t), zf, fk)
+    ar_r, ar_c = torch.arange(sy, device=dev), torch.arange(sx, device=dev)
+    zrow = (z0[None, :] + zb[None, :] * ar_r[:, None])[:, None, :]
+    zcol = (za[None, :] * ar_c[:, None])[None, :, :]
+    zf = torch.add(zrow, zcol, out=_buf(sc.zf, sy, sx, t))
+    key = _keys_into(_buf(sc.key, sy, sx, t), zf, fk)
     key |= m
-    rpart, cpart = tiled_index(oy[None, :] + ar[:, None], ox[None, :] + ar[:, None], ntx)
-    idx = torch.add(rpart[:, None, :], cpart[None, :, :], out=_buf(sc.idx, size, size, t))
+    rpart, cpart = tiled_index(oy[None, :] + ar_r[:, None], ox[None, :] + ar_c[:, None], ntx)
+    idx = torch.add(rpart[:, None, :], cpart[None, :, :], out=_buf(sc.idx, sy, sx, t))
     zflat.scatter_reduce_(0, idx.view(-1), key.view(-1), "amax")
 
 
 def raster_small(zflat, sc, X, Y, lo_x, lo_y, wx, wy, zpl, fkey, ntx):
-    """Small triangles. X, Y (3, T) int64 snapped ccw vertices; square power-of-two windows at
+    """Small triangles. X, Y (3, T) int64 snapped ccw vertices; power-of-two windows at
     (lo_x, lo_y) (T,) covering (wx, wy) pixels; zpl (3, T) = (a, b, c) of 1/z = a u + b v + c."""
-    size = _next_pow2(torch.maximum(wx, wy))
-    order = torch.argsort(size)
-    sizes, counts = torch.unique_consecutive(size.index_select(0, order), return_counts=True)
+    # window classes (rows, cols) in powers of two; classes that would save few candidates over square
+    # windows are merged into those, so the number of classes (and of small kernel launches) stays low
+    py, px = _next_pow2(wy), _next_pow2(wx)
+    code = py * 32 + px
+    codes = torch.arange(32 * 32, device=X.device)
+    cy, cx = codes // 32, codes % 32
+    saved = torch.bincount(code, minlength=32 * 32) * (torch.maximum(cy, cx) ** 2 - cy * cx)
+    sq = torch.maximum(py, px)
+    code = torch.where((saved < RECT_MIN_SAVING).index_select(0, code), sq * 32 + sq, code)
+    order = torch.argsort(code)
+    sizes, counts = torch.unique_consecutive(code.index_select(0, order), return_counts=True)
     X, Y, ox, oy, zpl, fk = take(order, X, Y, lo_x, lo_y, zpl, fkey)
     # vertices relative to the window corner in subpixel units: small, exact in int32
     xl = (X - (ox << SUB)).to(torch.int32)
@@ -130,12 +138,13 @@ def raster_small(zflat, sc, X, Y, lo_x, lo_y, wx, wy, zpl, fkey, ntx):
     C += A * HALF + B * HALF                                # E at the first pixel centre of the window
     z0 = zpl[2] + zpl[0] * ox + zpl[1] * oy
     st = 0
-    for size_, cnt in zip(sizes.tolist(), counts.tolist()):
-        step = max(1, CHUNK // (size_ * size_))
+    for code_, cnt in zip(sizes.tolist(), counts.tolist()):
+        sy, sx = code_ // 32, code_ % 32
+        step = max(1, CHUNK // (sy * sx))
         for c0 in range(st, st + cnt, step):
             s = slice(c0, min(c0 + step, st + cnt))
             _scatter_windows(zflat, sc, A[:, s], B[:, s], C[:, s], z0[s], zpl[0, s], zpl[1, s], fk[s], ox[s], oy[s],
-                             size_, ntx, False)
+                             sy, ntx, False, sx)
         st += cnt
 
 
