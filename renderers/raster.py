@@ -15,6 +15,7 @@ Example::
 
 from __future__ import annotations
 
+import sys
 from dataclasses import dataclass
 
 import torch
@@ -27,7 +28,8 @@ from ._clip import _dist, clip_planes, clip_triangles
 __all__ = ["Fragments", "rasterize", "interpolate"]
 
 GUARD_PIXELS = float(1 << 20)  # guard band beyond the image kept after clipping: int64 edge terms < 2**59
-RESOLVE_CHUNK = 1 << 17    # pixels resolved at once
+RESOLVE_CHUNK = 1 << 17
+_LITTLE_ENDIAN = sys.byteorder == "little"    # pixels resolved at once
 
 
 @dataclass
@@ -121,6 +123,7 @@ class _Workspace:
         self.g = torch.empty(RESOLVE_CHUNK, 8, dtype=torch.float32, device=device)
         self.cb = torch.empty(RESOLVE_CHUNK, 3, dtype=torch.float32, device=device)
         self.wt = torch.empty(n, dtype=torch.float32, device=device)
+        self.same = torch.empty(n, dtype=torch.bool, device=device)
         self.ibf = torch.empty(n, dtype=torch.int64, device=device)
         self.kbf = torch.empty(n, dtype=torch.int64, device=device)
         self.r = torch.empty(RESOLVE_CHUNK, dtype=torch.float32, device=device)
@@ -164,16 +167,21 @@ def _resolve(ws: _Workspace, table: torch.Tensor) -> None:
     won by a single face use its forms gathered once per tile; the others gather per pixel.
     """
     nt = ws.zbuf.numel() // TT
-    ib = torch.bitwise_and(ws.zbuf, LOW32, out=ws.ibf)
-    ib.neg_().add_(LOW32)                                           # table row: 0 = background
+    ib = torch.bitwise_not(ws.zbuf, out=ws.ibf)
+    ib &= LOW32                                                     # table row: 0 = background
     torch.sub(ib, 1, out=ws.face)
-    torch.bitwise_right_shift(ws.zbuf, 32, out=ws.kbf)
     depth = ws.depth
-    depth.view(torch.int32).copy_(ws.kbf)                           # the float32 bits of 1 / z
-    depth.clamp_(min=1e-30).reciprocal_()
+    if _LITTLE_ENDIAN:                                              # high half of the key = float32 1 / z
+        torch.clamp(ws.zbuf.view(torch.float32)[1::2], min=1e-30, out=depth)
+    else:
+        torch.bitwise_right_shift(ws.zbuf, 32, out=ws.kbf)
+        depth.view(torch.int32).copy_(ws.kbf)
+        depth.clamp_(min=1e-30)
+    depth.reciprocal_()
     ibt = ib.view(nt, TT)
-    mn, mx = ibt.amin(1), ibt.amax(1)
-    tiles_p = torch.nonzero(mn != mx).squeeze(1)
+    mn = ibt[:, 0].contiguous()
+    same = torch.eq(ibt, mn[:, None], out=ws.same.view(nt, TT))
+    tiles_p = torch.nonzero(~same.all(1)).squeeze(1)
     pix = (tiles_p[:, None] * TT + torch.arange(TT, device=ib.device)).view(-1)
     dpart = depth.index_select(0, pix)
     # every tile with the forms of its first face (exact where a single face won the tile) ...
