@@ -182,3 +182,20 @@ def test_channel_order_statistic_is_per_dataset(checked):
     swapped = [i for i, (k, _) in PLANTS.items() if k == "colour"]
     others = np.delete(sc, swapped)
     assert sc[swapped].max() < others.min()
+
+
+def test_large_frames_are_checked_at_the_work_size(rendered, tmp_path):
+    from trumans_vision.check import run_check
+    from trumans_vision.loaders import TrumansFrames
+
+    ds = TrumansFrames(rendered, views=("orbit_0",))
+    samples = [ds[i] for i in (0, 5, 10)]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        full = run_check(samples, tmp_path / "a", progress=False, write=False)
+        small = run_check(samples, tmp_path / "b", progress=False, write=False, max_size=160)
+    for a, b in zip(full.frames, small.frames):
+        assert any("checked at 160x" in n for n in b.notes) and not any("checked at" in n for n in a.notes)
+        assert not b.flagged, b.scores
+        assert abs(a.scores["silhouette_iou"] - b.scores["silhouette_iou"]) < 0.05
+        assert a.raw["intrinsics_fit"] == b.raw["intrinsics_fit"] == 1.0

@@ -180,13 +180,11 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
     has_kp = _flag(sample.get("has_keypoints2d"))
     seg = torch.as_tensor(sample["segmentation"]).numpy() if has_seg else None
     depth = torch.as_tensor(sample["depth"], dtype=torch.float32).numpy()[0] if has_depth else None
-    if f < 1:
-        import cv2
-
-        if seg is not None:
-            seg = cv2.resize(seg, (w, h), interpolation=cv2.INTER_NEAREST)
-        if depth is not None:
-            depth = cv2.resize(depth, (w, h), interpolation=cv2.INTER_NEAREST)
+    if f < 1:  # labels: the source pixel under each work pixel's centre
+        rows = np.minimum(((np.arange(h) + 0.5) * h0 / h).astype(np.int64), h0 - 1)
+        cols = np.minimum(((np.arange(w) + 0.5) * w0 / w).astype(np.int64), w0 - 1)
+        seg = seg[rows[:, None], cols] if seg is not None else None
+        depth = depth[rows[:, None], cols] if depth is not None else None
     human_ids, res.instances = _human_ids(meta.get("instances", "{}"))
     human = np.isin(seg, human_ids) if (seg is not None and human_ids) else None
     if seg is not None and not human_ids:
