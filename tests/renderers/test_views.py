@@ -4,6 +4,7 @@ import math
 
 import pytest
 import torch
+
 from trumans_vision.renderers.views import ego_camera, intrinsics_from_fov, look_at, orbit_cameras
 
 
