@@ -152,7 +152,7 @@ class MeshPiece:
         d0 = np.sqrt(_tri_dist2(self.tris, p[pi[has]], self.vertex_tris[vi[has]]).min(1))
         ub[pi[has]] = np.minimum(ub[pi[has]], d0)
         nd = self.nodes
-        lo, hi, left, right, leaf = nd["lo"], nd["hi"], nd["left"], nd["right"], nd["leaf"]
+        lo, hi, kids, leaf = nd["lo"], nd["hi"], nd["kids"], nd["leaf"]
         ni = np.zeros(len(pi), dtype=np.int64)
         leaf_p, leaf_l = [], []
         while len(pi):
@@ -165,8 +165,7 @@ class MeshPiece:
             leaf_p.append(pi[at_leaf])
             leaf_l.append(lf[at_leaf])
             inner = ~at_leaf
-            pi = np.concatenate([pi[inner], pi[inner]])
-            ni = np.concatenate([left[ni[inner]], right[ni[inner]]])
+            pi, ni = _expand(pi[inner], ni[inner], kids)
         lp, ll = np.concatenate(leaf_p + [pi]), np.concatenate(leaf_l + [pi])
         if len(lp):
             dist = np.sqrt(_tri_dist2(self.tris, p[lp], self.leaf_tris[ll]).min(1))
@@ -228,7 +227,7 @@ class MeshPiece:
         if len(p) * self.num_triangles <= _BRUTE_PAIRS:  # small piece: exact over all triangles
             return _tri_solid(self.tris, p, None).sum(1) / _FOUR_PI
         center, radius, avec = nd["center"], nd["radius"], nd["area_vec"]
-        left, right, leaf = nd["left"], nd["right"], nd["leaf"]
+        kids, leaf = nd["kids"], nd["leaf"]
         pi = np.arange(len(p))
         ni = np.zeros(len(p), dtype=np.int64)
         leaf_p, leaf_l = [], []
@@ -245,8 +244,7 @@ class MeshPiece:
             leaf_p.append(pi[at_leaf])
             leaf_l.append(lf[at_leaf])
             inner = (~far) & (lf < 0)
-            pi = np.concatenate([pi[inner], pi[inner]])
-            ni = np.concatenate([left[ni[inner]], right[ni[inner]]])
+            pi, ni = _expand(pi[inner], ni[inner], kids)
         lp, ll = np.concatenate(leaf_p), np.concatenate(leaf_l)
         if len(lp):
             w += np.bincount(lp, _tri_solid(self.tris, p[lp], self.leaf_tris[ll]).sum(1), minlength=len(p))
@@ -311,8 +309,28 @@ def _build_tree(tri: np.ndarray, leaf_size: int, max_leaf_extent: float) -> tupl
     slot = st[leaf_nodes, None] + np.arange(size)[None]
     leaf_tris = np.where(slot < en[leaf_nodes, None], order[np.minimum(slot, len(tri) - 1)], len(tri))
     nodes = {"lo": lo, "hi": hi, "center": center, "radius": radius, "area_vec": cs_avec[en] - cs_avec[st],
-             "left": left, "right": right, "leaf": leaf}
+             "left": left, "right": right, "leaf": leaf, "kids": _grandchildren(left, right)}
     return nodes, leaf_tris
+
+
+def _grandchildren(left: np.ndarray, right: np.ndarray) -> np.ndarray:
+    """(M, 4) descendants two levels down (a leaf child stands for itself), -1 padded: the walks
+    expand two levels per step, halving their number of numpy passes."""
+    kids = np.full((len(left), 4), -1, dtype=np.int64)
+    inner = left >= 0
+    for j, c in enumerate((left, right)):
+        cc = np.where(inner, c, 0)
+        c_leaf = left[cc] < 0
+        kids[:, 2 * j] = np.where(inner, np.where(c_leaf, cc, left[cc]), -1)
+        kids[:, 2 * j + 1] = np.where(inner & ~c_leaf, right[cc], -1)
+    return kids
+
+
+def _expand(pi: np.ndarray, ni: np.ndarray, kids: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(point, node) pairs -> (point, grandchild) pairs."""
+    k = kids[ni]
+    ok = k >= 0
+    return np.broadcast_to(pi[:, None], k.shape)[ok], k[ok]
 
 
 def _tri_arrays(tri: np.ndarray) -> dict:
