@@ -88,6 +88,10 @@ def test_planted_errors_rank_among_the_five_worst(checked):
     for i, (kind, score) in PLANTS.items():
         ranks[(i, kind)] = report.rank(f"{i:06d}", score)
     print("planted ranks (0 = worst):", {f"{i}:{k}": r for (i, k), r in ranks.items()})
+    print("planted scores:", {f"{i}:{k}": round(report.frames[i].scores[sc], 3) for i, (k, sc) in PLANTS.items()})
+    clean = [f for f in report.frames if int(f.key) not in PLANTS]
+    print("clean minimum:", {sc: round(min(f.scores[sc] for f in clean if f.scores.get(sc) is not None), 3)
+                             for sc in sorted({sc for _, sc in PLANTS.values()})})
     assert all(r < 5 for r in ranks.values()), ranks
     # the planted frames are flagged on their score
     for i, (_, score) in PLANTS.items():

@@ -68,7 +68,8 @@ SCORES: dict[str, ScoreSpec] = {s.name: s for s in (
     ScoreSpec("colour", "Colour channel order",
               "d_swap / (d_plain + d_swap): distances of the frame's channel means (image and human "
               "region) to the dataset's median, as given and with channels permuted (worst permutation); "
-              "below 0.5 a permuted frame looks more typical than the frame as given", 0.4),
+              "below 0.5 a permuted frame looks more typical than the frame as given (needs >= 3 frames of the "
+              "dataset)", 0.4),
 )}
 
 
