@@ -350,6 +350,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                 views_k[name] = type(c)(c.name, K, np.asarray(c.world_to_cam)[local], frames, size)
             sc = load_segment_scene(rel, seg, frames, body_faces, contact=contact, cache=cache)
             seg_dir = out / seg.name
+            _remove_stale_temporaries(seg_dir)
             header.setdefault("intrinsics", {})
             header.setdefault("image_size", {})
             for name, c in views_k.items():
@@ -404,6 +405,14 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
             header.setdefault("image_size", old.get("image_size", {}))
     _merge_header_views(out, header)
     return RenderSummary(out, rendered, [s.name for s in skipped], written, time.perf_counter() - t0)
+
+
+def _remove_stale_temporaries(seg_dir: Path) -> None:
+    """Delete temporary files a killed run left behind (atomic_write names them ``.<name>.*.tmp<ext>``)."""
+    if seg_dir.is_dir():
+        for p in seg_dir.rglob(".*.tmp*"):
+            if p.is_file():
+                p.unlink()
 
 
 def _merge_header_views(out: Path, header: dict) -> None:

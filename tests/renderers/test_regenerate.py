@@ -200,6 +200,33 @@ def test_failure_then_rerun_gives_identical_files(full, trumans_synth, two_segme
     assert _tree(out) == _tree(full)
 
 
+def test_sigkill_then_rerun_gives_identical_files(full, trumans_synth, two_segments, tmp_path, body):
+    """A real kill: the CLI in a subprocess, SIGKILLed once its first frame files exist."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    from trumans_vision.renderers.regenerate import render_release
+
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "trumans_vision", "render", str(trumans_synth.root), str(out), "--quiet",
+           "--views", FAST["views"], "--modalities", ",".join(FAST["modalities"]), "--every", str(FAST["every"]),
+           "--scale", str(FAST["scale"]), "--threads", "1", "--segments", *two_segments]
+    proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.time() + 120
+        while time.time() < deadline and proc.poll() is None and not list(out.rglob("*.jpg")):
+            time.sleep(0.05)
+        proc.send_signal(signal.SIGKILL)
+    finally:
+        proc.wait()
+    assert proc.returncode == -signal.SIGKILL, "the job finished before it could be killed"
+    assert not (out / "manifest.json").exists()
+    render_release(trumans_synth.root, out, segments=two_segments, body_model=body, **FAST)
+    assert _tree(out) == _tree(full)
+
+
 def test_union_of_two_shards_equals_unsharded(full, trumans_synth, two_segments, tmp_path, body):
     from trumans_vision.renderers.regenerate import render_release
 
