@@ -6,12 +6,13 @@ is the nearest surface and, at equal depth, the smaller face id. It is stored in
 (``(tiles, TILE * TILE)`` rows) so a whole tile can be read, maxed and written back as one row.
 
 All edge tests are exact integer arithmetic on vertices snapped to 1/256 pixel (top-left fill rule):
-- small triangles (bounding box < TILE pixels): one power-of-two window per triangle, int32 edge
+- small triangles (bounding box < TILE pixels): one power-of-two (rows x cols) window per triangle, int32 edge
   functions relative to the window corner, laid out (window rows, window cols, triangles) so every
   broadcast runs along the long triangle axis, then one ``scatter_reduce(amax)``;
-- large triangles: their bounding-box tiles, without an edge test where the tile is fully inside,
-  with int64 edge functions where it is partly inside; processed in layers holding at most one triangle
-  per tile, each layer a dense gather / maximum / copy of tile rows (no scatter).
+- large triangles: their bounding-box tiles; a tile hidden behind the farthest point of a triangle that
+  fills it is skipped (conservative occlusion test); fully covered tiles need no edge test and go in
+  layers holding at most one triangle per tile, each layer a dense gather / maximum / copy of tile rows
+  (the first layer a plain copy); partly covered tiles use int64 edge functions and the scatter.
 Large temporaries live in a reusable :class:`Scratch` (fresh pages are expensive on this class of VM).
 """
 

@@ -6,6 +6,9 @@ point to continuous pixel coordinates ``u = fx * x / z + cx`` where pixel ``(u, 
 (top-left fill rule on the edges, evaluated exactly in integer arithmetic on vertices snapped to 1/256
 pixel, so a pixel on an edge shared by two triangles belongs to exactly one). The nearest surface wins;
 equal depths go to the smaller face id. Triangles crossing the near plane are clipped, not dropped.
+Depth and barycentrics are recovered only for each pixel's winning face, from the ORIGINAL face (also when
+it was clipped), in float32 relative to its first vertex. Work is chunked (about 0.5 M candidate pixels at
+a time) and buffers are reused across calls of the same image size and device.
 
 Example::
 
@@ -28,8 +31,8 @@ from ._clip import _dist, clip_planes, clip_triangles
 __all__ = ["Fragments", "rasterize", "interpolate"]
 
 GUARD_PIXELS = float(1 << 20)  # guard band beyond the image kept after clipping: int64 edge terms < 2**59
-RESOLVE_CHUNK = 1 << 17
-_LITTLE_ENDIAN = sys.byteorder == "little"    # pixels resolved at once
+RESOLVE_CHUNK = 1 << 17       # pixels resolved at once in tiles shared by several faces
+_LITTLE_ENDIAN = sys.byteorder == "little"
 
 
 @dataclass
