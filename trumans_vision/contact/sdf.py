@@ -22,6 +22,10 @@ Acceleration (exact where it matters):
 * winding number: exact van Oosterom-Strackee solid angles in leaves near the point, the dipole
   (first-order) far-field term of a node when the point is more than ``beta`` node radii away
   (Barill et al. 2018, "Fast winding numbers"); points outside a piece's bounding box have winding 0.
+  The winding number is constant on any ball free of the surface, so one representative per grid
+  cell whose free ball (known distance, or a coarse cell set: at least 0.2 / 0.4 / 0.8 m away) covers
+  the cell gives the value of every point in that cell: exact reuse, not an approximation.
+* small pieces (points x triangles below ``_BRUTE_PAIRS``) skip the tree: all triangles at once.
 
 Example::
 
