@@ -26,7 +26,7 @@ import torch
 from trumans_vision._checks import check_dtype, check_shape
 
 from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, take, tiled_index
-from ._clip import _dist, clip_planes, clip_triangles
+from ._clip import clip_planes, clip_triangles
 
 __all__ = ["Fragments", "rasterize", "interpolate"]
 
@@ -56,12 +56,6 @@ class Fragments:
 
 
 # ----------------------------------------------------------------------------------------------- setup
-def _cross(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
-    return torch.stack([a[..., 1] * b[..., 2] - a[..., 2] * b[..., 1],
-                        a[..., 2] * b[..., 0] - a[..., 0] * b[..., 2],
-                        a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]], -1)
-
-
 def _face_setup(v: torch.Tensor, faces_t: torch.Tensor, Kinv: torch.Tensor):
     """Per-face plane data in pixel-index coordinates (pixel (u, v) centre at u + 0.5, v + 0.5).
 
@@ -74,21 +68,29 @@ def _face_setup(v: torch.Tensor, faces_t: torch.Tensor, Kinv: torch.Tensor):
     1 / depth; ``An (F,)`` = A . n, positive for back faces.
     """
     vt = v.T.contiguous()
-    a, b, c = vt[:, faces_t[0]], vt[:, faces_t[1]], vt[:, faces_t[2]]             # (3, F)
+    a, b, c = (vt.index_select(1, faces_t[k]) for k in range(3))            # (3, F)
     e1, e2 = b - a, c - a
-    n = _cross(e1.T, e2.T).T
-    An = a[0] * n[0] + a[1] * n[1] + a[2] * n[2]
+    n = _cross3(e1, e2)
+    An = (a * n).sum(0)
     k00, k01, k02, k11, k12 = (float(Kinv[0, 0]), float(Kinv[0, 1]), float(Kinv[0, 2]), float(Kinv[1, 1]),
                                float(Kinv[1, 2]))
+    q = torch.stack([n, _cross3(e2, a), _cross3(a, e1)])                  # (3 forms, 3, F)
+    cu = q[:, 0] * k00
+    cv = q[:, 0] * k01
+    cv.add_(q[:, 1], alpha=k11)
+    c0 = q[:, 0] * k02
+    c0.add_(q[:, 1], alpha=k12).add_(q[:, 2]).add_(cu, alpha=0.5).add_(cv, alpha=0.5)
+    lin = torch.stack([cu, cv, c0], 1) / An                               # (3 forms, 3 coefs, F)
     table = torch.zeros(faces_t.shape[1] + 1, 8, dtype=torch.float32, device=v.device)
-    zplane = torch.empty(3, faces_t.shape[1], dtype=torch.float32, device=v.device)
-    for q, dst in ((n, zplane), (_cross(e2.T, a.T).T, table[1:, 0:3].T), (_cross(a.T, e1.T).T, table[1:, 3:6].T)):
-        cu = q[0] * k00
-        cv = q[0] * k01 + q[1] * k11
-        c0 = q[0] * k02 + q[1] * k12 + q[2] + 0.5 * (cu + cv)
-        dst[0], dst[1], dst[2] = cu / An, cv / An, c0 / An
+    table[1:, 0:6] = lin[1:].reshape(6, -1).T
     table[1:, 6] = 1.0
+    zplane = lin[0]
     return table, zplane, An
+
+
+def _cross3(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """Cross product of (3, N) arrays."""
+    return torch.stack([a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]])
 
 
 def _project(p: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
@@ -256,13 +258,14 @@ def _rasterize_one(v, faces, faces_t, K, height, width, near, cull_backfaces, ou
     if cull_backfaces:
         good &= An < 0
     planes = clip_planes(K, height, width, near, GUARD_PIXELS)
-    vin = _dist(v, planes[0]) >= 0
-    for p in range(1, planes.shape[0]):
-        vin &= _dist(v, planes[p]) >= 0
+    # vertices in front of the near plane (the same test as the clipper's) and inside the guard band
+    uvf = _project(v, K)
+    vin = v[:, 2] >= near
+    vin &= (uvf >= -GUARD_PIXELS).all(1) & (uvf[:, 0] <= width + GUARD_PIXELS) & (uvf[:, 1] <= height + GUARD_PIXELS)
     fin = vin[faces_t[0]] & vin[faces_t[1]] & vin[faces_t[2]]
     fast = torch.nonzero(good & fin).squeeze(1)
     slow = torch.nonzero(good & ~fin).squeeze(1)
-    uv = _snap(torch.where(vin[:, None], _project(v, K), 0.0)).T.contiguous()   # (2, V)
+    uv = _snap(torch.where(vin[:, None], uvf, 0.0)).T.contiguous()   # (2, V)
     ft = faces_t.index_select(1, fast)
     X = uv[0].index_select(0, ft.reshape(-1)).view(3, -1)           # (3, N)
     Y = uv[1].index_select(0, ft.reshape(-1)).view(3, -1)
