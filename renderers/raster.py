@@ -129,6 +129,11 @@ class _Workspace:
         self.cb = torch.empty(RESOLVE_CHUNK, 3, dtype=torch.float32, device=device)
         self.wt = torch.empty(n, dtype=torch.float32, device=device)
         self.same = torch.empty(n, dtype=torch.bool, device=device)
+        tiles = torch.arange(self.nty * self.ntx, device=device)
+        self.tile_u = ((tiles % self.ntx) * TILE).float()
+        self.tile_v = ((tiles // self.ntx) * TILE).float()
+        local = torch.arange(TT, device=device)
+        self.local_u, self.local_v = (local % TILE).float()[None], (local // TILE).float()[None]
         self.ibf = torch.empty(n, dtype=torch.int64, device=device)
         self.kbf = torch.empty(n, dtype=torch.int64, device=device)
         self.r = torch.empty(RESOLVE_CHUNK, dtype=torch.float32, device=device)
@@ -191,13 +196,15 @@ def _resolve(ws: _Workspace, table: torch.Tensor) -> None:
     dpart = depth.index_select(0, pix)
     # every tile with the forms of its first face (exact where a single face won the tile) ...
     g = table.index_select(0, mn)                                   # (tiles, 8)
-    u, v, d = ws.u.view(nt, TT), ws.v.view(nt, TT), depth.view(nt, TT)
+    d = depth.view(nt, TT)
     bary = ws.bary.view(nt, TT, 3)
     w = ws.wt.view(nt, TT)
     for j in (1, 2):
-        torch.mul(u, g[:, 3 * j - 3, None], out=w)
-        w.addcmul_(v, g[:, 3 * j - 2, None])
-        w += g[:, 3 * j - 1, None]
+        # w = cu u + cv v + c0 with u = tile_u + local_u, v = tile_v + local_v
+        cu, cv = g[:, 3 * j - 3], g[:, 3 * j - 2]
+        c = g[:, 3 * j - 1] + cu * ws.tile_u + cv * ws.tile_v
+        torch.addcmul(c[:, None], cu[:, None], ws.local_u, out=w)
+        w.addcmul_(cv[:, None], ws.local_v)
         torch.mul(w, d, out=bary[:, :, j])
     torch.sub(g[:, 6, None], bary[:, :, 1], out=bary[:, :, 0])
     bary[:, :, 0] -= bary[:, :, 2]
