@@ -192,3 +192,8 @@ def test_obj_round_trip_with_colours_and_quads(tmp_path):
     bad.write_text("v 0 0 0\nf 1 2 3\n")
     with pytest.raises(DataError, match="b.obj: face index out of range"):
         read_obj(bad)
+
+
+def test_exr_bytes_are_deterministic(tmp_path):
+    a = np.arange(12, dtype=np.float32).reshape(3, 4)
+    assert write_exr(tmp_path / "a.exr", a).read_bytes() == write_exr(tmp_path / "b.exr", a).read_bytes()

@@ -39,6 +39,7 @@ def write_exr(path: str | Path, array: np.ndarray, *, half: bool = False,
     names = channel_names or (["Y"] if c == 1 else ["R", "G", "B", "A"][:c])
     spec.channelnames = tuple(names)
     spec.attribute("compression", _EXR_COMPRESSION)
+    spec.attribute("DateTime", "1980:01:01 00:00:00")  # fixed stamp: the same pixels give the same bytes
     path = Path(path)
     with atomic_write(path) as tmp:
         out = oiio.ImageOutput.create(str(tmp))
