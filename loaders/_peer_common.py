@@ -145,16 +145,9 @@ def _batch(body: Mapping) -> dict:
 
 def rest_pelvis(kind: str, gender: str, betas, model_path: str | None = None) -> np.ndarray:
     """Rest-pose pelvis (3,) in metres for ``betas`` (10,): the point the root rotation acts about."""
-    b = np.asarray(betas, dtype=np.float32).reshape(-1)
-    return _rest_pelvis_cached(kind, gender, b.tobytes(), model_path).copy()
+    from trumans_vision.body import rest_pelvis as _rest_pelvis
 
-
-@functools.lru_cache(maxsize=256)
-def _rest_pelvis_cached(kind: str, gender: str, betas: bytes, model_path: str | None) -> np.ndarray:
-    bm = body_model(kind, gender, model_path)
-    with torch.no_grad():
-        j = bm.rest_joints(torch.from_numpy(np.frombuffer(betas, dtype=np.float32).copy()).reshape(1, -1))
-    return j[0, 0].double().numpy()
+    return _rest_pelvis(kind, gender, betas, model_path)
 
 
 def pose_body(kind: str, gender: str, body: Mapping, model_path: str | None = None):
@@ -180,27 +173,10 @@ def body_to_camera(body: dict, T, pelvis_rest) -> dict:
 
 
 def convert_body(body: dict, source: str, target: str, gender: str, model_path: str | None = None) -> dict:
-    """APPROXIMATE SMPL <-> SMPL-X parameter conversion (no fitting).
+    """APPROXIMATE SMPL <-> SMPL-X parameters: :func:`trumans_vision.body.convert_body` (numpy out)."""
+    from trumans_vision.body import convert_body as _convert
 
-    Joints 0-21 (global orientation and 21 body joints) are shared by both models and copied; SMPL's
-    hand joints 22-23 and SMPL-X's jaw, eyes and fingers are set to zero; betas are copied (the two
-    shape spaces are NOT the same); ``transl`` is set so the posed pelvis stays exactly where it was.
-    Use it to batch a dataset with another topology, not as ground truth for shape or hands.
-    """
-    if source == target:
-        return dict(body)
-    betas = np.asarray(body["betas"], dtype=np.float64).reshape(-1)[:10]
-    pelvis = rest_pelvis(source, gender, betas, model_path) + np.asarray(body["transl"]).reshape(3)
-    bp = np.asarray(body["body_pose"], dtype=np.float64).reshape(-1)[: 21 * 3]
-    out = {"global_orient": np.asarray(body["global_orient"]).reshape(3), "betas": betas}
-    if target == "smpl":
-        out["body_pose"] = np.concatenate([bp, np.zeros(6)])
-    else:
-        out["body_pose"] = bp
-        for k, n in (("left_hand_pose", 45), ("right_hand_pose", 45), ("jaw_pose", 3), ("expression", 10)):
-            out[k] = np.zeros(n)
-    out["transl"] = pelvis - rest_pelvis(target, gender, betas, model_path)
-    return out
+    return _convert(body, source, target, gender=gender, model_path=model_path)
 
 
 def contact_on(labels, source: str, target: str, model_path: str | None = None) -> np.ndarray:

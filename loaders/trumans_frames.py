@@ -16,10 +16,10 @@ view's camera with the rest-pelvis formula (``global_orient -> R global_orient``
 the same body model in camera coordinates reproduces the rendered body.
 
 ``body_model="smpl"`` is an approximation (documented, use with care): contact labels move to SMPL
-through :class:`~trumans_vision.contact.transfer.VertexTransfer` (SMPL-X -> SMPL), the pose keeps
-``global_orient`` and the 21 body joints shared by both models (SMPL's two hand joints 22, 23 are set
-to 0), betas are zero and ``transl`` is shifted so that SMPL's rest pelvis lands where SMPL-X's was.
-Shapes of the two models differ, so vertices agree only roughly.
+through :class:`~trumans_vision.contact.transfer.VertexTransfer` (SMPL-X -> SMPL) and the parameters
+through :func:`trumans_vision.body.convert_body` (``global_orient`` and the 21 shared body joints kept,
+SMPL's hand joints 22, 23 set to 0, betas copied (zero in TRUMANS), ``transl`` shifted so SMPL's rest
+pelvis lands where SMPL-X's was). Shapes of the two models differ, so vertices agree only roughly.
 
 ``__init__`` reads the manifest and the small ``cameras.npz`` files only; images, depth, contact and
 body files open lazily in the worker that needs them (safe with ``num_workers > 0``).
@@ -179,14 +179,12 @@ class TrumansFrames(Dataset):
             self._cache[key] = json.loads(p.read_text())
         return self._cache[key]
 
-    def _smpl_tools(self):
-        if "smpl_tools" not in self._cache:
-            from trumans_vision.body import BodyModel
+    def _smpl_transfer(self):
+        if "smpl_transfer" not in self._cache:
             from trumans_vision.contact.transfer import VertexTransfer
 
-            j0 = BodyModel("smpl").rest_joints()[0, 0].detach().cpu().numpy().astype(np.float64)
-            self._cache["smpl_tools"] = (VertexTransfer.between("smplx", "smpl"), j0)
-        return self._cache["smpl_tools"]
+            self._cache["smpl_transfer"] = VertexTransfer.between("smplx", "smpl")
+        return self._cache["smpl_transfer"]
 
     def _body_model_x(self):
         if "smplx_model" not in self._cache:
@@ -267,13 +265,11 @@ class TrumansFrames(Dataset):
         if box is None:
             box = self._vertex_box(params, K, image.shape[-2:])
         if self.body_model == "smpl":
-            transfer, j0_smpl = self._smpl_tools()
+            from trumans_vision.body import convert_body
+
             if contact is not None:
-                contact = transfer.labels(torch.from_numpy(contact)).numpy().astype(np.float32)
-            params = {"global_orient": params["global_orient"],
-                      "body_pose": np.concatenate([params["body_pose"], np.zeros(6, np.float32)]),
-                      "betas": np.zeros(10, np.float32),
-                      "transl": (params["transl"] + j0 - j0_smpl).astype(np.float32), "gender": params["gender"]}
+                contact = self._smpl_transfer().labels(torch.from_numpy(contact)).numpy().astype(np.float32)
+            params = convert_body(params, "smplx", "smpl", gender=params["gender"])
         sample = make_sample(image=image, K=K, world_to_cam=T, body=params, bbox=box, dataset="trumans",
                              sequence=seg, frame=fid, view=view, body_model=self.body_model, depth=depth,
                              segmentation=seg_img, instances=instances, contact=contact)

@@ -15,7 +15,8 @@ from collections.abc import Mapping
 import torch
 
 from trumans_vision._checks import DataError
-from trumans_vision.sample import BODY_SHAPES, NUM_VERTICES, validate_sample
+from trumans_vision.body import convert_body
+from trumans_vision.sample import NUM_VERTICES, validate_sample
 
 __all__ = ["to_body_model", "RecipeTransform", "resolve_loader", "build_datasets", "LOADERS"]
 
@@ -23,9 +24,9 @@ LOADERS = ("PW3D", "RICH", "DAMON", "TrumansFrames")
 
 
 def to_body_model(sample: dict, body_model: str, *, task: str = "mesh") -> dict:
-    """Express the sample's body in ``body_model``: the 21 shared body joints are copied (SMPL's two
-    hand joints 22-23 are zero from SMPL-X; SMPL-X's hands, jaw and expression are zero from SMPL),
-    betas and transl are kept (an approximation: the two models' shape spaces differ).
+    """Express the sample's body in ``body_model`` with :func:`trumans_vision.body.convert_body` (the 21
+    shared body joints copied, the other blocks zero, betas copied, ``transl`` keeping the rest pelvis in
+    place: an approximation, the two models' shape spaces differ).
 
     Contact cannot change topology here: a contact recipe raises (ask the loader for labels on the
     recipe's topology); a mesh recipe drops the label.
@@ -35,16 +36,7 @@ def to_body_model(sample: dict, body_model: str, *, task: str = "mesh") -> dict:
     if src == body_model:
         return sample
     out = dict(sample)
-    new = {k: torch.zeros(s, dtype=torch.float32) for k, s in BODY_SHAPES[body_model].items()}
-    for k in ("global_orient", "betas", "transl"):
-        new[k] = body[k].float().clone()
-    n = min(BODY_SHAPES[src]["body_pose"][0], BODY_SHAPES[body_model]["body_pose"][0])
-    new["body_pose"][:n] = body["body_pose"][:n]
-    for k in ("left_hand_pose", "right_hand_pose", "jaw_pose", "expression"):
-        if k in body and k in new:
-            new[k] = body[k].float().clone()
-    new["body_model"], new["gender"] = body_model, body["gender"]
-    out["body"] = new
+    out["body"] = convert_body(body, src, body_model)
     if bool(sample["has_contact"]) and task == "contact":
         m = sample["meta"]
         raise DataError(f"{m['dataset']} {m['sequence']} frame {m['frame']}: contact is on {src} "

@@ -6,10 +6,12 @@ project generates deterministically in the official file formats with the exact 
 joint counts and kinematic trees, loadable by ``smplx.create`` (see :mod:`.mannequin`).
 """
 
+from .convert import convert_body, rest_pelvis
 from .mannequin import COUNTS, mannequin_dir, write_mannequins
 from .model import BodyModel, BodyOutput, MannequinWarning, resolve_model_file
 from .parts import PART_NAMES, body_part_vertices
 from .symmetry import flip_map, joint_flip_map
 
 __all__ = ["BodyModel", "BodyOutput", "MannequinWarning", "resolve_model_file", "write_mannequins",
-           "mannequin_dir", "flip_map", "joint_flip_map", "body_part_vertices", "PART_NAMES", "COUNTS"]
+           "mannequin_dir", "convert_body", "rest_pelvis", "flip_map", "joint_flip_map", "body_part_vertices",
+           "PART_NAMES", "COUNTS"]
