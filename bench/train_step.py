@@ -92,14 +92,13 @@ def main(argv=None) -> int:
     if args.threads:
         torch.set_num_threads(args.threads)
 
+    from trumans_vision.cli.train import _roots
     from trumans_vision.train.data import RecipeTransform, build_datasets
     from trumans_vision.train.loop import to_device
     from trumans_vision.train.losses import contact_loss, mesh_loss
     from trumans_vision.train.mixing import RatioBatchSampler
     from trumans_vision.train.models import build_model
     from trumans_vision.train.recipe import load_recipe
-
-    from trumans_vision.cli.train import _roots
 
     dev = torch.device(args.device)
     warm, steps = 3, args.steps

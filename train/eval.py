@@ -53,6 +53,7 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
     """Run ``checkpoint`` over ``dataset`` (a name; ``dataset_obj`` overrides the loader) -> a dict with
     ``title``, ``task``, ``protocol``, ``n`` (samples counted) and the mean of every metric."""
     from tqdm.auto import tqdm
+
     from trumans_vision.train.data import RecipeTransform, resolve_loader
     from trumans_vision.train.loop import load_checkpoint, make_body_model, to_device
     from trumans_vision.train.models import build_model

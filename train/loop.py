@@ -23,9 +23,9 @@ import numpy as np
 import torch
 import yaml
 from torch.utils.data import ConcatDataset, DataLoader
-from trumans_vision.train.mixing import RatioBatchSampler
 
 from trumans_vision.io import atomic_write
+from trumans_vision.train.mixing import RatioBatchSampler
 
 __all__ = ["train", "load_checkpoint", "to_device", "rng_state", "set_rng_state", "make_body_model",
            "CHECKPOINT_FORMAT"]
@@ -120,6 +120,7 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
     the schedule, as an interrupted job would. Returns a summary dict (step, last losses, paths).
     """
     from tqdm.auto import tqdm
+
     from trumans_vision.train.data import build_datasets
     from trumans_vision.train.losses import contact_loss, mesh_loss
     from trumans_vision.train.models import build_model

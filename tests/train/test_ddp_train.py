@@ -22,10 +22,9 @@ def _worker(rank, port, out):
     import torch.distributed as dist
 
     torch.set_num_threads(1)
+    from tests.train.test_loop import Recorder, mesh_recipe
     from trumans_vision.train.data import build_datasets
     from trumans_vision.train.loop import train
-
-    from tests.train.test_loop import Recorder, mesh_recipe
 
     r = mesh_recipe(3)
     seen = []

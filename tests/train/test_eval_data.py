@@ -2,12 +2,12 @@
 
 import pytest
 import torch
-from trumans_vision.train.data import RecipeTransform, to_body_model
-from trumans_vision.train.eval import format_table
 
 from tests.train.synthetic import SchemaSamples
 from trumans_vision._checks import DataError
 from trumans_vision.sample import validate_sample
+from trumans_vision.train.data import RecipeTransform, to_body_model
+from trumans_vision.train.eval import format_table
 
 
 def test_table4_layout():

@@ -4,6 +4,7 @@ import json
 
 import pytest
 import torch
+
 from trumans_vision.train.data import build_datasets
 from trumans_vision.train.loop import load_checkpoint, train
 from trumans_vision.train.recipe import load_recipe

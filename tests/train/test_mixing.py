@@ -8,6 +8,7 @@ import sys
 
 import pytest
 import torch.multiprocessing as mp
+
 from trumans_vision.train import RatioBatchSampler
 from trumans_vision.train.mixing import largest_remainder
 

@@ -2,6 +2,8 @@
 
 import pytest
 import torch
+
+from trumans_vision.geometry import axis_angle_to_matrix
 from trumans_vision.train.models import (
     Backbone,
     ContactEstimator,
@@ -12,8 +14,6 @@ from trumans_vision.train.models import (
     rot6d_to_matrix,
 )
 from trumans_vision.train.recipe import apply_overrides, dataset_root, env_var, list_recipes, load_recipe
-
-from trumans_vision.geometry import axis_angle_to_matrix
 
 
 @pytest.fixture(autouse=True)
