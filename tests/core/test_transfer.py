@@ -124,7 +124,7 @@ def test_bad_files_name_the_file(tmp_path):
 
 
 def test_mannequin_round_trip_keeps_contact():
-    body = pytest.importorskip("trumans_vision.body")
+    import trumans_vision.body as body
     fwd = VertexTransfer.between("smpl", "smplx")
     back = VertexTransfer.between("smplx", "smpl")
     assert (fwd.num_source, fwd.num_target) == (6890, 10475)
@@ -147,7 +147,6 @@ def test_mannequin_round_trip_keeps_contact():
 
 
 def test_written_correspondences_are_found_in_the_model_folder(tmp_path):
-    pytest.importorskip("trumans_vision.body")
     from trumans_vision.body import write_mannequins
     from trumans_vision.contact.transfer import _between_cached, write_correspondences
 

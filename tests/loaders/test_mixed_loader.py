@@ -12,7 +12,6 @@ pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 @pytest.fixture(scope="module")
 def rendered(trumans_synth, tmp_path_factory):
-    pytest.importorskip("trumans_vision.loaders.trumans_frames", reason="needs TrumansFrames")
     from trumans_vision.renderers.regenerate import render_release
 
     torch.set_num_threads(1)

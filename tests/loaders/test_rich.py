@@ -11,7 +11,6 @@ from trumans_vision._checks import DataError
 from trumans_vision.sample import validate_sample
 
 torch.set_num_threads(1)
-pytest.importorskip("trumans_vision.body", reason="needs the body models")
 
 
 @pytest.fixture(scope="module")

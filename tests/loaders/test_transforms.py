@@ -86,7 +86,6 @@ def test_colour_jitter_only_touches_the_image():
 # ---------------------------------------------------------------------------------------------------
 @pytest.fixture(scope="module")
 def samples(tmp_path_factory):
-    pytest.importorskip("trumans_vision.body", reason="needs the body models")
     from trumans_vision.loaders.pw3d import PW3D
     from trumans_vision.loaders.rich import RICH
 
@@ -227,7 +226,6 @@ def test_batched_transforms_on_the_gpu(samples):
 
 
 def test_damon_extras_follow_crops_and_flips(tmp_path):
-    pytest.importorskip("trumans_vision.body", reason="needs the body models")
     import json
 
     from tests.fixtures.peers import write_damon

@@ -19,18 +19,6 @@ def _one_thread():
     torch.set_num_threads(n)
 
 
-def _has_body_model() -> bool:
-    try:
-        from trumans_vision.body import BodyModel  # noqa: F401
-    except ImportError:
-        return False
-    return True
-
-
-needs_body = pytest.mark.skipif(not _has_body_model(), reason="trumans_vision.body.BodyModel not there yet "
-                                "(eval poses bodies / needs the mesh graph)")
-
-
 def contact_recipe(tmp_path):
     r = {"title": "SYN-DAMON + SYN-TRUMANS (1:1)", "task": "contact", "body_model": "smplx", "image_size": 48,
          "datasets": {
@@ -86,7 +74,6 @@ def test_train_missing_root_names_the_variable(tmp_path, capsys, monkeypatch):
     assert "TRUMANS_VISION_DAMON_ROOT" in capsys.readouterr().err
 
 
-@needs_body
 def test_eval_contact_prints_table5_layout(tmp_path, capsys):
     p = contact_recipe(tmp_path)
     out = tmp_path / "run"

@@ -1,24 +1,12 @@
 """Shipped mixing recipes on the real loaders: 3DPW / DAMON fixtures in their exact official layouts and
 a TRUMANS rendered dataset made by `trumans-vision render` from the synthetic release (tests/conftest.py)."""
 
-import importlib
-import importlib.util
 import json
 
 import pytest
 import torch
 
 from trumans_vision.cli import main
-
-
-def _available(module: str, name: str) -> bool:
-    try:
-        return hasattr(importlib.import_module(module), name)
-    except ImportError:
-        return False
-
-
-HAS_BODY = _available("trumans_vision.body", "BodyModel")
 
 
 @pytest.fixture(autouse=True)
@@ -38,9 +26,6 @@ def _log(run):
     return [json.loads(x) for x in (run / "log.jsonl").read_text().splitlines()]
 
 
-HAS_TRUMANS = HAS_BODY and _available("trumans_vision.loaders.trumans_frames", "TrumansFrames") and \
-    importlib.util.find_spec("trumans_vision.cli.render") is not None
-needs_trumans = pytest.mark.skipif(not HAS_TRUMANS, reason="TrumansFrames / `trumans-vision render` not there yet")
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 
@@ -59,7 +44,6 @@ def rendered(trumans_synth, tmp_path_factory):
     return out
 
 
-@needs_trumans
 def test_mesh_3dpw_trumans_2to1_trains_and_eval_prints_table4(rendered, tmp_path, capsys):
     from tests.fixtures.peers import write_pw3d
 
@@ -83,7 +67,6 @@ def test_mesh_3dpw_trumans_2to1_trains_and_eval_prints_table4(rendered, tmp_path
     assert res["n"] == 7 and res["mpjpe"] > 0 and res["pa_mpjpe"] <= res["mpjpe"] + 1e-6
 
 
-@needs_trumans
 def test_contact_damon_trumans_1to1_trains_and_eval_prints_table5(rendered, tmp_path, capsys):
     from tests.fixtures.peers import write_damon
 
