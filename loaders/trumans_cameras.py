@@ -8,6 +8,10 @@ The video camera is not shipped; it follows from the two per-segment pickles (fo
 the world root and R_c, t_c the in-camera root and J0 the rest pelvis of the body model (MALE SMPL-X,
 zero betas), ``R_cw = R_c R_w^T`` and ``t_cw = J0 + t_c - R_cw (J0 + t_w)``.
 
+``orbit:N`` cameras ring the segment-average pelvis; by default (``keep_inside``) each one is pulled in
+along its line of sight in front of the first wall or object between it and the person (vectorised
+Moller-Trumbore ray casts, :func:`ray_mesh_hits`), so no orbit camera ends outside the room.
+
 ``file:PATH`` cameras: an ``.npz`` with ``K`` (3, 3) and ``world_to_cam`` (4, 4) (one fixed camera) or
 (T, 4, 4) (one per frame of the segment, T = segment length), optional ``image_size`` (2,) = (H, W).
 
@@ -19,6 +23,7 @@ Example::
 
 from __future__ import annotations
 
+import logging
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -27,12 +32,14 @@ import numpy as np
 
 from trumans_vision._checks import DataError
 
+log = logging.getLogger(__name__)
+
 __all__ = [
     "DEFAULT_FOV_X_DEG", "DEFAULT_IMAGE_SIZE", "DEFAULT_K", "VIEW_KINDS", "HEAD_CHAIN", "EGO_OFFSET",
     "Cameras", "ViewSpec", "default_intrinsics", "intrinsics_from_fov", "look_at",
     "recover_video_camera", "video_root_in_camera", "rest_pelvis", "head_transforms",
     "follow_cameras", "ego_cameras", "orbit_cameras_for", "file_cameras",
-    "parse_views", "cameras_for_views",
+    "parse_views", "cameras_for_views", "ray_mesh_hits", "pull_in_eyes", "ORBIT_MARGIN", "ORBIT_MIN_DISTANCE",
 ]
 
 DEFAULT_FOV_X_DEG = 76.0
@@ -249,21 +256,146 @@ def ego_cameras(release, segment, *, body_model=None, K=None, offset=EGO_OFFSET)
                    fr.astype(np.int64))
 
 
+def ray_mesh_hits(origins, directions, vertices, faces, *, t_min: float = 1e-6, t_max: float = math.inf,
+                  chunk: int = 65536) -> np.ndarray:
+    """Nearest ray/triangle hit distance per ray (vectorised Moller-Trumbore, both faces count).
+
+    origins, directions: (R, 3) float world metres (directions need not be unit: distances are in
+    units of ``|direction|``); vertices (V, 3) float; faces (F, 3) int. Only hits with ``t_min <= t <=
+    t_max`` count. Triangles are processed ``chunk`` at a time, so memory is O(R * chunk) for meshes
+    of any size (real TRUMANS scenes have 1e5-1e6 triangles). Degenerate triangles never hit.
+    Returns (R,) float64 distances, ``inf`` where a ray hits nothing.
+    """
+    o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    if o.shape != d.shape:
+        raise ValueError(f"ray_mesh_hits: origins {o.shape} and directions {d.shape} differ")
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    best = np.full(len(o), np.inf)
+    if len(f) == 0 or len(o) == 0:
+        return best
+    if f.min() < 0 or f.max() >= len(v):
+        raise ValueError(f"ray_mesh_hits: face indices outside [0, {len(v)})")
+    eps = 1e-12
+    for a in range(0, len(f), chunk):
+        tri = v[f[a:a + chunk]]  # (C, 3, 3)
+        v0 = tri[:, 0]
+        e1, e2 = tri[:, 1] - v0, tri[:, 2] - v0  # (C, 3)
+        p = np.cross(d[:, None, :], e2[None])  # (R, C, 3)
+        det = np.einsum("rcj,cj->rc", p, e1)
+        ok = np.abs(det) > eps * np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) * \
+            np.linalg.norm(d, axis=1)[:, None]
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        s = o[:, None, :] - v0[None]  # (R, C, 3)
+        u = np.einsum("rcj,rcj->rc", s, p) * inv
+        q = np.cross(s, e1[None])  # (R, C, 3)
+        w = np.einsum("rj,rcj->rc", d, q) * inv
+        t = np.einsum("cj,rcj->rc", e2, q) * inv
+        hit = ok & (u >= 0.0) & (w >= 0.0) & (u + w <= 1.0) & (t >= t_min) & (t <= t_max)
+        if hit.any():
+            best = np.minimum(best, np.where(hit, t, np.inf).min(axis=1))
+    return best
+
+
+ORBIT_MARGIN = 0.15
+"""Clearance (m, along the view ray) kept between a pulled-in orbit camera and the surface it met."""
+ORBIT_MIN_DISTANCE = 0.8
+"""Closest (m) a pulled-in orbit camera comes to the point it looks at."""
+
+
+def pull_in_eyes(centre, eyes, vertices, faces, *, margin: float = ORBIT_MARGIN,
+                 min_distance: float = ORBIT_MIN_DISTANCE) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Move each camera ``eyes`` (N, 3) towards ``centre`` (3,) until no surface of the mesh
+    (``vertices`` (V, 3), ``faces`` (F, 3), world metres) lies between them.
+
+    For camera k at distance ``D_k = |eye_k - centre|`` a ray is cast from ``centre`` towards ``eye_k``.
+    With ``t1`` the first surface hit closer than ``D_k + margin``:
+
+    * no hit: the camera stays where it is;
+    * ``t1 - margin >= min_distance``: the camera moves to distance ``t1 - margin`` on the same ray (its
+      view direction does not change);
+    * otherwise the surface is too close to the centre to be avoided (a chair backrest, a wall next to the
+      person): the camera goes just in front of the next hit beyond ``min_distance + margin`` if there
+      is one (``min(D_k, t2 - margin)``), else to ``min_distance``; the camera is reported ``blocked``.
+
+    Returns (eyes (N, 3) float64, distances (N,) float64 m, blocked (N,) bool).
+    """
+    c = np.asarray(centre, dtype=np.float64).reshape(3)
+    e = np.asarray(eyes, dtype=np.float64).reshape(-1, 3)
+    if margin < 0 or min_distance <= 0:
+        raise ValueError(f"pull_in_eyes: need margin >= 0 and min_distance > 0, got {margin}, {min_distance}")
+    vec = e - c
+    nominal = np.linalg.norm(vec, axis=1)
+    if np.any(nominal < 1e-9):
+        raise ValueError("pull_in_eyes: a camera sits at the centre it looks at")
+    dirs = vec / nominal[:, None]
+    dist = nominal.copy()
+    blocked = np.zeros(len(e), bool)
+    t1 = ray_mesh_hits(np.tile(c, (len(e), 1)), dirs, vertices, faces, t_max=float(nominal.max() + margin))
+    hit = t1 < nominal + margin
+    far = hit & (t1 - margin >= min_distance)
+    dist[far] = t1[far] - margin
+    near = np.flatnonzero(hit & ~far)
+    if near.size:
+        blocked[near] = True
+        t2 = ray_mesh_hits(np.tile(c, (near.size, 1)), dirs[near], vertices, faces,
+                           t_min=min_distance + margin, t_max=float(nominal[near].max() + margin))
+        dist[near] = np.where(t2 < nominal[near] + margin, np.minimum(nominal[near], t2 - margin), min_distance)
+    dist = np.minimum(dist, nominal)
+    return c + dirs * dist[:, None], dist, blocked
+
+
+def _segment_obstacles(release, seg) -> tuple[np.ndarray, np.ndarray]:
+    """The segment's scene mesh and the objects posed at its first and last frames, merged (world m)."""
+    verts, faces = [], []
+    n = 0
+    sv, sf = release.scene_mesh(seg.scene)
+    parts = [(sv, sf)]
+    for fr in sorted({seg.start, seg.stop - 1}):
+        try:
+            parts += [(o.vertices, o.faces) for o in release.posed_objects(int(fr))]
+        except DataError as err:
+            log.warning("orbit cameras of %s: objects of frame %d left out of the inside test (%s)",
+                        seg.name, fr, err)
+    for v, f in parts:
+        verts.append(np.asarray(v, np.float64).reshape(-1, 3))
+        faces.append(np.asarray(f, np.int64).reshape(-1, 3) + n)
+        n += len(verts[-1])
+    return np.concatenate(verts), np.concatenate(faces)
+
+
 def orbit_cameras_for(release, segment, n: int, *, radius: float = 2.2, height: float = 1.6,
-                      K=None) -> list[Cameras]:
-    """``n`` fixed cameras on a circle of ``radius`` m around the segment-average pelvis (from
-    human_joints[:, 0]), at world height ``height`` m, all looking at that point. Camera k sits at angle
-    2 pi k / n from +z about the y axis."""
+                      K=None, keep_inside: bool = True, margin: float = ORBIT_MARGIN,
+                      min_distance: float = ORBIT_MIN_DISTANCE) -> list[Cameras]:
+    """``n`` fixed cameras around the segment-average pelvis c (from human_joints[:, 0]), all looking at c.
+
+    Nominal placement: on a circle of ``radius`` m about the vertical through c, at world height
+    ``height`` m; camera k sits at angle 2 pi k / n from +z about the y axis.
+
+    ``keep_inside`` (default): a camera whose line of sight to c crosses a surface of the scene mesh or of
+    an object posed at the segment's first or last frame is pulled towards c along that line, to the hit
+    distance minus ``margin`` m, never closer than ``min_distance`` m (see :func:`pull_in_eyes`); so a
+    camera never ends behind a wall. When even that is blocked a warning is logged. With
+    ``keep_inside=False`` the nominal circle is returned unchanged (no mesh is read).
+    """
     if n < 1:
         raise ValueError(f"orbit: expected N >= 1, got {n}")
     seg = _segment(release, segment)
     c = np.asarray(release.array("human_joints")[seg.start:seg.stop, 0], dtype=np.float64).mean(0)
-    out = []
     fr = np.arange(seg.start, seg.stop, dtype=np.int64)
+    a = 2 * math.pi * np.arange(n) / n
+    eyes = np.stack([c[0] + radius * np.sin(a), np.full(n, float(height)), c[2] + radius * np.cos(a)], 1)
+    if keep_inside:
+        v, f = _segment_obstacles(release, seg)
+        eyes, dist, blocked = pull_in_eyes(c, eyes, v, f, margin=margin, min_distance=min_distance)
+        for k in np.flatnonzero(blocked):
+            log.warning("orbit_%d of segment %s: a surface lies within %.2f m of the person on its line of "
+                        "sight; the camera is placed %.2f m from the person and may not see them",
+                        k, seg.name, min_distance + margin, dist[k])
+    out = []
     for k in range(n):
-        a = 2 * math.pi * k / n
-        eye = np.array([c[0] + radius * math.sin(a), height, c[2] + radius * math.cos(a)])
-        T = look_at(eye, c)
+        T = look_at(eyes[k], c)
         out.append(Cameras(f"orbit_{k}", default_intrinsics() if K is None else np.asarray(K, np.float64),
                            np.tile(T, (len(fr), 1, 1)), fr))
     return out

@@ -120,10 +120,16 @@ def test_contact_coherence_patches_vs_shuffled():
 def test_contact_support_and_floor():
     surf = np.array([[0.0, 0.0, 2.0], [1.0, 0.0, 2.0]])
     pts = np.array([[0.05, 0.0, 2.0], [0.5, 0.0, 2.0], [1.0, 0.0, 2.09]])
-    assert S.contact_support(pts, surf, prior_count=0)[0] == pytest.approx(2 / 3)
-    assert S.contact_support(pts, surf)[0] == pytest.approx((2 + 3) / (3 + 3))
-    assert S.contact_support(pts, surf, floor_distance=np.array([1.0, 0.0, 1.0]))[0] == 1.0
+    assert S.contact_support(pts, surf, prior_count=0, min_count=0)[0] == pytest.approx(2 / 3)
+    assert S.contact_support(pts, surf, min_count=0)[0] == pytest.approx((2 + 3) / (3 + 3))
+    assert S.contact_support(pts, surf, floor_distance=np.array([1.0, 0.0, 1.0]), min_count=0)[0] == 1.0
     assert S.contact_support(pts[:0], surf) == (None, 0)
+    # fewer than CONTACT_MIN_SEEN (20) seen vertices: n/a, with the count as raw
+    assert S.CONTACT_MIN_SEEN == 20
+    assert S.contact_support(pts, surf) == (None, 3)
+    many = np.concatenate([np.tile(pts[:1], (10, 1)), np.tile(pts[1:2], (10, 1))])  # 10 near, 10 far
+    assert S.contact_support(many, surf, prior_count=0) == (pytest.approx(0.5), 20)
+    assert S.contact_support(many[:19], surf)[0] is None
     labels = np.array([1, 0, 0, 1, 0], np.float32)
     soles = np.array([0, 1, 2, 3])
     score, n = S.floor_contact(labels, soles, np.array([0.0, 0.005, 0.3, 0.002]))

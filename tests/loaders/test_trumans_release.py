@@ -319,7 +319,7 @@ def test_view_specs():
 
 def test_orbit_ego_and_file_rigs(rel, bm, tmp_path):
     b = rel.segments[1]
-    orbit = orbit_cameras_for(rel, b.name, 4, radius=2.0, height=1.5)
+    orbit = orbit_cameras_for(rel, b.name, 4, radius=2.0, height=1.5, keep_inside=False)  # the nominal ring
     centre = np.asarray(rel.human_joints[b.start:b.stop, 0], np.float64).mean(0)
     for c in orbit:
         T = c.world_to_cam[0]

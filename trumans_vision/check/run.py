@@ -243,7 +243,8 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
             uu, vv = uu[::step], vv[::step]
             z = depth[vv, uu]
             surf = np.stack([(uu + 0.5 - K[0, 2]) / K[0, 0] * z, (vv + 0.5 - K[1, 2]) / K[1, 1] * z, z], 1)
-        seen = lab & _visible(v, K, body_depth)  # hidden contacts (under a seated body) cannot be verified
+        # hidden contacts (under a seated body, behind a wall) cannot be verified
+        seen = lab & _seen(v, K, body_depth, depth)
         res.scores["contact_support"], res.raw["contact_support"] = S.contact_support(
             v[seen], surf, floor_distance=None if floor_d is None else floor_d[seen])
         adj = cache.adjacency(posed.body_model, posed.faces, len(v))
@@ -274,6 +275,35 @@ def _visible(v: np.ndarray, K: np.ndarray, body_depth: np.ndarray, tol: float = 
     vis = np.zeros(len(v), bool)
     d = body_depth[ij[ok, 1], ij[ok, 0]]
     vis[ok] = (d > 0) & (v[ok, 2] <= d + tol)
+    return vis
+
+
+def _observed_nearer(v: np.ndarray, K: np.ndarray, depth: np.ndarray, tol: float = 0.03) -> np.ndarray:
+    """(V,) bool: the observed ``depth`` (H, W) m at the pixel of vertex ``v`` (V, 3) (camera frame) is
+    nearer than the vertex by more than ``tol`` m, i.e. another surface hides it. False where the vertex
+    projects outside the image, lies behind the camera or its pixel has no observed depth (0)."""
+    h, w = depth.shape
+    with np.errstate(divide="ignore", invalid="ignore"):
+        q = v @ K.T
+        uv = q[:, :2] / q[:, 2:3]
+    ok = np.isfinite(uv).all(1) & (v[:, 2] > 0)
+    ij = np.zeros((len(v), 2), np.int64)
+    ij[ok] = np.floor(uv[ok]).astype(np.int64)
+    ok &= (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+    out = np.zeros(len(v), bool)
+    d = depth[ij[ok, 1], ij[ok, 0]]
+    out[ok] = (d > 0) & (d < v[ok, 2] - tol)
+    return out
+
+
+def _seen(v: np.ndarray, K: np.ndarray, body_depth: np.ndarray, depth: np.ndarray | None,
+          tol: float = S.OCCLUSION_TOL) -> np.ndarray:
+    """(V,) bool: vertex ``v`` (V, 3) (camera frame) is on the body's own front surface in the image
+    (:func:`_visible`) and, when the observed ``depth`` (H, W) is known, no observed surface lies more
+    than ``tol`` m in front of it (a wall or table between the camera and the body)."""
+    vis = _visible(v, K, body_depth)
+    if depth is not None:
+        vis &= ~_observed_nearer(v, K, depth, tol)
     return vis
 
 
@@ -309,7 +339,7 @@ def _draw(res: FrameResult, out_dir: Path, img, posed, body_mask, body_depth, de
         with np.errstate(divide="ignore", invalid="ignore"):
             q = v @ K.T
             cuv = q[:, :2] / q[:, 2:3]
-        vis = _visible(v, K, body_depth)
+        vis = _seen(v, K, body_depth, depth)
         put("contact_image", O.contact_overlay(rgb, cuv, vis))
     if seg is not None:
         put("segmentation", O.segmentation_overlay(rgb, seg))

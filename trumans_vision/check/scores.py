@@ -19,7 +19,7 @@ import numpy as np
 __all__ = [
     "ScoreSpec", "SCORES", "silhouette_iou", "depth_agreement", "intrinsics_fit", "contact_support",
     "contact_coherence", "floor_contact", "colour_scores", "colour_features", "camera_consistency",
-    "distance_score", "vertex_adjacency",
+    "distance_score", "vertex_adjacency", "OCCLUSION_TOL", "CONTACT_MIN_SEEN",
 ]
 
 
@@ -32,6 +32,13 @@ class ScoreSpec:
     measures: str
     threshold: float
     raw_unit: str = ""
+
+
+OCCLUSION_TOL = 0.03
+"""A labelled vertex is hidden (not checked by contact_support) when the observed depth at its pixel is
+nearer than the vertex by more than this (m)."""
+CONTACT_MIN_SEEN = 20
+"""contact_support is n/a (None) with fewer seen labelled vertices than this."""
 
 
 SCORES: dict[str, ScoreSpec] = {s.name: s for s in (
@@ -57,8 +64,11 @@ SCORES: dict[str, ScoreSpec] = {s.name: s for s in (
               "by the recovered camera; 1 - d / 4 cm, so 2 cm scores 0.5; raw = d", 0.5, "m"),
     ScoreSpec("contact_support", "Contact near a surface",
               "fraction of the contact-labelled vertices the camera sees that lie within 10 cm of an observed "
-              "non-human surface (depth unprojected) or of the floor (shrunk towards 1 for few); raw = how "
-              "many were checked", 0.5, "vertices"),
+              "non-human surface (depth unprojected) or of the floor; a vertex counts as seen when it is on "
+              "the body's front surface and the observed depth at its pixel is not more than "
+              f"{OCCLUSION_TOL * 100:g} cm nearer (not hidden behind a wall or table); n/a with fewer than "
+              f"{CONTACT_MIN_SEEN} seen labelled vertices, shrunk "
+              "towards 1 by 3 pseudo-vertices; raw = how many were checked", 0.5, "vertices"),
     ScoreSpec("contact_coherence", "Contact coherence",
               "mean fraction of a labelled vertex's mesh neighbours that are labelled too (labels from "
               "distances form patches; shuffled labels do not), shrunk towards 1 for few labels", 0.4),
@@ -200,16 +210,19 @@ def intrinsics_fit(K: np.ndarray, *, body_mask: np.ndarray | None = None, human_
 
 
 def contact_support(contact_points: np.ndarray, surface_points: np.ndarray, *, floor_distance: np.ndarray | None = None,
-                    tol: float = 0.10, prior_count: float = 3.0):
+                    tol: float = 0.10, prior_count: float = 3.0, min_count: int = CONTACT_MIN_SEEN):
     """Fraction of labelled vertices (N, 3) within ``tol`` m of a surface point (M, 3) or of the floor.
 
     Pass only the labelled vertices the camera sees: the surface under a hidden one (a seated body's
-    buttocks) is not in the depth map. ``floor_distance`` (N,) gives each vertex's distance to the
-    floor plane when one is known. The fraction is shrunk towards 1 by ``prior_count`` pseudo-vertices
-    (few checkable labels are weak evidence). Returns (score, N) or (None, 0) when there is nothing to check.
+    buttocks, a body behind a wall) is not in the depth map (the checker's driver drops vertices off the
+    body's front surface and those with an observed depth more than :data:`OCCLUSION_TOL` nearer).
+    ``floor_distance`` (N,) gives each vertex's distance to the floor plane when one is known. The
+    fraction is shrunk towards 1 by ``prior_count`` pseudo-vertices (few checkable labels are weak
+    evidence). Returns (score, N), or (None, N) when N < ``min_count`` (too few to judge) or there is
+    no surface to check against.
     """
     n = len(contact_points)
-    if n == 0 or (len(surface_points) == 0 and floor_distance is None):
+    if n == 0 or n < min_count or (len(surface_points) == 0 and floor_distance is None):
         return None, n
     near = np.zeros(n, bool)
     if len(surface_points):
