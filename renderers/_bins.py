@@ -65,22 +65,34 @@ def _keys_into(key: torch.Tensor, invz: torch.Tensor, fkey: torch.Tensor) -> tor
 
 
 def take(i: torch.Tensor, *xs: torch.Tensor):
-    """``x[..., i]`` for each x via index_select (much cheaper than advanced indexing on CPU)."""
-    return [x.index_select(x.dim() - 1, i) for x in xs]
+    """``x[..., i]`` for each 1-D or 2-D x via index_select (much cheaper than advanced indexing on CPU); 2-D
+    integer arrays gather through their flat view (index_select along dim 1 is slow for integers)."""
+    out = []
+    for x in xs:
+        if x.dim() == 2 and not x.is_floating_point() and x.is_contiguous():
+            flat = i[None, :] + torch.arange(0, x.numel(), x.shape[1], device=i.device)[:, None]
+            out.append(x.view(-1).index_select(0, flat.view(-1)).view(x.shape[0], -1))
+        else:
+            out.append(x.index_select(x.dim() - 1, i))
+    return out
+
+
+_POW2 = {}
 
 
 def _next_pow2(x: torch.Tensor) -> torch.Tensor:
-    p = torch.ones_like(x)
-    for _ in range(4):
-        p = torch.where(p < x, p * 2, p)
-    return p
+    """Smallest power of two >= x for 1 <= x <= 32 (a table lookup)."""
+    lut = _POW2.get(x.device)
+    if lut is None:
+        lut = _POW2[x.device] = torch.tensor([1] + [1 << (k - 1).bit_length() for k in range(1, 33)],
+                                             dtype=x.dtype, device=x.device)
+    return lut.index_select(0, x)
 
 
 def _edges(X: torch.Tensor, Y: torch.Tensor):
     """Edge functions E = A px + B py + C of ccw triangles given as (3, T) coordinates; the -1 bias of
     edges that are not top-left is folded into C so that inside is ``E >= 0``."""
-    i, j = [0, 1, 2], [1, 2, 0]
-    xi, yi, xj, yj = X[i], Y[i], X[j], Y[j]
+    xi, yi, xj, yj = X, Y, X.roll(-1, 0), Y.roll(-1, 0)
     dx, dy = xj - xi, yj - yi
     top_left = ((dy == 0) & (dx > 0)) | (dy < 0)
     return yi - yj, dx, xi * yj - yi * xj - (~top_left).to(X.dtype)

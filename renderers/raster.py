@@ -19,13 +19,14 @@ Example::
 from __future__ import annotations
 
 import sys
+import weakref
 from dataclasses import dataclass
 
 import torch
 
 from trumans_vision._checks import check_dtype, check_shape
 
-from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, take, tiled_index
+from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, take
 from ._clip import clip_planes, clip_triangles
 
 __all__ = ["Fragments", "rasterize", "interpolate"]
@@ -113,14 +114,6 @@ class _Workspace:
         self.nty, self.ntx = (height + TILE - 1) // TILE + 1, (width + TILE - 1) // TILE + 1
         n = self.nty * self.ntx * TT
         self.zbuf = torch.empty(n, dtype=torch.int64, device=device)
-        rows = torch.arange(self.nty * TILE, device=device)
-        cols = torch.arange(self.ntx * TILE, device=device)
-        rp, cp = tiled_index(rows, cols, self.ntx)
-        idx = (rp[:, None] + cp[None, :]).reshape(-1)
-        self.u = torch.empty(n, dtype=torch.float32, device=device)
-        self.v = torch.empty(n, dtype=torch.float32, device=device)
-        self.u[idx] = cols.float().repeat(self.nty * TILE)
-        self.v[idx] = rows.float().repeat_interleave(self.ntx * TILE)
         self.depth = torch.empty(n, dtype=torch.float32, device=device)
         self.face = torch.empty(n, dtype=torch.int64, device=device)
         self.bary = torch.empty(n, 3, dtype=torch.float32, device=device)
@@ -192,11 +185,10 @@ def _resolve(ws: _Workspace, table: torch.Tensor) -> None:
     mn = ibt[:, 0].contiguous()
     same = torch.eq(ibt, mn[:, None], out=ws.same.view(nt, TT))
     tiles_p = torch.nonzero(~same.all(1)).squeeze(1)
-    pix = (tiles_p[:, None] * TT + torch.arange(TT, device=ib.device)).view(-1)
-    dpart = depth.index_select(0, pix)
+    d = depth.view(nt, TT)
+    dpart = d.index_select(0, tiles_p)                              # (mixed tiles, TT), before the scaling
     # every tile with the forms of its first face (exact where a single face won the tile) ...
     g = table.index_select(0, mn)                                   # (tiles, 8)
-    d = depth.view(nt, TT)
     bary = ws.bary.view(nt, TT, 3)
     w = ws.wt.view(nt, TT)
     for j in (1, 2):
@@ -209,22 +201,25 @@ def _resolve(ws: _Workspace, table: torch.Tensor) -> None:
     torch.sub(g[:, 6, None], bary[:, :, 1], out=bary[:, :, 0])
     bary[:, :, 0] -= bary[:, :, 2]
     d *= g[:, 6, None]
-    # ... then the tiles shared by several faces per pixel
-    for c0 in range(0, pix.numel(), RESOLVE_CHUNK):
-        px = pix[c0:c0 + RESOLVE_CHUNK]
-        k = px.numel()
-        g = torch.index_select(table, 0, ib.index_select(0, px), out=ws.g[:k])     # (k, 8)
-        u, v, d = ws.u.index_select(0, px), ws.v.index_select(0, px), dpart[c0:c0 + k]
+    # ... then the tiles shared by several faces, per pixel (whole tile rows gathered and written back)
+    step = RESOLVE_CHUNK // TT
+    for c0 in range(0, tiles_p.numel(), step):
+        tp = tiles_p[c0:c0 + step]
+        k = tp.numel() * TT
+        g = torch.index_select(table, 0, ibt.index_select(0, tp).view(-1), out=ws.g[:k])     # (k, 8)
+        u = (ws.tile_u.index_select(0, tp)[:, None] + ws.local_u).view(-1)                 # exact integers
+        v = (ws.tile_v.index_select(0, tp)[:, None] + ws.local_v).view(-1)
+        dp = dpart[c0:c0 + step].view(-1)
         cb = ws.cb[:k]
         for j in (1, 2):
             w = torch.mul(g[:, 3 * j - 3], u, out=ws.r[:k])
             w.addcmul_(g[:, 3 * j - 2], v)
             w += g[:, 3 * j - 1]
-            torch.mul(w, d, out=cb[:, j])
+            torch.mul(w, dp, out=cb[:, j])
         torch.sub(g[:, 6], cb[:, 1], out=cb[:, 0])
         cb[:, 0] -= cb[:, 2]
-        ws.bary.index_copy_(0, px, cb)
-        depth.index_copy_(0, px, d * g[:, 6])
+        bary.view(nt, TT * 3).index_copy_(0, tp, cb.view(-1, TT * 3))
+        d.index_copy_(0, tp, (dp * g[:, 6]).view(-1, TT))
 
 
 def _draw(ws, X, Y, fid, zplane, height, width):
@@ -261,7 +256,7 @@ def _rasterize_one(v, faces, faces_t, K, height, width, near, cull_backfaces, ou
     Kinv = torch.linalg.inv(K.to(torch.float64)).to(torch.float32)
     K = K.to(torch.float32)
     table, zplane, An = _face_setup(v, faces_t, Kinv)
-    good = torch.isfinite(zplane).all(0) & (An != 0)
+    good = torch.isfinite(zplane[0]) & torch.isfinite(zplane[1]) & torch.isfinite(zplane[2]) & (An != 0)
     if cull_backfaces:
         good &= An < 0
     planes = clip_planes(K, height, width, near, GUARD_PIXELS)
@@ -269,11 +264,12 @@ def _rasterize_one(v, faces, faces_t, K, height, width, near, cull_backfaces, ou
     uvf = _project(v, K)
     vin = v[:, 2] >= near
     vin &= (uvf >= -GUARD_PIXELS).all(1) & (uvf[:, 0] <= width + GUARD_PIXELS) & (uvf[:, 1] <= height + GUARD_PIXELS)
-    fin = vin[faces_t[0]] & vin[faces_t[1]] & vin[faces_t[2]]
+    vf = vin.index_select(0, faces_t.view(-1)).view(3, -1)
+    fin = vf[0] & vf[1] & vf[2]
     fast = torch.nonzero(good & fin).squeeze(1)
     slow = torch.nonzero(good & ~fin).squeeze(1)
     uv = _snap(torch.where(vin[:, None], uvf, 0.0)).T.contiguous()   # (2, V)
-    ft = faces_t.index_select(1, fast)
+    (ft,) = take(fast, faces_t)
     X = uv[0].index_select(0, ft.reshape(-1)).view(3, -1)           # (3, N)
     Y = uv[1].index_select(0, ft.reshape(-1)).view(3, -1)
     fid = fast
@@ -293,6 +289,25 @@ def _rasterize_one(v, faces, faces_t, K, height, width, near, cull_backfaces, ou
 
 
 # ----------------------------------------------------------------------------------------------- public
+_FACES: dict = {}
+
+
+def _prepared_faces(faces: torch.Tensor, device: torch.device):
+    """``faces`` as int64 on ``device``, its transpose (3, F) and its index range, cached per faces tensor
+    (identity and in-place version checked) so a render loop over one mesh prepares them once."""
+    key = (id(faces), faces._version, str(device))
+    hit = _FACES.get(key)
+    if hit is not None and hit[0]() is faces:
+        return hit[1:]
+    f = faces.to(device=device, dtype=torch.int64)
+    fmin, fmax = (int(f.min()), int(f.max())) if f.numel() else (0, -1)
+    entry = (f, f.T.contiguous(), fmin, fmax)
+    if len(_FACES) >= 4:
+        _FACES.pop(next(iter(_FACES)))
+    _FACES[key] = (weakref.ref(faces), *entry)
+    return entry
+
+
 def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, image_size=(484, 648), *,
               near: float = 0.01, cull_backfaces: bool = False, out: Fragments | None = None) -> Fragments:
     """Rasterize a triangle mesh seen by a pinhole camera.
@@ -332,13 +347,12 @@ def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, 
     Ks = K if K.dim() == 3 else K[None].expand(nb, 3, 3)
     if Ks.shape[0] != nb:
         raise ValueError(f"K: expected batch size {nb} to match vertices_cam, got {Ks.shape[0]}")
-    if not torch.allclose(Ks[:, 2].double().cpu(), torch.tensor([0.0, 0.0, 1.0], dtype=torch.float64)):
+    last = Ks[:, 2].double().cpu().tolist()                            # allclose(., (0, 0, 1)), one transfer
+    if not all(abs(x - y) <= 1e-8 + 1e-5 * y for row in last for x, y in zip(row, (0.0, 0.0, 1.0))):
         raise ValueError("K: expected last row (0, 0, 1)")
-    faces = faces.to(device=verts.device, dtype=torch.int64)
-    if faces.numel() and (int(faces.min()) < 0 or int(faces.max()) >= verts.shape[1]):
-        raise ValueError(f"faces: expected indices in [0, {verts.shape[1]}), got [{int(faces.min())}, "
-                         f"{int(faces.max())}]")
-    faces_t = faces.T.contiguous()
+    faces, faces_t, fmin, fmax = _prepared_faces(faces, verts.device)
+    if faces.numel() and (fmin < 0 or fmax >= verts.shape[1]):
+        raise ValueError(f"faces: expected indices in [0, {verts.shape[1]}), got [{fmin}, {fmax}]")
     lead = (nb,) if batched else ()
     if out is None:
         out = Fragments(depth=torch.empty(lead + (height, width), dtype=torch.float32, device=verts.device),
