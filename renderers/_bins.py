@@ -98,12 +98,14 @@ def _edges(X: torch.Tensor, Y: torch.Tensor):
     return yi - yj, dx, xi * yj - yi * xj - (~top_left).to(X.dtype)
 
 
-def _scatter_windows(zflat, sc, A, B, C, z0, za, zb, fk, ox, oy, size, ntx, int64_edges, size_x=None):
+def _scatter_windows(zflat, sc, A, B, C, z0, za, zb, fk, ox, oy, size, ntx, int64_edges, size_x=None, zoff=None):
     """Depth-test size x size_x windows at (ox, oy) (t,) into the flat tiled z-buffer with scatter(amax).
 
     A, B, C (3, t): edge functions relative to the window corner pixel centre offset (E at window pixel
     (r, c) = C + A * c * 256 + B * r * 256 with the corner's value in C); z0, za, zb (t,): 1/z at the corner
-    and its steps per column / row; fk (t,) low key bits.
+    and its steps per column / row; fk (t,) low key bits. ``zoff``: optional (rows, cols) (t,) offsets of the
+    windows from the pixel where z0 holds (1/z at window pixel (r, c) is then (z0 + zb (r + rows)) + za (c +
+    cols), the same float operations as for the whole window at the z0 pixel).
     """
     dev = A.device
     t = A.shape[1]
@@ -119,8 +121,12 @@ def _scatter_windows(zflat, sc, A, B, C, z0, za, zb, fk, ox, oy, size, ntx, int6
     m |= e[2]
     m >>= sh                                                                        # -1 outside, 0 inside
     ar_r, ar_c = torch.arange(sy, device=dev), torch.arange(sx, device=dev)
-    zrow = (z0[None, :] + zb[None, :] * ar_r[:, None])[:, None, :]
-    zcol = (za[None, :] * ar_c[:, None])[None, :, :]
+    if zoff is None:
+        zrow = (z0[None, :] + zb[None, :] * ar_r[:, None])[:, None, :]
+        zcol = (za[None, :] * ar_c[:, None])[None, :, :]
+    else:
+        zrow = (z0[None, :] + zb[None, :] * (ar_r[:, None] + zoff[0][None, :]))[:, None, :]
+        zcol = (za[None, :] * (ar_c[:, None] + zoff[1][None, :]))[None, :, :]
     zf = torch.add(zrow, zcol, out=_buf(sc.zf, sy, sx, t))
     key = _keys_into(_buf(sc.key, sy, sx, t), zf, fk)
     key |= m
@@ -233,8 +239,46 @@ def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx, fresh
                 ztiles.index_copy_(0, tids, cur)
             st += n_layer
     if part.numel():
-        step = CHUNK // TT
-        zflat = ztiles.view(-1)
-        for c0 in range(0, part.numel(), step):
-            ps = part[c0:c0 + step]
-            _scatter_windows(zflat, sc, *take(ps, a, b, ec, z0, zp[0], zp[1], fk, ox, oy), TILE, ntx, True)
+        _scatter_quads(ztiles.view(-1), sc, part, a, b, ec, z0, zp, fk, ox, oy, ntx)
+
+
+QUAD = TILE // 2
+INT32_SPAN = (1 << 31) // (2 * QUAD << SUB)   # |a| + |b| below this: an edge crossing a quad fits in int32
+
+
+def _scatter_quads(zflat, sc, part, a, b, ec, z0, zp, fk, ox, oy, ntx):
+    """Partly covered tiles ``part`` (indices into the tile pairs) as QUAD x QUAD quarters: quarters outside
+    an edge are dropped, edges that are non-negative over a quarter become the constant 0, and the quarters
+    whose crossing edges fit go through the int32 window path (the rest through int64)."""
+    dev = a.device
+    pa, pb, pe = take(part, a, b, ec)                                       # (3, p) int64
+    pz0, pza, pzb, pfk, pox, poy = take(part, z0, zp[0], zp[1], fk, ox, oy)
+    q = torch.arange(4, device=dev)
+    qr, qc = (q >> 1) * QUAD, (q & 1) * QUAD                                # quarter offsets in the tile
+    eq = pe[:, :, None] + pa[:, :, None] * (qc << SUB) + pb[:, :, None] * (qr << SUB)   # (3, p, 4)
+    da, db = pa * ((QUAD - 1) << SUB), pb * ((QUAD - 1) << SUB)
+    emax = eq + (da.clamp(min=0) + db.clamp(min=0))[:, :, None]
+    inner = eq + (da.clamp(max=0) + db.clamp(max=0))[:, :, None] >= 0       # edge inside over the quarter
+    live = (emax[0] >= 0) & (emax[1] >= 0) & (emax[2] >= 0)                 # (p, 4)
+    fits = ((pa.abs() + pb.abs()) < INT32_SPAN)[:, :, None] | inner
+    fits = fits[0] & fits[1] & fits[2]
+    zero = torch.zeros((), dtype=pa.dtype, device=dev)
+    A = torch.where(inner, zero, pa[:, :, None]).view(3, -1)
+    B = torch.where(inner, zero, pb[:, :, None]).view(3, -1)
+    C = torch.where(inner, zero, eq).view(3, -1)
+    item = torch.arange(part.numel(), device=dev)[:, None].expand(-1, 4).reshape(-1)
+    qrs, qcs = qr.repeat(part.numel()), qc.repeat(part.numel())
+    step = CHUNK // (QUAD * QUAD)
+    for sel, wide in ((torch.nonzero((live & fits).view(-1)).squeeze(1), False),
+                      (torch.nonzero((live & ~fits).view(-1)).squeeze(1), True)):
+        if sel.numel() == 0:
+            continue
+        As, Bs, Cs = take(sel, A, B, C)
+        if not wide:
+            As, Bs, Cs = As.to(torch.int32), Bs.to(torch.int32), Cs.to(torch.int32)
+        it, rs, cs = take(sel, item, qrs, qcs)
+        z0s, zas, zbs, fks, oxs, oys = take(it, pz0, pza, pzb, pfk, pox, poy)
+        for c0 in range(0, sel.numel(), step):
+            s_ = slice(c0, c0 + step)
+            _scatter_windows(zflat, sc, As[:, s_], Bs[:, s_], Cs[:, s_], z0s[s_], zas[s_], zbs[s_], fks[s_],
+                             oxs[s_] + cs[s_], oys[s_] + rs[s_], QUAD, ntx, wide, zoff=(rs[s_], cs[s_]))
