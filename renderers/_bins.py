@@ -135,21 +135,26 @@ def _scatter_windows(zflat, sc, A, B, C, z0, za, zb, fk, ox, oy, size, ntx, int6
     zflat.scatter_reduce_(0, idx.view(-1), key.view(-1), "amax")
 
 
-def raster_small(zflat, sc, X, Y, lo_x, lo_y, wx, wy, zpl, fkey, ntx):
-    """Small triangles. X, Y (3, T) int64 snapped ccw vertices; power-of-two windows at
-    (lo_x, lo_y) (T,) covering (wx, wy) pixels; zpl (3, T) = (a, b, c) of 1/z = a u + b v + c."""
+def small_classes(wx, wy):
+    """Window classes of small triangles with boxes of (wx, wy) (T,) pixels: ``order`` (T,) sorting them by
+    class, and the classes' codes (rows * 32 + cols) and counts in that order (lists)."""
     # window classes (rows, cols) in powers of two; classes that would save few candidates over square
     # windows are merged into those, so the number of classes (and of small kernel launches) stays low
     py, px = _next_pow2(wy), _next_pow2(wx)
     code = py * 32 + px
-    codes = torch.arange(32 * 32, device=X.device)
+    codes = torch.arange(32 * 32, device=wx.device)
     cy, cx = codes // 32, codes % 32
     saved = torch.bincount(code, minlength=32 * 32) * (torch.maximum(cy, cx) ** 2 - cy * cx)
     sq = torch.maximum(py, px)
     code = torch.where((saved < RECT_MIN_SAVING).index_select(0, code), sq * 32 + sq, code)
     order = torch.argsort(code)
     sizes, counts = torch.unique_consecutive(code.index_select(0, order), return_counts=True)
-    X, Y, ox, oy, zpl, fk = take(order, X, Y, lo_x, lo_y, zpl, fkey)
+    return order, sizes.tolist(), counts.tolist()
+
+
+def raster_small(zflat, sc, X, Y, ox, oy, zpl, fk, sizes, counts, ntx):
+    """Small triangles sorted by window class (:func:`small_classes`). X, Y (3, T) int64 snapped ccw
+    vertices; windows at (ox, oy) (T,); zpl (3, T) = (a, b, c) of 1/z = a u + b v + c; fk (T,) low key bits."""
     # vertices relative to the window corner in subpixel units: small, exact in int32
     xl = (X - (ox << SUB)).to(torch.int32)
     yl = (Y - (oy << SUB)).to(torch.int32)
@@ -157,7 +162,7 @@ def raster_small(zflat, sc, X, Y, lo_x, lo_y, wx, wy, zpl, fkey, ntx):
     C += A * HALF + B * HALF                                # E at the first pixel centre of the window
     z0 = zpl[2] + zpl[0] * ox + zpl[1] * oy
     st = 0
-    for code_, cnt in zip(sizes.tolist(), counts.tolist()):
+    for code_, cnt in zip(sizes, counts):
         sy, sx = code_ // 32, code_ % 32
         step = max(1, CHUNK // (sy * sx))
         for c0 in range(st, st + cnt, step):

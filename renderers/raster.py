@@ -26,7 +26,7 @@ import torch
 
 from trumans_vision._checks import check_dtype, check_shape
 
-from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, take
+from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, small_classes, take
 from ._clip import clip_planes, clip_triangles
 
 __all__ = ["Fragments", "rasterize", "interpolate"]
@@ -238,16 +238,20 @@ def _draw(ws, X, Y, fid, zplane, height, width):
     lo_x, lo_y = lo_x.clamp(min=0), lo_y.clamp(min=0)
     hi_x, hi_y = hi_x.clamp(max=width - 1), hi_y.clamp(max=height - 1)
     ok = (area != 0) & (lo_x <= hi_x) & (lo_y <= hi_y)
-    zpl = zplane.index_select(1, fid)                                # (3, N)
-    fkey = LOW32 - (fid + 1)
     # large triangles first: their first layer of full tiles is written without reading the buffer
     lg = torch.nonzero(ok & ~small).squeeze(1)
     if lg.numel():
-        raster_large(ws.zbuf.view(-1, TT), ws.scratch, *take(lg, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey), ws.ntx)
+        fl = fid.index_select(0, lg)
+        raster_large(ws.zbuf.view(-1, TT), ws.scratch, *take(lg, X, Y, lo_x, hi_x, lo_y, hi_y),
+                     zplane.index_select(1, fl), LOW32 - (fl + 1), ws.ntx)
     sm = torch.nonzero(ok & small).squeeze(1)
     if sm.numel():
-        Xs, Ys, lxs, lys, hxs, hys, zps, fks = take(sm, X, Y, lo_x, lo_y, hi_x, hi_y, zpl, fkey)
-        raster_small(ws.zbuf, ws.scratch, Xs, Ys, lxs, lys, hxs - lxs + 1, hys - lys + 1, zps, fks, ws.ntx)
+        # small triangles sorted by window class, gathered once
+        order, sizes, counts = small_classes(*take(sm, hi_x - lo_x + 1, hi_y - lo_y + 1))
+        sm = sm.index_select(0, order)
+        fs = fid.index_select(0, sm)
+        raster_small(ws.zbuf, ws.scratch, *take(sm, X, Y, lo_x, lo_y), zplane.index_select(1, fs), LOW32 - (fs + 1),
+                     sizes, counts, ws.ntx)
 
 
 # -------------------------------------------------------------------------------------------- one view
