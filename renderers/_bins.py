@@ -12,7 +12,9 @@ All edge tests are exact integer arithmetic on vertices snapped to 1/256 pixel (
 - large triangles: their bounding-box tiles; a tile hidden behind the farthest point of a triangle that
   fills it is skipped (conservative occlusion test); fully covered tiles need no edge test and go in
   layers holding at most one triangle per tile, each layer a dense gather / maximum / copy of tile rows
-  (the first layer a plain copy); partly covered tiles use int64 edge functions and the scatter.
+  (the first layer a plain copy); partly covered tiles are split into 8 x 8 quarters: quarters outside
+  an edge are dropped, edges non-negative over a quarter become constant, and the rest go through the
+  scatter with int32 edge functions where the crossing edges fit (int64 otherwise).
 Large temporaries live in a reusable :class:`Scratch` (fresh pages are expensive on this class of VM).
 """
 
