@@ -3,20 +3,11 @@
 import json
 
 import pytest
-import torch
 import yaml
 
 from trumans_vision.cli import main
 
 SYN = "tests.train.synthetic:SchemaSamples"
-
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
 
 
 def contact_recipe(tmp_path):

@@ -12,14 +12,6 @@ from trumans_vision.train.recipe import load_recipe
 SYN = "tests.train.synthetic:SchemaSamples"
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def mesh_recipe(steps=20, **train):
     return load_recipe({
         "name": "mesh_syn", "title": "SYN-3DPW + SYN-TRUMANS (2:1)", "task": "mesh", "body_model": "smpl",

@@ -16,14 +16,6 @@ from trumans_vision.train.models import (
 from trumans_vision.train.recipe import apply_overrides, dataset_root, env_var, list_recipes, load_recipe
 
 
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 def test_rot6d_roundtrip_and_orthonormal():
     R = axis_angle_to_matrix(torch.tensor([[0.3, -1.0, 2.0], [0.0, 0.0, 0.0]]))
     torch.testing.assert_close(rot6d_to_matrix(matrix_to_rot6d(R)), R, atol=1e-6, rtol=0)

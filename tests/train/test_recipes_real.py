@@ -8,15 +8,6 @@ import torch
 
 from trumans_vision.cli import main
 
-
-@pytest.fixture(autouse=True)
-def _one_thread():
-    n = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(n)
-
-
 SHORT = ["--set", "image_size=64", "--set", "train.batch_size=4", "--set", "train.num_workers=0",
          "--set", "train.log_every=1", "--set", "train.ckpt_every=0", "--set", "train.lr=1e-3",
          "--set", "eval.batch_size=8", "--no-progress"]

@@ -262,26 +262,9 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
     return res, feats, later
 
 
-def _visible(v: np.ndarray, K: np.ndarray, body_depth: np.ndarray, tol: float = 0.02) -> np.ndarray:
-    """(V,) bool: vertex (camera frame) projects inside the image onto the body's own front surface."""
-    h, w = body_depth.shape
-    with np.errstate(divide="ignore", invalid="ignore"):
-        q = v @ K.T
-        uv = q[:, :2] / q[:, 2:3]
-    ok = np.isfinite(uv).all(1) & (v[:, 2] > 0)
-    ij = np.zeros((len(v), 2), np.int64)
-    ij[ok] = np.floor(uv[ok]).astype(np.int64)
-    ok &= (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
-    vis = np.zeros(len(v), bool)
-    d = body_depth[ij[ok, 1], ij[ok, 0]]
-    vis[ok] = (d > 0) & (v[ok, 2] <= d + tol)
-    return vis
-
-
-def _observed_nearer(v: np.ndarray, K: np.ndarray, depth: np.ndarray, tol: float = 0.03) -> np.ndarray:
-    """(V,) bool: the observed ``depth`` (H, W) m at the pixel of vertex ``v`` (V, 3) (camera frame) is
-    nearer than the vertex by more than ``tol`` m, i.e. another surface hides it. False where the vertex
-    projects outside the image, lies behind the camera or its pixel has no observed depth (0)."""
+def _depth_at_vertices(v: np.ndarray, K: np.ndarray, depth: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """For vertices ``v`` (V, 3) m (camera frame): ``ok`` (V,) bool, they lie in front of the camera and
+    project inside the (H, W) image, and ``d`` (ok.sum(),) the ``depth`` value at their pixels."""
     h, w = depth.shape
     with np.errstate(divide="ignore", invalid="ignore"):
         q = v @ K.T
@@ -290,8 +273,23 @@ def _observed_nearer(v: np.ndarray, K: np.ndarray, depth: np.ndarray, tol: float
     ij = np.zeros((len(v), 2), np.int64)
     ij[ok] = np.floor(uv[ok]).astype(np.int64)
     ok &= (ij[:, 0] >= 0) & (ij[:, 0] < w) & (ij[:, 1] >= 0) & (ij[:, 1] < h)
+    return ok, depth[ij[ok, 1], ij[ok, 0]]
+
+
+def _visible(v: np.ndarray, K: np.ndarray, body_depth: np.ndarray, tol: float = 0.02) -> np.ndarray:
+    """(V,) bool: vertex (camera frame) projects inside the image onto the body's own front surface."""
+    ok, d = _depth_at_vertices(v, K, body_depth)
+    vis = np.zeros(len(v), bool)
+    vis[ok] = (d > 0) & (v[ok, 2] <= d + tol)
+    return vis
+
+
+def _observed_nearer(v: np.ndarray, K: np.ndarray, depth: np.ndarray, tol: float = 0.03) -> np.ndarray:
+    """(V,) bool: the observed ``depth`` (H, W) m at the pixel of vertex ``v`` (V, 3) (camera frame) is
+    nearer than the vertex by more than ``tol`` m, i.e. another surface hides it. False where the vertex
+    projects outside the image, lies behind the camera or its pixel has no observed depth (0)."""
+    ok, d = _depth_at_vertices(v, K, depth)
     out = np.zeros(len(v), bool)
-    d = depth[ij[ok, 1], ij[ok, 0]]
     out[ok] = (d > 0) & (d < v[ok, 2] - tol)
     return out
 
