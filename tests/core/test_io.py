@@ -197,3 +197,15 @@ def test_obj_round_trip_with_colours_and_quads(tmp_path):
 def test_exr_bytes_are_deterministic(tmp_path):
     a = np.arange(12, dtype=np.float32).reshape(3, 4)
     assert write_exr(tmp_path / "a.exr", a).read_bytes() == write_exr(tmp_path / "b.exr", a).read_bytes()
+
+
+def test_atomic_write_gives_normal_permissions(tmp_path):
+    old = os.umask(0o022)
+    try:
+        path = atomic_write_text(tmp_path / "shared.txt", "x")
+        assert path.stat().st_mode & 0o777 == 0o644  # not mkstemp's 0600: others can read datasets
+        os.chmod(path, 0o640)
+        atomic_write_text(path, "y")
+        assert path.stat().st_mode & 0o777 == 0o640  # replacing keeps the file's mode
+    finally:
+        os.umask(old)
