@@ -200,12 +200,12 @@ def test_exr_bytes_are_deterministic(tmp_path):
 
 
 def test_atomic_write_gives_normal_permissions(tmp_path):
-    old = os.umask(0o022)
-    try:
-        path = atomic_write_text(tmp_path / "shared.txt", "x")
-        assert path.stat().st_mode & 0o777 == 0o644  # not mkstemp's 0600: others can read datasets
-        os.chmod(path, 0o640)
-        atomic_write_text(path, "y")
-        assert path.stat().st_mode & 0o777 == 0o640  # replacing keeps the file's mode
-    finally:
-        os.umask(old)
+    from trumans_vision.io.atomic import _UMASK
+
+    path = atomic_write_text(tmp_path / "shared.txt", "x")
+    plain = tmp_path / "plain.txt"
+    plain.write_text("x")
+    assert path.stat().st_mode & 0o777 == plain.stat().st_mode & 0o777 == 0o666 & ~_UMASK  # not mkstemp's 0600
+    os.chmod(path, 0o640)
+    atomic_write_text(path, "y")
+    assert path.stat().st_mode & 0o777 == 0o640  # replacing keeps the file's mode

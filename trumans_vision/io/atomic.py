@@ -11,10 +11,13 @@ from pathlib import Path
 __all__ = ["atomic_write", "atomic_write_bytes", "atomic_write_text"]
 
 
-def _umask() -> int:
+def _read_umask() -> int:
     mask = os.umask(0)
     os.umask(mask)
     return mask
+
+
+_UMASK = _read_umask()  # read once at import: os.umask is process-wide and changing it races with threads
 
 
 @contextlib.contextmanager
@@ -40,7 +43,7 @@ def atomic_write(path: str | Path, *, suffix: str | None = None) -> Iterator[Pat
     try:
         mode = path.stat().st_mode & 0o7777
     except FileNotFoundError:
-        mode = 0o666 & ~_umask()
+        mode = 0o666 & ~_UMASK
     os.chmod(tmp, mode)
     try:
         yield tmp
