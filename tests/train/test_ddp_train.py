@@ -2,17 +2,10 @@
 
 import json
 import os
-import socket
-import time
 
 import pytest
-import torch.multiprocessing as mp
 
-
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
+from tests.train.spawn import free_port, run_spawned
 
 
 def _worker(rank, port, out):
@@ -37,13 +30,7 @@ def _worker(rank, port, out):
 
 @pytest.mark.slow
 def test_two_rank_gloo_training(tmp_path):
-    ctx = mp.start_processes(_worker, args=(_free_port(), str(tmp_path)), nprocs=2, join=False, start_method="spawn")
-    deadline = time.monotonic() + 120
-    while not ctx.join(timeout=1):
-        if time.monotonic() > deadline:
-            for p in ctx.processes:
-                p.kill()
-            pytest.fail("two-rank training did not finish in 120 s")
+    run_spawned(_worker, (free_port(), str(tmp_path)), nprocs=2, seconds=120, what="two-rank training")
     ranks = [json.loads((tmp_path / f"rank{r}.json").read_text()) for r in range(2)]
     assert [x["summary"]["world_size"] for x in ranks] == [2, 2]
     assert all(x["summary"]["step"] == 3 for x in ranks)

@@ -3,12 +3,11 @@
 import collections
 import json
 import os
-import socket
 import sys
 
 import pytest
-import torch.multiprocessing as mp
 
+from tests.train.spawn import free_port, run_spawned
 from trumans_vision.train import RatioBatchSampler
 from trumans_vision.train.mixing import largest_remainder
 
@@ -113,12 +112,6 @@ def test_ranks_disjoint_in_process():
         assert [len(x) for x in split(b)] == [8, 4]
 
 
-def _free_port():
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
 def _ddp_worker(rank, world, port, out_dir):
     import torch
     import torch.distributed as dist
@@ -141,15 +134,7 @@ def _ddp_worker(rank, world, port, out_dir):
 
 @pytest.mark.skipif(sys.platform == "win32", reason="gloo over loopback")
 def test_two_gloo_ranks(tmp_path):
-    ctx = mp.start_processes(_ddp_worker, args=(2, _free_port(), str(tmp_path)), nprocs=2, join=False,
-                             start_method="spawn")
-    import time
-    deadline = time.monotonic() + 90
-    while not ctx.join(timeout=1):
-        if time.monotonic() > deadline:
-            for p in ctx.processes:
-                p.kill()
-            pytest.fail("the two gloo ranks did not finish in 90 s")
+    run_spawned(_ddp_worker, (2, free_port(), str(tmp_path)), nprocs=2, seconds=90, what="the two gloo ranks")
     gathered = json.loads((tmp_path / "gathered.json").read_text())
     assert [g["rank"] for g in gathered] == [0, 1] and all(g["world"] == 2 for g in gathered)
     b0, b1 = gathered[0]["batches"], gathered[1]["batches"]
