@@ -30,12 +30,16 @@ from trumans_vision._checks import check_choice, check_file, check_shape
 __all__ = [
     "mpjpe", "pa_mpjpe", "mpve", "pck", "auc", "umeyama", "procrustes_align",
     "contact_prf", "geodesic_errors", "MeshProtocol", "PROTOCOLS", "get_protocol", "evaluate_mesh",
-    "valid_3dpw_frames", "load_regressor", "H36M_TO_J14", "MPVE_ALIGN",
+    "valid_3dpw_frames", "load_regressor", "H36M_TO_J14", "MPVE_ALIGN", "PW3D_PCK_JOINTS",
 ]
 
 H36M_TO_J14 = (6, 5, 4, 1, 2, 3, 16, 15, 14, 11, 12, 13, 8, 10)
 MPVE_ALIGN = ("none", "root", "centroid", "procrustes")
 AUC_THRESHOLDS_MM = tuple(float(t) for t in np.arange(0.0, 200.0 + 1e-9, 5.0))
+# the official 3DPW evaluation script: PCK / AUC on 12 limb joints, error <= threshold, AUC as the
+# trapezoid area of the PCK curve over thresholds 0..199 mm (1 mm steps) mapped onto [0, 1]
+PW3D_PCK_JOINTS = (1, 2, 4, 5, 7, 8, 16, 17, 18, 19, 20, 21)
+PW3D_AUC_THRESHOLDS_MM = tuple(float(t) for t in range(200))
 
 
 # ----------------------------------------------------------------------------------------------- helpers
@@ -138,22 +142,39 @@ def mpve(pred, gt, *, align: str, pred_root=None, gt_root=None):
     return back(_per_point_mm(p, g).mean(1))
 
 
-def pck(pred, gt, *, threshold_mm: float = 50.0, root: int | None = None):
-    """Fraction of joints (N,) closer than ``threshold_mm`` to their GT (optionally root-relative)."""
+def _hits(err: torch.Tensor, th, inclusive: bool) -> torch.Tensor:
+    return (err <= th) if inclusive else (err < th)
+
+
+def pck(pred, gt, *, threshold_mm: float = 50.0, root: int | None = None, inclusive: bool = False):
+    """Fraction of joints (N,) closer than ``threshold_mm`` to their GT (optionally root-relative).
+
+    ``inclusive=True`` counts an error equal to the threshold (the official 3DPW script's ``<=``).
+    """
     p, g, back = _pair(pred, gt)
     if root is not None:
         p, g = p - p[:, root : root + 1], g - g[:, root : root + 1]
-    return back((_per_point_mm(p, g) < threshold_mm).to(p.dtype).mean(1))
+    return back(_hits(_per_point_mm(p, g), threshold_mm, inclusive).to(p.dtype).mean(1))
 
 
-def auc(pred, gt, *, thresholds_mm=AUC_THRESHOLDS_MM, root: int | None = None):
-    """Area under the PCK curve (N,) in [0, 1]: mean PCK over ``thresholds_mm`` (0..200 mm in 5 mm steps)."""
+def auc(pred, gt, *, thresholds_mm=AUC_THRESHOLDS_MM, root: int | None = None, inclusive: bool = False,
+        method: str = "mean"):
+    """Area under the PCK curve (N,) in [0, 1] over ``thresholds_mm`` (default 0..200 mm in 5 mm steps).
+
+    ``method="mean"``: mean PCK over the thresholds; ``"trapezoid"``: trapezoid area of the PCK curve with
+    the thresholds mapped onto [0, 1] (the official 3DPW script, with 0..199 mm in 1 mm steps).
+    """
+    check_choice("method", method, ("mean", "trapezoid"))
     p, g, back = _pair(pred, gt)
     if root is not None:
         p, g = p - p[:, root : root + 1], g - g[:, root : root + 1]
     err = _per_point_mm(p, g)
     th = torch.as_tensor(list(thresholds_mm), dtype=err.dtype, device=err.device)
-    return back((err[..., None] < th).to(err.dtype).mean((1, 2)))
+    curve = _hits(err[..., None], th, inclusive).to(err.dtype).mean(1)  # (N, T)
+    if method == "mean":
+        return back(curve.mean(1))
+    x = torch.linspace(0.0, 1.0, len(th), dtype=err.dtype, device=err.device)
+    return back(torch.trapezoid(curve, x, dim=1))
 
 
 # ----------------------------------------------------------------------------------------------- protocols
@@ -186,6 +207,10 @@ class MeshProtocol:
     root: int
     mpve_align: str = "root"
     metrics: tuple[str, ...] = ("mpve", "mpjpe", "pa_mpjpe")
+    pck_joint_ids: tuple[int, ...] | None = None  # joints (before selection) for PCK / AUC; None = joint_ids
+    pck_inclusive: bool = False
+    auc_thresholds_mm: tuple[float, ...] = AUC_THRESHOLDS_MM
+    auc_method: str = "mean"
     notes: str = ""
     extra: dict = field(default_factory=dict)
 
@@ -194,8 +219,11 @@ PROTOCOLS: dict[str, MeshProtocol] = {
     "3dpw-official": MeshProtocol(
         name="3dpw-official", joints="model", num_joints=24, joint_ids=None, root=0,
         metrics=("mpve", "mpjpe", "pa_mpjpe", "pck50", "auc"),
+        pck_joint_ids=PW3D_PCK_JOINTS, pck_inclusive=True, auc_thresholds_mm=PW3D_AUC_THRESHOLDS_MM,
+        auc_method="trapezoid",
         notes="24 SMPL joints of the gendered GT, root joint 0, frames with valid camera pose and "
-        "nonzero poses2d"),
+        "nonzero poses2d; PCK@50 / AUC on the official script's 12 limb joints with <= and a trapezoid "
+        "AUC over 0..199 mm"),
     "h36m-14": MeshProtocol(
         name="h36m-14", joints="regressor", num_joints=17, joint_ids=H36M_TO_J14, root=0,
         notes="H36M regressor (user file) on vertices, 14 LSP joints, regressed pelvis root"),
@@ -250,14 +278,17 @@ def evaluate_mesh(protocol: str | MeshProtocol, *, pred_vertices, gt_vertices, p
         pv, gv, pj, gj = pv[keep], gv[keep], pj[keep], gj[keep]
     proot, groot = pj[:, proto.root], gj[:, proto.root]
     pjr, gjr = pj - proot[:, None], gj - groot[:, None]
+    pck_ids = proto.pck_joint_ids if proto.pck_joint_ids is not None else proto.joint_ids
+    ppk, gpk = (pjr, gjr) if pck_ids is None else (pjr[:, list(pck_ids)], gjr[:, list(pck_ids)])
     if proto.joint_ids is not None:
         pjr, gjr = pjr[:, list(proto.joint_ids)], gjr[:, list(proto.joint_ids)]
     out = {
         "mpve": mpve(pv, gv, align=proto.mpve_align, pred_root=proot, gt_root=groot),
         "mpjpe": mpjpe(pjr, gjr),
         "pa_mpjpe": pa_mpjpe(pjr, gjr),
-        "pck50": pck(pjr, gjr, threshold_mm=50.0),
-        "auc": auc(pjr, gjr),
+        "pck50": pck(ppk, gpk, threshold_mm=50.0, inclusive=proto.pck_inclusive),
+        "auc": auc(ppk, gpk, thresholds_mm=proto.auc_thresholds_mm, inclusive=proto.pck_inclusive,
+                   method=proto.auc_method),
     }
     return {k: out[k].numpy() for k in proto.metrics}
 

@@ -148,3 +148,24 @@ def test_contact_prf_hand_and_empty_sets():
     assert M.contact_prf(np.array([[0.5, 0.0]]), np.array([[1.0, 0.0]]))["f1"][0] == pytest.approx(1.0)
     with pytest.raises(ValueError, match="semantics"):
         M.contact_prf(pred, gt, semantics="rich")
+
+
+def test_3dpw_official_pck_auc_follow_the_official_script():
+    """PCK@50 / AUC under 3dpw-official: the 12 limb joints, error <= t, trapezoid AUC over 0..199 mm."""
+    from trumans_vision.metrics import PW3D_PCK_JOINTS, evaluate_mesh, pck
+
+    gt = np.zeros((1, 24, 3))
+    pred = np.zeros((1, 24, 3))
+    limbs = list(PW3D_PCK_JOINTS)
+    for k, j in enumerate(limbs):  # half the limb joints 30.5 mm off, half 100.5 mm off; the rest exact
+        pred[0, j, 0] = 0.0305 if k % 2 == 0 else 0.1005
+    verts = np.zeros((1, 10, 3))
+    out = evaluate_mesh("3dpw-official", pred_vertices=verts, gt_vertices=verts, pred_joints=pred, gt_joints=gt)
+    assert out["pck50"][0] == pytest.approx(0.5)  # 6 of the 12 limb joints (all 24 would give 0.75)
+    # curve: 0 for t <= 30, 0.5 for 31..100, 1 for 101..199; trapezoid with dx = 1/199
+    assert out["auc"][0] == pytest.approx((0.25 + 69 * 0.5 + 0.75 + 98 * 1.0) / 199)
+    # <= vs <: an error exactly at the threshold counts only when inclusive
+    p1 = np.zeros((1, 2, 3))
+    p1[0, 1, 0] = 0.0625  # 62.5 mm, exact in binary
+    assert pck(p1, np.zeros((1, 2, 3)), threshold_mm=62.5, inclusive=True)[0] == 1.0
+    assert pck(p1, np.zeros((1, 2, 3)), threshold_mm=62.5)[0] == 0.5
