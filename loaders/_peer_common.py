@@ -13,7 +13,6 @@ import os
 from collections.abc import Mapping
 from pathlib import Path
 
-import cv2
 import numpy as np
 import torch
 
@@ -27,28 +26,6 @@ GENDER_NAMES = {"m": "male", "f": "female", "male": "male", "female": "female", 
 # ---------------------------------------------------------------------------------------------------
 # files and values
 # ---------------------------------------------------------------------------------------------------
-def read_rgb(path: str | Path) -> torch.Tensor:
-    """Read an image file (JPG/PNG/BMP) as (3, H, W) uint8 RGB; a missing file names the path."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: image not found")
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if img is None:
-        raise DataError(f"{path}: not a readable image")
-    return torch.from_numpy(np.ascontiguousarray(img[:, :, ::-1].transpose(2, 0, 1)))
-
-
-def read_mask(path: str | Path) -> np.ndarray:
-    """Read a single-channel mask image as (H, W) uint8."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: mask image not found")
-    m = cv2.imread(str(path), cv2.IMREAD_GRAYSCALE)
-    if m is None:
-        raise DataError(f"{path}: not a readable image")
-    return m
-
-
 def require(data: Mapping, key: str, where: str):
     """``data[key]`` or a DataError naming the file and the key."""
     if not isinstance(data, Mapping):

@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from trumans_vision._checks import DataError, check_choice
+from trumans_vision.io import read_mask, read_rgb
 from trumans_vision.sample import make_sample
 
 from ._peer_common import (
@@ -20,8 +21,6 @@ from ._peer_common import (
     dataset_K,
     pose_body,
     project_np,
-    read_mask,
-    read_rgb,
 )
 
 __all__ = ["DAMON", "FILES"]

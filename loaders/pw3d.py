@@ -9,6 +9,7 @@ import numpy as np
 import torch
 
 from trumans_vision._checks import DataError, check_choice
+from trumans_vision.io import read_rgb
 from trumans_vision.sample import make_sample
 
 from ._peer_common import (
@@ -22,7 +23,6 @@ from ._peer_common import (
     keypoints_bbox,
     pose_body,
     project_np,
-    read_rgb,
     require,
     rest_pelvis,
 )

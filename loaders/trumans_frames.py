@@ -217,9 +217,8 @@ class TrumansFrames(Dataset):
         return params, j0
 
     def __getitem__(self, i: int) -> dict:
-        import cv2
 
-        from trumans_vision.io import read_exr, read_png16
+        from trumans_vision.io import read_exr, read_png16, read_rgb
         from trumans_vision.sample import make_sample
 
         if not -len(self) <= i < len(self):
@@ -229,10 +228,7 @@ class TrumansFrames(Dataset):
         fid = int(cam["frame_ids"][t])
         K, T = cam["K"], cam["world_to_cam"][t]
         p = self.path(seg, view, "rgb", fid)
-        bgr = cv2.imread(str(p), cv2.IMREAD_COLOR)
-        if bgr is None:
-            raise FileNotFoundError(f"{p}: rendered image not found or unreadable")
-        image = torch.from_numpy(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).contiguous()
+        image = read_rgb(p)
         depth = seg_img = None
         if "depth" in self.modalities:
             depth = torch.from_numpy(read_exr(self.path(seg, view, "depth", fid))[:, :, 0]).unsqueeze(0)

@@ -8,6 +8,7 @@ import textwrap
 
 import numpy as np
 import pytest
+import torch
 
 from trumans_vision._checks import DataError
 from trumans_vision.io import (
@@ -209,3 +210,22 @@ def test_atomic_write_gives_normal_permissions(tmp_path):
     os.chmod(path, 0o640)
     atomic_write_text(path, "y")
     assert path.stat().st_mode & 0o777 == 0o640  # replacing keeps the file's mode
+
+
+def test_read_rgb_is_rgb_and_errors_name_the_file(tmp_path):
+    import cv2
+
+    from trumans_vision.io import read_mask, read_rgb
+
+    bgr = np.zeros((4, 5, 3), np.uint8)
+    bgr[..., 0] = 200  # blue in OpenCV's order
+    cv2.imwrite(str(tmp_path / "b.png"), bgr)
+    img = read_rgb(tmp_path / "b.png")
+    assert img.dtype == torch.uint8 and tuple(img.shape) == (3, 4, 5) and img.is_contiguous()
+    assert img[2].min() == 200 and img[0].max() == 0  # blue lands in channel 2 of RGB, not channel 0
+    assert read_mask(tmp_path / "b.png").shape == (4, 5)
+    with pytest.raises(FileNotFoundError, match="nope.jpg: image not found"):
+        read_rgb(tmp_path / "nope.jpg")
+    (tmp_path / "bad.jpg").write_bytes(b"not a jpeg")
+    with pytest.raises(DataError, match="bad.jpg: not a readable image"):
+        read_rgb(tmp_path / "bad.jpg")

@@ -1,4 +1,4 @@
-"""EXR (through OpenImageIO) and 16-bit PNG (through OpenCV) reading and writing.
+"""EXR (through OpenImageIO), 16-bit PNG and 8-bit RGB / mask images (through OpenCV).
 
 Depth maps are EXR float32 (or float16) with lossless compression; segmentation ids are 16-bit PNG.
 Writes go through :func:`~trumans_vision.io.atomic.atomic_write`.
@@ -10,11 +10,12 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import torch
 
 from .._checks import DataError
 from .atomic import atomic_write
 
-__all__ = ["read_exr", "write_exr", "read_png16", "write_png16"]
+__all__ = ["read_exr", "write_exr", "read_png16", "write_png16", "read_rgb", "read_mask"]
 
 _EXR_COMPRESSION = "zip"  # lossless for half and float
 
@@ -88,14 +89,33 @@ def write_png16(path: str | Path, array: np.ndarray) -> Path:
     return path
 
 
+def _imread(path, flags: int, what: str) -> np.ndarray:
+    """cv2.imread that names the file: FileNotFoundError when absent, DataError when undecodable.
+
+    The existence check runs only after a failed read, so the hot path of a loader costs no extra stat.
+    """
+    img = cv2.imread(str(path), flags)
+    if img is None:
+        if not Path(path).is_file():
+            raise FileNotFoundError(f"{path}: {what} not found")
+        raise DataError(f"{path}: not a readable {what}")
+    return img
+
+
 def read_png16(path: str | Path) -> np.ndarray:
     """Read a 16-bit (or 8-bit) single-channel PNG into (H, W) uint16."""
-    path = Path(path)
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: PNG file not found")
-    img = cv2.imread(str(path), cv2.IMREAD_UNCHANGED)
-    if img is None:
-        raise DataError(f"{path}: not a readable PNG")
+    img = _imread(path, cv2.IMREAD_UNCHANGED, "PNG file")
     if img.ndim != 2:
         raise DataError(f"{path}: expected a single-channel PNG, got {img.shape[2]} channels")
     return img.astype(np.uint16, copy=False)
+
+
+def read_rgb(path: str | Path) -> torch.Tensor:
+    """Read an image file (JPG/PNG/BMP) as (3, H, W) uint8 RGB (converted from OpenCV's BGR once, here)."""
+    img = _imread(path, cv2.IMREAD_COLOR, "image")
+    return torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).contiguous()
+
+
+def read_mask(path: str | Path) -> np.ndarray:
+    """Read a mask image as (H, W) uint8 (grayscale)."""
+    return _imread(path, cv2.IMREAD_GRAYSCALE, "mask image")
