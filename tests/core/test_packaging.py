@@ -1,6 +1,7 @@
 """The wheel installs ONE import package with loaders/, renderers/ and train/ mapped into it (setup.cfg
 package_dir), recipes included, importable from any working directory."""
 
+import shutil
 import subprocess
 import sys
 import zipfile
@@ -10,8 +11,12 @@ REPO = Path(__file__).resolve().parents[2]
 
 
 def test_wheel_maps_the_sibling_folders_into_trumans_vision(tmp_path):
+    # build from a copy: pip builds in-tree, and a build/ folder left in the checkout would go stale
+    src = tmp_path / "src"
+    shutil.copytree(REPO, src, ignore=shutil.ignore_patterns(".git", ".venv", "build", "dist", "*.egg-info",
+                                                             "__pycache__", ".*_cache", "demo_out", "bench_out"))
     r = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
-                        "-w", str(tmp_path / "dist"), str(REPO)], capture_output=True, text=True, timeout=300)
+                        "-w", str(tmp_path / "dist"), str(src)], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr[-2000:]
     (whl,) = (tmp_path / "dist").glob("trumans_vision-*.whl")
     names = set(zipfile.ZipFile(whl).namelist())
