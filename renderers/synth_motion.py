@@ -159,6 +159,14 @@ def _gait(T_walk: int, dist: float, stride: float = 1.3):
     return angles, s
 
 
+def _walk(start_xz, walk_yaw: float, walk_dist: float, n_walk: int) -> tuple[list, list]:
+    """Pelvis positions (x, z) and gait angles for ``n_walk`` frames walking ``walk_dist`` m along ``walk_yaw``."""
+    gait, s = _gait(n_walk, walk_dist)
+    fwd = yaw_forward(walk_yaw)[[0, 2]]
+    start = np.asarray(start_xz, np.float64)
+    return [start + fwd * walk_dist * si for si in s], list(gait)
+
+
 def _lerp_angles(a: dict, b: dict, w: float) -> dict:
     keys = set(a) | set(b)
     return {k: (1 - w) * a.get(k, 0.0) + w * b.get(k, 0.0) for k in keys}
@@ -179,12 +187,8 @@ def walk_and_sit(bm, parts, T: int, start_xz, walk_yaw: float, walk_dist: float 
     """
     n_walk, n_turn, n_sit = int(0.45 * T), int(0.15 * T), int(0.25 * T)
     n_hold = T - n_walk - n_turn - n_sit
-    gait, s = _gait(n_walk, walk_dist)
-    fwd = yaw_forward(walk_yaw)[[0, 2]]
-    start = np.asarray(start_xz, np.float64)
-    xz = [start + fwd * walk_dist * si for si in s]
+    xz, angles = _walk(start_xz, walk_yaw, walk_dist, n_walk)
     yaws = [walk_yaw] * n_walk
-    angles = list(gait)
     end = xz[-1]
     sit_yaw = walk_yaw + math.pi
     for i in range(n_turn):
@@ -237,11 +241,7 @@ def walk_and_touch(bm, parts, T: int, start_xz, walk_yaw: float, walk_dist: floa
     """
     n_walk, n_stand, n_reach = int(0.5 * T), int(0.1 * T), int(0.25 * T)
     n_hold = T - n_walk - n_stand - n_reach
-    gait, s = _gait(n_walk, walk_dist)
-    fwd = yaw_forward(walk_yaw)[[0, 2]]
-    start = np.asarray(start_xz, np.float64)
-    xz = [start + fwd * walk_dist * si for si in s]
-    angles = list(gait)
+    xz, angles = _walk(start_xz, walk_yaw, walk_dist, n_walk)
     end = xz[-1]
     for _ in range(n_stand):
         angles.append(STAND)
