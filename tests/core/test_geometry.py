@@ -54,7 +54,10 @@ def test_project_unproject_round_trip_and_pixel_centres():
 
 
 def test_axis_angle_round_trip():
-    aa = torch.randn(32, 3) * 0.8
+    # axis-angle is unique only for angles below pi: random axes, angles in [0, 3.0] rad, seeded
+    g_ = torch.Generator().manual_seed(0)
+    axes = torch.nn.functional.normalize(torch.randn(64, 3, generator=g_), dim=1)
+    aa = axes * torch.rand(64, 1, generator=g_) * 3.0
     assert torch.allclose(g.matrix_to_axis_angle(g.axis_angle_to_matrix(aa)), aa, atol=1e-5)
 
 
