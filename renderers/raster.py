@@ -387,6 +387,10 @@ def interpolate(attributes: torch.Tensor, faces: torch.Tensor, fragments: Fragme
 
     Returns:
         (..., H, W, C) float, 0 where no surface.
+
+    One gather per pixel: the three corners' attributes are laid out per face once, ``(F + 1, 3C)`` with
+    a zero background row, and each pixel takes its face's row; the weighted sum ``b0 a0 + b1 a1 + b2 a2``
+    is evaluated in that order (bit-identical to ``(bary[..., None] * attributes[faces[face_id]]).sum(-2)``).
     """
     check_shape("attributes", attributes, ["...", "V", None])
     check_shape("faces", faces, [None, 3])
@@ -397,12 +401,17 @@ def interpolate(attributes: torch.Tensor, faces: torch.Tensor, fragments: Fragme
     if batched != (attributes.dim() == 3):
         raise ValueError(f"attributes: expected shape (B, V, C) for batched fragments, got {tuple(attributes.shape)}")
     faces = faces.to(device=fid.device, dtype=torch.int64)
-    hit = fid >= 0
-    vid = faces[fid.clamp(min=0)]                                      # (..., H, W, 3)
+    attributes = attributes.to(fid.device)
+    nf, c = faces.shape[0], attributes.shape[-1]
+    lead = attributes.shape[:-2]
+    table = attributes.index_select(-2, faces.view(-1)).reshape(lead + (nf, 3 * c))
+    table = torch.cat([table, table.new_zeros(lead + (1, 3 * c))], -2)     # row F: background
+    idx = torch.where(fid >= 0, fid, nf)
     if batched:
-        nb = fid.shape[0]
-        vals = torch.stack([attributes[i][vid[i]] for i in range(nb)])  # (B, H, W, 3, C)
-    else:
-        vals = attributes[vid]
-    out = (fragments.bary.to(vals.dtype)[..., None] * vals).sum(-2)
-    return torch.where(hit[..., None], out, torch.zeros((), dtype=out.dtype, device=out.device))
+        idx = idx + (torch.arange(fid.shape[0], device=fid.device) * (nf + 1)).view(-1, 1, 1)
+    g = table.reshape(-1, 3 * c).index_select(0, idx.reshape(-1))          # (P, 3C)
+    b = fragments.bary.reshape(-1, 3).to(g.dtype)
+    out = g[:, 0:c] * b[:, 0:1]
+    out += g[:, c:2 * c] * b[:, 1:2]
+    out += g[:, 2 * c:] * b[:, 2:3]
+    return out.view(fid.shape + (c,))

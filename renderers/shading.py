@@ -18,7 +18,7 @@ from trumans_vision._checks import check_shape
 
 from .raster import Fragments, interpolate
 
-__all__ = ["face_normals", "vertex_normals", "shade_lambert", "segmentation_image", "normal_map",
+__all__ = ["face_normals", "vertex_normals", "pixel_normals", "shade_lambert", "segmentation_image", "normal_map",
            "normal_image", "depth_image", "contact_colors", "instance_palette"]
 
 
@@ -45,24 +45,47 @@ def vertex_normals(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
     return torch.nn.functional.normalize(out, dim=-1, eps=1e-20)
 
 
-def _pixel_normals(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, smooth: bool):
+def pixel_normals(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, *,
+                  smooth: bool = True) -> torch.Tensor:
+    """Unit camera-frame normals per pixel (..., H, W, 3) float32, 0 on background, NOT yet turned towards
+    the camera: smooth (area-weighted vertex normals, computed once per vertex, interpolated and
+    renormalised) or flat (the face normal). Compute once per view and pass as ``normals=`` to
+    :func:`shade_lambert` and :func:`normal_map`."""
     if smooth:
         return torch.nn.functional.normalize(interpolate(vertex_normals(vertices_cam, faces), faces, frags),
                                              dim=-1, eps=1e-20)
     fn = face_normals(vertices_cam, faces)                               # (..., F, 3)
-    fid = frags.face_id.clamp(min=0)
+    return _face_gather(fn, frags)
+
+
+def _face_gather(per_face: torch.Tensor, frags: Fragments) -> torch.Tensor:
+    """Per-face values (..., F, C) -> per-pixel (..., H, W, C) (one gather, a zero background row)."""
+    fid = frags.face_id
+    nf, c = per_face.shape[-2], per_face.shape[-1]
+    per_face = per_face.to(fid.device)
+    lead = per_face.shape[:-2]
+    table = torch.cat([per_face, per_face.new_zeros(lead + (1, c))], -2)
+    idx = torch.where(fid >= 0, fid, nf)
     if fid.dim() == 3:
-        out = torch.stack([fn[i][fid[i]] for i in range(fid.shape[0])])
-    else:
-        out = fn[fid]
-    return torch.where(frags.mask[..., None], out, 0.0)
+        if table.dim() == 2:
+            table = table[None].expand(fid.shape[0], -1, -1)
+        idx = idx + (torch.arange(fid.shape[0], device=fid.device) * (nf + 1)).view(-1, 1, 1)
+    return table.reshape(-1, c).index_select(0, idx.reshape(-1)).view(fid.shape + (c,))
+
+
+def _normals(frags, vertices_cam, faces, smooth, normals):
+    if normals is None:
+        return pixel_normals(frags, vertices_cam, faces, smooth=smooth)
+    check_shape("normals", normals, list(frags.face_id.shape) + [3])
+    return normals
 
 
 def normal_map(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, *,
-               smooth: bool = True) -> torch.Tensor:
+               smooth: bool = True, normals: torch.Tensor | None = None) -> torch.Tensor:
     """Camera-frame unit normals per pixel, (..., 3, H, W) float32, 0 on background; oriented towards the
-    camera (a face seen from its back gets its normal flipped)."""
-    n = _pixel_normals(frags, vertices_cam, faces, smooth)
+    camera (a face seen from its back gets its normal flipped). ``normals``: :func:`pixel_normals` of
+    the same fragments, to skip recomputing them."""
+    n = _normals(frags, vertices_cam, faces, smooth, normals)
     # flip normals that point away from the camera: the view ray at a pixel has positive z
     flip = n[..., 2] > 0
     n = torch.where(flip[..., None], -n, n)
@@ -92,7 +115,7 @@ def instance_palette(n: int, *, seed: int = 0) -> torch.Tensor:
 def shade_lambert(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, *,
                   vertex_colors: torch.Tensor | None = None, face_colors: torch.Tensor | None = None,
                   light_dir=(0.0, 0.0, -1.0), ambient: float = 0.3, smooth: bool = True,
-                  background=(0, 0, 0)) -> torch.Tensor:
+                  background=(0, 0, 0), normals: torch.Tensor | None = None) -> torch.Tensor:
     """Lambert + ambient shading: ``colour * (ambient + (1 - ambient) * |n . l|)`` -> (..., 3, H, W) uint8.
 
     Args:
@@ -104,22 +127,27 @@ def shade_lambert(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Ten
         light_dir: direction TOWARDS the light in the camera frame; the default is a head light.
         ambient: ambient fraction in [0, 1]. Lighting is two-sided.
         background: RGB uint8 of empty pixels.
+        normals: :func:`pixel_normals` of the same fragments (``smooth`` is then ignored), to share them
+            with :func:`normal_map`.
     """
     if vertex_colors is not None and face_colors is not None:
         raise ValueError("vertex_colors, face_colors: give at most one")
     if not 0.0 <= ambient <= 1.0:
         raise ValueError(f"ambient: expected a value in [0, 1], got {ambient}")
-    n = _pixel_normals(frags, vertices_cam, faces, smooth)
+    n = _normals(frags, vertices_cam, faces, smooth, normals)
     light = torch.nn.functional.normalize(torch.as_tensor(light_dir, dtype=n.dtype, device=n.device), dim=0)
-    lam = (n * light).sum(-1).abs()
+    axis = torch.nonzero(light).view(-1).tolist()
+    if len(axis) == 1:  # an axis light (the default head light): the other terms are exact zeros
+        lam = (n[..., axis[0]] * light[axis[0]]).abs()
+    else:
+        lam = (n * light).sum(-1).abs()
     inten = ambient + (1.0 - ambient) * lam                               # (..., H, W)
     if vertex_colors is not None:
         check_shape("vertex_colors", vertex_colors, ["...", vertices_cam.shape[-2], 3])
         col = interpolate(vertex_colors.to(n.device, torch.float32), faces, frags)
     elif face_colors is not None:
         check_shape("face_colors", face_colors, [faces.shape[0], 3])
-        fc = face_colors.to(n.device, torch.float32)
-        col = fc[frags.face_id.clamp(min=0)]
+        col = _face_gather(face_colors.to(n.device, torch.float32), frags)
     else:
         col = torch.full(n.shape, 0.75, dtype=n.dtype, device=n.device)
     rgb = (col * inten[..., None] * 255.0).round().clamp(0, 255).to(torch.uint8)

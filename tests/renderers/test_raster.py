@@ -303,3 +303,23 @@ def test_huge_triangle_clipped_by_guard_band(device):
     assert cover.sum() > 600 and (cover != (ref > 0)).sum() <= 2
     both = cover & (ref > 0)
     assert np.abs(fr.depth.cpu().numpy()[both] - ref[both]).max() / ref[both].max() < 1e-4
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+def test_interpolate_bit_identical_to_per_pixel_corner_sum(dtype, device):
+    """The one-gather interpolate equals ``(bary[..., None] * attr[faces[face_id]]).sum(-2)`` (the formula of
+    the previous implementation) bit for bit, unbatched and batched, background 0."""
+    g = torch.Generator().manual_seed(3)
+    v, f = uv_sphere(10, 0.7, (0.0, 0.0, 2.0))
+    vb = torch.stack([v, v + torch.tensor([0.1, 0.0, 0.2])])
+    frb = rasterize(vb.to(device), f, K64.to(device), (48, 64))
+    attr = (torch.randn(2, len(v), 5, generator=g) * 10).to(dtype).to(device)
+    for fr, a in ((Fragments(frb.depth[0], frb.face_id[0], frb.bary[0]), attr[0]), (frb, attr)):
+        fid = fr.face_id
+        vid = f.to(device)[fid.clamp(min=0)]
+        vals = torch.stack([a[i][vid[i]] for i in range(2)]) if fid.dim() == 3 else a[vid]
+        ref = (fr.bary.to(dtype)[..., None] * vals).sum(-2)
+        ref = torch.where(fr.mask[..., None], ref, torch.zeros((), dtype=dtype, device=device))
+        got = interpolate(a, f, fr)
+        assert got.dtype == dtype and torch.equal(got, ref)
+        assert fr.mask.any() and not fr.mask.all() and (got[~fr.mask] == 0).all()

@@ -142,3 +142,24 @@ def test_golden_images(name, device):
     diff = np.abs(img.astype(int) - ref).max(-1)
     # tolerance: a few edge pixels may flip between surfaces, values elsewhere within 2 levels
     assert (diff > 2).mean() <= 0.01, (diff > 2).mean()
+
+
+def test_shared_normals_and_axis_light_give_the_same_bytes(device):
+    """Passing precomputed pixel normals, and the head light's shortcut |n_z|, change no byte compared with
+    recomputing them and with the general |n . l| of the same light."""
+    from trumans_vision.renderers.shading import pixel_normals
+
+    vs, fs = uv_sphere(16, 0.8)
+    v = (vs + torch.tensor([0.1, 0.05, 2.0])).to(device)
+    fr = rasterize(v, fs, K64.to(device), (48, 64))
+    cols = torch.rand(len(fs), 3, generator=torch.Generator().manual_seed(1))
+    n = pixel_normals(fr, v, fs)
+    a = shade_lambert(fr, v, fs, face_colors=cols)
+    assert torch.equal(a, shade_lambert(fr, v, fs, face_colors=cols, normals=n))
+    assert torch.equal(normal_map(fr, v, fs), normal_map(fr, v, fs, normals=n))
+    # general formula of the same light
+    inten = 0.3 + 0.7 * (n * torch.tensor([0.0, 0.0, -1.0], device=device)).sum(-1).abs()
+    ref = (cols.to(device)[fr.face_id.clamp(min=0)] * inten[..., None] * 255.0).round().clamp(0, 255).to(torch.uint8)
+    ref = torch.where(fr.mask[..., None], ref, 0).movedim(-1, -3)
+    assert torch.equal(a, ref)
+    assert (a[:, fr.mask].float().mean() > 50) and (a[:, ~fr.mask] == 0).all()
