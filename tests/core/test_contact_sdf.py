@@ -164,3 +164,53 @@ def test_input_errors(cube):
         signed_distances(np.zeros((5, 3)), [cube], poses=[])
     with pytest.raises(ValueError, match="no triangles"):
         MeshPiece.build(np.zeros((3, 3)), np.zeros((0, 3), dtype=np.int64))
+
+
+# ------------------------------------------------------------------------------------------ torch path
+_DEVICES = ["cpu", pytest.param("cuda", marks=[pytest.mark.cuda, pytest.mark.skipif(
+    not __import__("torch").cuda.is_available(), reason="needs a CUDA device")])]
+
+
+@pytest.mark.parametrize("device", _DEVICES)
+def test_torch_signed_distances_match_brute_force_and_numpy(device):
+    """Torch signed distances / winding numbers on ``device``: the exact brute-force values (independent
+    point-triangle distances and solid-angle sums of contact.winding), and the numpy path to 1e-6 m, for a
+    dense sphere (tree walk), an overlapping small box (brute path), an inward room shell and a posed box."""
+    import torch
+
+    from trumans_vision.contact.torch_sdf import device_piece, signed_distances_torch
+
+    sv, sf = sphere_mesh(center=(0.1, 0.0, -0.05), radius=0.3, subdivisions=4)      # 5120 triangles
+    bv, bf = box_mesh([0.2, -0.4, -0.3], [0.6, 0.1, 0.2])
+    rv, rf = box_mesh([-1.0, -1.0, -1.0], [1.5, 1.5, 1.5], inward=True)
+    ov, of = box_mesh([-0.2, 0, -0.2], [0.2, 0.5, 0.2])
+    c, s = np.cos(0.7), np.sin(0.7)
+    T = np.eye(4)
+    T[:3, :3] = [[c, 0, s], [0, 1, 0], [-s, 0, c]]
+    T[:3, 3] = [-0.6, -0.3, 0.6]
+    pieces = [MeshPiece.build(v, f) for v, f in ((sv, sf), (bv, bf), (rv, rf), (ov, of))]
+    poses = [None, None, None, T]
+    rng = np.random.default_rng(5)
+    pts = np.concatenate([rng.uniform(-0.9, 1.0, size=(3000, 3)),
+                          sv[rng.integers(0, len(sv), 500)] * rng.uniform(0.9, 1.1, (500, 1))])
+    ref = signed_distances(pts, pieces, poses, clamp=0.1)
+    tp = [device_piece(p, device) for p in pieces]
+    got = signed_distances_torch(torch.as_tensor(pts, device=device), tp, poses, clamp=0.1)
+    assert got.dtype == torch.float32 and got.device.type == device
+    got = got.cpu().numpy()
+    np.testing.assert_allclose(got, ref, atol=1e-6)
+    # brute force, independent of both trees
+    ow = ov @ T[:3, :3].T + T[:3, 3]
+    meshes = [(sv, sf), (bv, bf), (rv, rf), (ow, of)]
+    dist = np.min([point_triangle_distance(pts[:, None], v[f][None]).min(1) for v, f in meshes], 0)
+    inside = np.any([winding_number(pts, v, f) > 0.5 for v, f in meshes], 0)
+    want = np.clip(np.where(inside, -dist, dist), -0.1, 0.1)
+    np.testing.assert_allclose(got, want, atol=1e-6)
+    assert 100 < (got < 0).sum() < 2900 and (np.abs(got) < 0.1).sum() > 300       # both signs, many exact
+    # winding numbers themselves: the numpy tree's (same dipole far field) to rounding, the exact ones to
+    # the far-field error; -1 in the inward room
+    w = tp[0].winding(torch.as_tensor(pts, device=device)).cpu().numpy()
+    np.testing.assert_allclose(w, pieces[0].winding(pts), atol=1e-9)
+    np.testing.assert_allclose(w, winding_number(pts, sv, sf), atol=0.05)
+    np.testing.assert_allclose(tp[2].winding(torch.tensor([[0.9, 0.9, 0.9]], dtype=torch.float64,
+                                                        device=device)).cpu().numpy(), [-1.0], atol=1e-9)
