@@ -165,7 +165,8 @@ class TorchPiece:
             far = r2 > (beta * rad) ** 2
             if bool(far.any()):
                 fr2 = r2[far]
-                w.index_add_(0, pi[far], (self.area_vec.index_select(0, ni[far]) * d[far]).sum(1) / (fr2 * torch.sqrt(fr2)))
+                dip = (self.area_vec.index_select(0, ni[far]) * d[far]).sum(1)
+                w.index_add_(0, pi[far], dip / (fr2 * torch.sqrt(fr2)))
             lf = self.leaf.index_select(0, ni)
             at_leaf = (~far) & (lf >= 0)
             if bool(at_leaf.any()):
