@@ -83,11 +83,13 @@ def _normals(frags, vertices_cam, faces, smooth, normals):
 def normal_map(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, *,
                smooth: bool = True, normals: torch.Tensor | None = None) -> torch.Tensor:
     """Camera-frame unit normals per pixel, (..., 3, H, W) float32, 0 on background; oriented towards the
-    camera (a face seen from its back gets its normal flipped). ``normals``: :func:`pixel_normals` of
-    the same fragments, to skip recomputing them."""
+    camera: flipped where ``n . p > 0`` with ``p`` the pixel's surface point in the camera frame (the view
+    ray from the camera centre, the origin), so a face seen from its back, or a grazing wall near the edge
+    of a wide view, gets the normal of its visible side. ``normals``: :func:`pixel_normals` of the same
+    fragments, to skip recomputing them."""
     n = _normals(frags, vertices_cam, faces, smooth, normals)
-    # flip normals that point away from the camera: the view ray at a pixel has positive z
-    flip = n[..., 2] > 0
+    p = interpolate(vertices_cam, faces, frags)                          # (..., H, W, 3) surface points
+    flip = (n * p).sum(-1) > 0
     n = torch.where(flip[..., None], -n, n)
     return n.movedim(-1, -3).contiguous()
 

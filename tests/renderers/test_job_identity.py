@@ -12,8 +12,13 @@ import pytest
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 GOLDEN = Path(__file__).parent / "golden"
-# deliberate changes since e8f4b05: file-name suffixes whose digests are re-generated (see job_digests.json history)
-CHANGES: dict[str, str] = {}
+# Deliberate changes since e8f4b05, whose digests were re-generated (every other file still has the digest
+# written at e8f4b05; see the git history of job_digests.json):
+CHANGES = {
+    "<view>/normal/*.exr": "normals turned towards the camera by the sign of n . view ray instead of n_z "
+                           "(wrong at grazing angles near the edge of a wide view); shaded RGB is unchanged "
+                           "(two-sided |n . l|)",
+}
 
 
 @pytest.fixture(scope="module")

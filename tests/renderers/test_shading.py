@@ -163,3 +163,24 @@ def test_shared_normals_and_axis_light_give_the_same_bytes(device):
     ref = torch.where(fr.mask[..., None], ref, 0).movedim(-1, -3)
     assert torch.equal(a, ref)
     assert (a[:, fr.mask].float().mean() > 50) and (a[:, ~fr.mask] == 0).all()
+
+
+def test_normals_face_the_camera_along_the_view_ray_at_a_wide_views_edge():
+    """A wall seen at a grazing angle near the right edge of a 76-degree view: its visible side's normal
+    (-1, 0, 0.3) has n_z > 0 but n . ray < 0. Orientation by the view ray keeps it; orienting by the sign
+    of n_z (the old rule) flipped it to the back side."""
+    K = intrinsics_from_fov(76.0, 64, 48)
+    n_vis = torch.tensor([-1.0, 0.0, 0.3]) / math.sqrt(1.09)
+    # plane -x + 0.3 z = -0.55 (x = 0.55 + 0.3 z), a quad over y in [-1, 1], z in [1.2, 1.8]
+    pts = torch.tensor([[0.55 + 0.3 * z, y, z] for z in (1.2, 1.8) for y in (-1.0, 1.0)])
+    for faces in (torch.tensor([[0, 1, 3], [0, 3, 2]]), torch.tensor([[0, 3, 1], [0, 2, 3]])):  # both windings
+        fr = rasterize(pts, faces, K, (48, 64))
+        m = fr.mask
+        assert m.sum() > 20 and m[:, :40].sum() == 0                     # only near the right edge
+        for smooth in (False, True):
+            n = normal_map(fr, pts, faces, smooth=smooth)[:, m].T        # (P, 3)
+            assert torch.allclose(n, n_vis.expand_as(n), atol=1e-5), smooth
+    # where n_z and the view ray agree (a plane facing the camera head-on), nothing changes
+    v, f = _plane()
+    fr = rasterize(v, f, K64, (48, 64))
+    assert torch.allclose(normal_map(fr, v, f)[:, fr.mask].T, torch.tensor([0.0, 0.0, -1.0]), atol=1e-6)
