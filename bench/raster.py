@@ -20,8 +20,8 @@ import time
 import numpy as np
 import torch
 
+from trumans_vision.cameras import intrinsics_from_fov, look_at
 from trumans_vision.renderers import rasterize
-from trumans_vision.renderers.views import intrinsics_from_fov, look_at
 
 SIZES = [(484, 648), (1080, 1920)]
 
@@ -93,8 +93,8 @@ def body_scene():
 
 
 def camera(height, width):
-    K = intrinsics_from_fov(60.0, width, height)
-    w2c = look_at((1.8, 1.6, 2.2), (0.0, 0.9, 0.0))
+    K = torch.as_tensor(intrinsics_from_fov(60.0, width, height), dtype=torch.float32)
+    w2c = torch.as_tensor(look_at((1.8, 1.6, 2.2), (0.0, 0.9, 0.0)), dtype=torch.float32)
     return K, w2c
 
 

@@ -29,7 +29,7 @@ import torch
 
 
 def bench_job(release: Path, out: Path, every: int) -> tuple[float, int]:
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     s = render_release(release, out, views="follow,ego", modalities=("depth", "seg"), contact=True,
                        every=every, progress=False)
@@ -39,7 +39,7 @@ def bench_job(release: Path, out: Path, every: int) -> tuple[float, int]:
 def bench_contact(release: Path, repeats: int) -> None:
     from trumans_vision.body import BodyModel
     from trumans_vision.contact.sdf import MeshPiece, signed_distances, sphere_mesh
-    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.release import TrumansRelease
     from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(release)
@@ -174,7 +174,7 @@ def main() -> None:
     if args.release:
         release = Path(args.release)
     else:
-        from trumans_vision.renderers.synth import synth_release
+        from trumans_vision.synthetic import synth_release
 
         t = time.perf_counter()
         release = base / "release"
@@ -188,7 +188,7 @@ def main() -> None:
     print(f"full job (follow + ego, depth + seg + contact, 648x484, every {args.every}): {n} frames, "
           f"{fps:.2f} frames/s (threads={args.threads})")
     bench_contact(release, args.repeats)
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out_rgb = base / "rendered_rgb"
     render_release(release, out_rgb, views="follow,ego", modalities=("rgb", "depth", "seg"), contact=True,

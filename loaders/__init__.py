@@ -8,7 +8,7 @@ from __future__ import annotations
 import importlib
 
 _EXPORTS = {
-    "TrumansRelease": "trumans_vision.loaders.trumans",
+    "TrumansRelease": "trumans_vision.release",  # the release format lives in the core; re-exported
     "TrumansFrames": "trumans_vision.loaders.trumans_frames",
     "PW3D": "trumans_vision.loaders.pw3d",
     "RICH": "trumans_vision.loaders.rich",

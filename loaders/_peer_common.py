@@ -120,13 +120,6 @@ def _batch(body: Mapping) -> dict:
             for k, v in body.items() if k not in ("body_model", "gender")}
 
 
-def rest_pelvis(kind: str, gender: str, betas, model_path: str | None = None) -> np.ndarray:
-    """Rest-pose pelvis (3,) in metres for ``betas`` (10,): the point the root rotation acts about."""
-    from trumans_vision.body import rest_pelvis as _rest_pelvis
-
-    return _rest_pelvis(kind, gender, betas, model_path)
-
-
 def pose_body(kind: str, gender: str, body: Mapping, model_path: str | None = None):
     """Posed (vertices (V, 3), joints (J, 3)) float64 numpy for one body dict (smplx argument names)."""
     bm = body_model(kind, gender, model_path)

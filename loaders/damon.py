@@ -7,6 +7,7 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.utils.data import Dataset
 
 from trumans_vision._checks import DataError, check_choice
 from trumans_vision.io import read_mask, read_rgb
@@ -22,8 +23,9 @@ from ._peer_common import (
     pose_body,
     project_np,
 )
+from ._repr import dataset_repr
 
-__all__ = ["DAMON", "FILES"]
+__all__ = ["DAMON"]
 
 FILES = {"train": "hot_dca_trainval.npz", "val": "hot_dca_test.npz", "test": "hot_dca_test.npz"}
 REQUIRED = {"imgname": None, "pose": (72,), "transl": (3,), "shape": (10,), "cam_k": (3, 3),
@@ -35,7 +37,7 @@ _PATH_KEYS = ("imgname", "polygon_2d_contact", "scene_seg", "part_seg")
 _PREFIX = "datasets/"
 
 
-class DAMON:
+class DAMON(Dataset):
     """DAMON: one sample per annotated image, SMPL body (pseudo ground truth) in the camera frame.
 
     Expected tree::
@@ -60,8 +62,8 @@ class DAMON:
     ``scene_seg``, ``part_seg`` (absolute paths or "")}; leave it off to batch with other datasets.
     """
 
-    def __init__(self, root, split: str = "train", *, transform=None, body_model: str = "smpl",
-                 extras: bool = False, npz=None, model_path=None):
+    def __init__(self, root, split: str = "train", *, transform=None, body_model: str = "smpl", model_path=None,
+                 extras: bool = False, npz=None):
         check_choice("split", split, tuple(FILES))
         check_choice("body_model", body_model, ("smpl", "smplx"))
         from trumans_vision.io import safe_load_npz
@@ -176,8 +178,7 @@ class DAMON:
                 **{k: "" if v is None else str(v) for k, v in paths.items()}}
 
     def __repr__(self) -> str:
-        return (f"DAMON(root={str(self.root)!r}, split={self.split!r}, samples={len(self)}, "
-                f"file={self.npz.name!r}, body_model={self.body_model!r})")
+        return dataset_repr(self, file=self.npz.name, body_model=self.body_model, extras=self.extras)
 
 
 def _vertex_dict(value, where: str) -> dict[str, np.ndarray]:

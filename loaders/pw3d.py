@@ -7,8 +7,10 @@ from pathlib import Path
 
 import numpy as np
 import torch
+from torch.utils.data import Dataset
 
 from trumans_vision._checks import DataError, check_choice
+from trumans_vision.body import rest_pelvis
 from trumans_vision.io import read_rgb
 from trumans_vision.sample import make_sample
 
@@ -24,10 +26,10 @@ from ._peer_common import (
     pose_body,
     project_np,
     require,
-    rest_pelvis,
 )
+from ._repr import dataset_repr
 
-__all__ = ["PW3D", "load_sequence", "SPLITS"]
+__all__ = ["PW3D", "load_sequence"]
 
 SPLITS = {"train": "train", "val": "validation", "validation": "validation", "test": "test"}
 KEYS = ("sequence", "betas", "poses", "trans", "poses_60Hz", "trans_60Hz", "betas_clothed",
@@ -82,7 +84,7 @@ def load_sequence(path: str | Path) -> dict:
     return out
 
 
-class PW3D:
+class PW3D(Dataset):
     """3DPW: one sample per (sequence, actor, frame), SMPL body in the camera frame.
 
     Expected tree (the official release)::
@@ -111,13 +113,14 @@ class PW3D:
         s = ds[0]; s["body"]["body_pose"].shape   # (69,)
     """
 
-    def __init__(self, root, split: str = "train", *, transform=None, body_model: str = "smpl",
-                 valid_only: bool = False, model_path=None):
+    def __init__(self, root, split: str = "train", *, transform=None, body_model: str = "smpl", model_path=None,
+                 valid_only: bool = False):
         check_choice("split", split, tuple(SPLITS))
         check_choice("body_model", body_model, ("smpl", "smplx"))
         self.root = Path(root)
         self.split = split
         self.transform = transform
+        self.valid_only = bool(valid_only)
         self.body_model = body_model
         self.model_path = None if model_path is None else str(model_path)
         folder = self.root / "sequenceFiles" / SPLITS[split]
@@ -180,5 +183,5 @@ class PW3D:
     def __repr__(self) -> str:
         n_seq = len(self.files)
         acts = collections.Counter(len(s["actors"]) for s in self._seqs)
-        return (f"PW3D(root={str(self.root)!r}, split={self.split!r}, samples={len(self)}, sequences={n_seq}, "
-                f"actors per sequence={dict(acts)}, body_model={self.body_model!r})")
+        return dataset_repr(self, sequences=n_seq, actors_per_sequence=dict(acts), body_model=self.body_model,
+                            valid_only=self.valid_only)

@@ -10,8 +10,10 @@ from pathlib import Path
 import cv2
 import numpy as np
 import torch
+from torch.utils.data import Dataset
 
 from trumans_vision._checks import DataError, check_choice
+from trumans_vision.body import rest_pelvis
 from trumans_vision.io import read_rgb
 from trumans_vision.sample import make_sample
 
@@ -26,10 +28,10 @@ from ._peer_common import (
     pose_body,
     project_np,
     require,
-    rest_pelvis,
 )
+from ._repr import dataset_repr
 
-__all__ = ["RICH", "read_calibration", "green_vertices", "IMAGE_EXT", "NATIVE_SIZE"]
+__all__ = ["RICH", "read_calibration"]
 
 SPLITS = ("train", "val", "test")
 # image extension of the raw release per capture; downsampled copies are usually .jpg / .jpeg
@@ -130,7 +132,7 @@ def expand_hands(body: dict, gender: str, model_path: str | None = None) -> dict
     return out
 
 
-class RICH:
+class RICH(Dataset):
     """RICH: one sample per (sequence, frame, subject, camera), SMPL-X body in that camera's frame.
 
     Expected tree (the official release)::
@@ -155,8 +157,8 @@ class RICH:
     ``meta.view`` is ``"cam_<CAM:02d>/<SUBJ>"``. ``cameras`` restricts the camera ids.
     """
 
-    def __init__(self, root, split: str = "train", *, cameras=None, transform=None, body_model: str = "smplx",
-                 undistort: bool = True, model_path=None):
+    def __init__(self, root, split: str = "train", *, transform=None, body_model: str = "smplx", model_path=None,
+                 cameras=None, undistort: bool = True):
         check_choice("split", split, SPLITS)
         check_choice("body_model", body_model, ("smplx", "smpl"))
         self.root = Path(root)
@@ -303,5 +305,4 @@ class RICH:
 
     def __repr__(self) -> str:
         seqs = len({s for s, *_ in self._index})
-        return (f"RICH(root={str(self.root)!r}, split={self.split!r}, samples={len(self)}, sequences={seqs}, "
-                f"body_model={self.body_model!r})")
+        return dataset_repr(self, sequences=seqs, body_model=self.body_model, undistort=self.undistort)

@@ -45,7 +45,7 @@ from torch.utils.data import Dataset
 
 from trumans_vision._checks import DataError, check_choice
 
-__all__ = ["TrumansFrames", "SPLITS"]
+__all__ = ["TrumansFrames"]
 
 SPLITS = ("all", "train", "val")
 _SEGMENT_CACHE = 8  # per-process cache of segment files (body.npz, contact.npz)
@@ -66,11 +66,12 @@ class TrumansFrames(Dataset):
 
     Args:
         root: output folder of ``trumans-vision render``.
+        split: ``"all"`` (default), ``"train"`` or ``"val"`` (segment-level, deterministic).
+        transform: callable applied to each sample dict.
+        body_model: ``"smplx"`` (native) or ``"smpl"`` (approximate, see the module docstring).
+        model_path: folder of licensed body-model files (default: the mannequins).
         views: view names to serve (``follow``, ``ego``, ``orbit_0`` ...); all must be rendered.
         modalities: subset of the rendered modalities; ``rgb`` is always read (it is the image).
-        body_model: ``"smplx"`` (native) or ``"smpl"`` (approximate, see the module docstring).
-        transform: callable applied to each sample dict.
-        split: ``"all"`` (default), ``"train"`` or ``"val"`` (segment-level, deterministic).
         segments: optional list of segment names to keep.
         contact_threshold: re-threshold the stored signed distances (m, below the stored clamp);
             None uses the stored labels.
@@ -80,12 +81,13 @@ class TrumansFrames(Dataset):
             model per sample, slower).
     """
 
-    def __init__(self, root: str | Path, views: Sequence[str] = ("follow",),
-                 modalities: Sequence[str] = ("rgb", "depth", "seg"), body_model: str = "smplx",
-                 transform: Callable | None = None, split: str | None = None, *,
+    def __init__(self, root: str | Path, split: str | None = "all", *, transform: Callable | None = None,
+                 body_model: str = "smplx", model_path: str | Path | None = None,
+                 views: Sequence[str] = ("follow",), modalities: Sequence[str] = ("rgb", "depth", "seg"),
                  segments: Sequence[str] | None = None, contact_threshold: float | None = None,
                  bbox: str = "auto"):
         self.root = Path(root)
+        self.model_path = None if model_path is None else str(model_path)
         self._root_str = str(self.root)
         man_path = self.root / "manifest.json"
         if not man_path.is_file():
@@ -146,9 +148,10 @@ class TrumansFrames(Dataset):
         return len(self._index)
 
     def __repr__(self) -> str:
-        return (f"TrumansFrames(root='{self.root}', views={list(self.views)}, modalities={list(self.modalities)}, "
-                f"body_model='{self.body_model}', split='{self.split}', segments={len(self.segments)}, "
-                f"samples={len(self)})")
+        from ._repr import dataset_repr
+
+        return dataset_repr(self, views=list(self.views), modalities=list(self.modalities), segments=len(self.segments),
+                            body_model=self.body_model)
 
     def __getstate__(self):
         d = dict(self.__dict__)
@@ -190,7 +193,8 @@ class TrumansFrames(Dataset):
         if "smplx_model" not in self._cache:
             from trumans_vision.body import BodyModel
 
-            self._cache["smplx_model"] = BodyModel("smplx", gender=self.manifest.get("gender", "male"))
+            self._cache["smplx_model"] = BodyModel("smplx", gender=self.manifest.get("gender", "male"),
+                                                   model_path=self.model_path)
         return self._cache["smplx_model"]
 
     def path(self, seg: str, view: str, modality: str, frame_id: int) -> str:
@@ -199,18 +203,16 @@ class TrumansFrames(Dataset):
 
     # ---- one sample ---------------------------------------------------------------------------------
     def _body(self, seg: str, t: int, T_wc: np.ndarray) -> tuple[dict, np.ndarray]:
-        """World-frame parameters of row ``t`` moved into the camera ``T_wc`` (the formula of
-        :func:`trumans_vision.geometry.move_body_to_camera`, in float64 numpy for speed)."""
-        from scipy.spatial.transform import Rotation
+        """World-frame parameters of row ``t`` moved into the camera ``T_wc`` by
+        :func:`trumans_vision.geometry.move_body_to_camera` (float64)."""
+        from trumans_vision.geometry import move_body_to_camera
 
         b = self._seg_file(seg, "body")
         j0 = np.asarray(b["pelvis_rest"], np.float64)
         params = {k: np.asarray(b[k][t], np.float32) for k in _SMPLX_BLOCKS if k in b}
-        T = np.asarray(T_wc, np.float64)
-        R, tc = T[:3, :3], T[:3, 3]
-        Rg = Rotation.from_rotvec(params["global_orient"].astype(np.float64)).as_matrix()
-        params["global_orient"] = Rotation.from_matrix(R @ Rg).as_rotvec().astype(np.float32)
-        params["transl"] = (R @ (j0 + params["transl"].astype(np.float64)) + tc - j0).astype(np.float32)
+        f64 = lambda x: torch.from_numpy(np.asarray(x, np.float64))  # noqa: E731
+        go, tr = move_body_to_camera(f64(params["global_orient"]), f64(params["transl"]), f64(T_wc), f64(j0))
+        params["global_orient"], params["transl"] = go.numpy().astype(np.float32), tr.numpy().astype(np.float32)
         params["gender"] = str(b.get("gender", np.array("male")))
         if params["gender"] not in ("neutral", "male", "female"):
             params["gender"] = "neutral"
@@ -265,7 +267,7 @@ class TrumansFrames(Dataset):
 
             if contact is not None:
                 contact = self._smpl_transfer().labels(torch.from_numpy(contact)).numpy().astype(np.float32)
-            params = convert_body(params, "smplx", "smpl", gender=params["gender"])
+            params = convert_body(params, "smplx", "smpl", gender=params["gender"], model_path=self.model_path)
         sample = make_sample(image=image, K=K, world_to_cam=T, body=params, bbox=box, dataset="trumans",
                              sequence=seg, frame=fid, view=view, body_model=self.body_model, depth=depth,
                              segmentation=seg_img, instances=instances, contact=contact)

@@ -1,6 +1,16 @@
 """Pure-PyTorch rendering: the rasterizer (:func:`rasterize`, :func:`interpolate`), shading helpers
-(:mod:`trumans_vision.renderers.shading`) and camera rigs (:mod:`trumans_vision.renderers.views`)."""
+(:mod:`trumans_vision.renderers.shading`), scene assembly (:mod:`.scene`) and the regeneration job
+(:func:`render_release`: the loop in :mod:`.job`, file writers in :mod:`.outputs`, the manifest in
+:mod:`.manifest`). Camera rigs are core: :mod:`trumans_vision.cameras`."""
 
 from .raster import Fragments, interpolate, rasterize
 
-__all__ = ["Fragments", "rasterize", "interpolate"]
+__all__ = ["Fragments", "rasterize", "interpolate", "render_release"]
+
+
+def __getattr__(name: str):
+    if name == "render_release":  # imported on use: the job pulls in contact, IO and the release reader
+        from .job import render_release
+
+        return render_release
+    raise AttributeError(f"module 'trumans_vision.renderers' has no attribute {name!r}")

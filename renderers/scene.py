@@ -7,8 +7,9 @@ Instance ids (stable within a segment): 0 background, 1 ``human`` (class ``human
 ``oven_door_01`` -> ``oven_door``).
 
 Geometry is in the TRUMANS world (y-up, metres). Chairs are posed by the release's ``object_mat`` (slot
-from ``object_flag``; rotation reading as chosen on the :class:`~trumans_vision.loaders.trumans.TrumansRelease`),
-``Object_all`` objects by their Euler tracks (original segments only). A present object with a non-finite
+from ``object_flag``; rotation reading as chosen on the :class:`~trumans_vision.release.TrumansRelease`),
+``Object_all`` objects by their Euler tracks (an augmented copy uses its base's), both through the one
+posing path :func:`trumans_vision.release.segment_object_poses`. A present object with a non-finite
 transform in a rendered frame is bad input (one-line ``DataError``).
 
 Contact pieces: one piece per connected component of the scene mesh (built once per scene) and one per
@@ -17,29 +18,20 @@ object (built once per mesh, queried through its rigid pose), see :mod:`trumans_
 
 from __future__ import annotations
 
-import logging
-import re
 from dataclasses import dataclass, field
-from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import DataError
 from trumans_vision.contact.sdf import MeshPiece, scene_pieces, signed_distances
+from trumans_vision.io import read_mesh
+from trumans_vision.release.objects import object_class, segment_object_poses
 
 __all__ = ["HUMAN_ID", "SCENE_ID", "SceneObject", "SegmentScene", "FrameGeometry", "load_segment_scene",
            "object_class"]
 
-log = logging.getLogger(__name__)
-
 HUMAN_ID = 1
 SCENE_ID = 2
 _COLORS = {"human": (0.85, 0.62, 0.5), "scene": (0.75, 0.75, 0.72), "chair": (0.35, 0.45, 0.7)}
-
-
-def object_class(name: str) -> str:
-    """Class of an ``Object_all`` object: its name without a trailing ``_NN`` number."""
-    return re.sub(r"[_\-]?\d+$", "", name) or name
 
 
 @dataclass
@@ -135,19 +127,6 @@ def _face_colors(vertex_colors, faces, default) -> np.ndarray:
     return np.asarray(vertex_colors, np.float32)[faces].mean(1)
 
 
-def _read_mesh(path: Path, what: str):
-    from trumans_vision.io import read_obj
-
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: {what} not found")
-    m = read_obj(path)
-    if len(m.faces) == 0:
-        raise DataError(f"{path}: {what} has no faces")
-    if not np.isfinite(m.vertices).all():
-        raise DataError(f"{path}: {what} has non-finite vertices")
-    return m
-
-
 def load_segment_scene(release, segment, frames, body_faces, *, contact: bool = True,
                        cache: dict | None = None) -> SegmentScene:
     """Assemble the static parts of ``segment`` (a Segment) for global ``frames`` (T,) of it.
@@ -156,55 +135,23 @@ def load_segment_scene(release, segment, frames, body_faces, *, contact: bool = 
     pieces between segments of one job. Raises FileNotFoundError / DataError with one line naming the file
     for a missing mesh or a non-finite transform.
     """
-    from trumans_vision.loaders.trumans import base_name
-
     cache = {} if cache is None else cache
     frames = np.asarray(frames, dtype=np.int64)
     scene = segment.scene
     key = ("scene", scene)
     if key not in cache:
-        m = _read_mesh(release.path("Scene_mesh", f"{scene}.obj"), "scene mesh")
+        m = read_mesh(release.path("Scene_mesh", f"{scene}.obj"), "scene mesh")
         cache[key] = (m, scene_pieces(m.vertices, m.faces, name=scene) if contact else [])
     m, pieces = cache[key]
     if contact and not pieces:
         pieces = scene_pieces(m.vertices, m.faces, name=scene)
         cache[key] = (m, pieces)
-    objects: list[tuple[str, str, np.ndarray, np.ndarray, Path]] = []  # name, cls, poses, present, mesh path
-    # chairs: object_flag >= 0 is the slot into object_mat
-    names = release.object_list
-    flags = np.asarray(release.array("object_flag")[frames])
-    for idx in np.flatnonzero((flags >= 0).any(0)):
-        name = names[idx]
-        poses = np.tile(np.eye(4), (len(frames), 1, 1))
-        present = flags[:, idx] >= 0
-        for k in np.flatnonzero(present):
-            chair = next(c for c in release.chairs(int(frames[k]), strict=True) if c.index == idx)
-            poses[k] = chair.transform
-        objects.append((name, "chair", poses, present,
-                        release.path("Object_chairs", "Object_mesh", f"{name}.obj")))
-    # Object_all tracks (original segments only)
-    if base_name(segment.name) == segment.name:
-        pose_file = release.path("Object_all", "Object_pose", f"{segment.name}.npy")
-        if pose_file.is_file():
-            fid = np.asarray(release.array("frame_id")[frames], dtype=np.int64)
-            for name, tr in sorted(release.object_tracks(segment.name).items()):
-                if len(fid) and fid.max() >= len(tr.location):
-                    raise DataError(f"{pose_file}: track of {name!r} has {len(tr.location)} frames, segment "
-                                    f"{segment.name} needs frame_id {int(fid.max())}")
-                M = tr.matrices()[fid]
-                if not np.isfinite(M).all():
-                    bad = int(fid[~np.isfinite(M).all(axis=(1, 2))][0])
-                    raise DataError(f"{pose_file}: non-finite pose of {name!r} at frame_id {bad}")
-                objects.append((name, object_class(name), M, np.ones(len(frames), bool),
-                                release.path("Object_all", "Object_mesh", f"{name}.obj")))
-        else:
-            log.info("%s: no object pose file; rendering without Object_all objects", pose_file)
-    objects.sort(key=lambda o: o[0])
+    objects = [(o.name, o.cls, o.poses, o.present, o.mesh) for o in segment_object_poses(release, segment, frames)]
     out = []
     for i, (name, cls, poses, present, path) in enumerate(objects):
         mk = ("mesh", str(path))
         if mk not in cache:
-            om = _read_mesh(path, "chair mesh" if cls == "chair" else "object mesh")
+            om = read_mesh(path, "chair mesh" if cls == "chair" else "object mesh")
             cache[mk] = (om, MeshPiece.build(om.vertices, om.faces, name=name) if contact else None)
         om, piece = cache[mk]
         if contact and piece is None:

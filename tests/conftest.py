@@ -7,10 +7,10 @@ import pytest
 
 @pytest.fixture(scope="session")
 def trumans_synth(tmp_path_factory):
-    """A :class:`trumans_vision.renderers.synth.SynthRelease` (40 frames per segment, seed 0, with videos).
+    """A :class:`trumans_vision.synthetic.SynthRelease` (40 frames per segment, seed 0, with videos).
 
     Treat the folder as read-only; tests that damage files copy it first.
     """
-    from trumans_vision.renderers.synth import synth_release
+    from trumans_vision.synthetic import synth_release
 
     return synth_release(tmp_path_factory.mktemp("trumans") / "Data_release", frames=40, seed=0)

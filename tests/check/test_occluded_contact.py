@@ -37,10 +37,10 @@ def test_observed_nearer_by_more_than_the_tolerance_hides_a_vertex():
 
 @pytest.fixture(scope="module")
 def behind_wall(trumans_synth, tmp_path_factory):
+    from trumans_vision.cameras import DEFAULT_K, look_at
     from trumans_vision.loaders import TrumansFrames
-    from trumans_vision.loaders.trumans import TrumansRelease
-    from trumans_vision.loaders.trumans_cameras import DEFAULT_K, look_at
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.release import TrumansRelease
+    from trumans_vision.renderers.job import render_release
 
     torch.set_num_threads(2)
     rel = TrumansRelease(trumans_synth.root)

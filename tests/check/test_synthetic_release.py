@@ -51,7 +51,7 @@ def plant(sample: dict, kind: str, seed: int) -> dict:
 
 @pytest.fixture(scope="module")
 def rendered(trumans_synth, tmp_path_factory):
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     torch.set_num_threads(2)
     out = tmp_path_factory.mktemp("check_rendered") / "rendered"

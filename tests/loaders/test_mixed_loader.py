@@ -12,7 +12,7 @@ pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 @pytest.fixture(scope="module")
 def rendered(trumans_synth, tmp_path_factory):
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     torch.set_num_threads(1)
     out = tmp_path_factory.mktemp("rendered") / "out"

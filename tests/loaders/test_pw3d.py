@@ -110,7 +110,7 @@ def test_validity_flags_and_valid_only(pw3d):
     assert len(PW3D(root, "test", valid_only=True)) == 7
     genders = {ds[i]["meta"]["view"]: ds[i]["body"]["gender"] for i in range(3, len(ds))}
     assert genders == {"actor0": "male", "actor1": "female"}
-    assert "samples=9" in repr(ds)
+    assert repr(ds).splitlines()[:2] == ["Dataset PW3D", "    Number of datapoints: 9"]
 
 
 def test_smplx_topology_keeps_the_pelvis(pw3d):

@@ -25,7 +25,7 @@ def body():
 
 @pytest.fixture(scope="module")
 def rendered(trumans_synth, tmp_path_factory, body):
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out = tmp_path_factory.mktemp("frames") / "rendered"
     segs = [s["name"] for s in trumans_synth.segments[:2]]
@@ -40,7 +40,7 @@ def test_index_and_schema(rendered):
 
     ds = TrumansFrames(rendered, views=("follow", "ego"))
     assert len(ds) == 2 * 2 * 2  # segments x views x frames
-    assert "samples=8" in repr(ds)
+    assert repr(ds).splitlines()[:2] == ["Dataset TrumansFrames", "    Number of datapoints: 8"]
     s = ds[0]
     validate_sample(s)
     assert s["image"].shape == (3, 121, 162) and s["image"].dtype == torch.uint8

@@ -9,6 +9,7 @@ import pytest
 import torch
 
 from tests.renderers.meshes import box, uv_sphere
+from trumans_vision.cameras import intrinsics_from_fov, look_at
 from trumans_vision.renderers import rasterize
 from trumans_vision.renderers.shading import (
     contact_colors,
@@ -21,7 +22,6 @@ from trumans_vision.renderers.shading import (
     shade_lambert,
     vertex_normals,
 )
-from trumans_vision.renderers.views import intrinsics_from_fov, look_at
 
 GOLDEN = Path(__file__).parent / "golden"
 REGEN = os.environ.get("TRUMANS_VISION_REGEN_GOLDEN") == "1"   # set to 1 to rewrite the golden PNGs
@@ -110,8 +110,8 @@ def _golden_scene():
         inst.append(torch.full((len(f),), i + 1, dtype=torch.int32))
         off += len(v)
     v, f, inst = torch.cat(vs), torch.cat(fs), torch.cat(inst)
-    w2c = look_at((1.6, 1.7, 2.2), (0.0, 0.8, 0.0))
-    K = intrinsics_from_fov(70.0, 96, 72)
+    w2c = torch.as_tensor(look_at((1.6, 1.7, 2.2), (0.0, 0.8, 0.0)), dtype=torch.float32)
+    K = torch.as_tensor(intrinsics_from_fov(70.0, 96, 72), dtype=torch.float32)
     v_cam = v @ w2c[:3, :3].T + w2c[:3, 3]
     return v_cam, f, inst, K
 

@@ -98,8 +98,8 @@ def body_views(posed: PosedBody, contact: np.ndarray | None, size: int = 240):
     The cameras look at the body's centre along its facing direction (the root's z axis for
     SMPL/SMPL-X), from in front and from behind, with the body's up (root y axis) up in the picture.
     """
+    from trumans_vision.cameras import look_at
     from trumans_vision.renderers import interpolate, rasterize
-    from trumans_vision.renderers.views import look_at
 
     v = posed.vertices.astype(np.float64)
     centre = 0.5 * (v.min(0) + v.max(0))
@@ -120,7 +120,7 @@ def body_views(posed: PosedBody, contact: np.ndarray | None, size: int = 240):
         colours[np.asarray(contact) > 0.5] = [0.90, 0.10, 0.10]
     out = []
     for sign in (1.0, -1.0):
-        T = look_at(centre + sign * fwd * dist, centre, up).double().numpy()
+        T = look_at(centre + sign * fwd * dist, centre, up).astype(np.float32).astype(np.float64)
         vc = v @ T[:3, :3].T + T[:3, 3]
         frags = rasterize(torch.as_tensor(vc, dtype=torch.float32), faces, torch.as_tensor(K),
                           image_size=(size, size), cull_backfaces=True)

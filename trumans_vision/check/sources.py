@@ -41,7 +41,7 @@ def open_samples(dataset: str, root: str | Path, *, split: str | None = None, ev
     if not root.exists():
         raise FileNotFoundError(f"{root}: dataset folder not found")
     if dataset == "trumans-release":
-        from trumans_vision.loaders import TrumansRelease
+        from trumans_vision.release import TrumansRelease
 
         rel = TrumansRelease(root)
         idx = _indices(len(rel), every, limit)
@@ -75,14 +75,11 @@ def release_samples(rel, frames: list[int], *, model_path=None) -> Iterator[dict
     """
     import torch
 
-    from trumans_vision.loaders.trumans_cameras import DEFAULT_K, follow_cameras, rest_pelvis
+    from trumans_vision.body import rest_pelvis
+    from trumans_vision.cameras import DEFAULT_K, follow_cameras
     from trumans_vision.sample import make_sample, zero_body
 
-    j0 = None
-    if model_path is not None:
-        from trumans_vision.body import BodyModel
-
-        j0 = rest_pelvis(BodyModel("smplx", gender="male", model_path=model_path))
+    j0 = None if model_path is None else rest_pelvis("smplx", "male", model_path=model_path)
     frame_id = rel.array("frame_id")
     bad = rel.is_bad(np.asarray(frames, np.int64))
     cache: dict = {}

@@ -36,8 +36,8 @@ def run(args: argparse.Namespace) -> int:
     torch.set_num_threads(max(1, min(2, torch.get_num_threads())))
     warnings.filterwarnings("ignore", message=".*mannequin.*")
     from trumans_vision.loaders.trumans_frames import TrumansFrames
-    from trumans_vision.renderers.regenerate import render_release
-    from trumans_vision.renderers.synth import synth_release
+    from trumans_vision.renderers.job import render_release
+    from trumans_vision.synthetic import synth_release
 
     out = Path(args.out)
     times: dict[str, float] = {}
@@ -53,7 +53,7 @@ def run(args: argparse.Namespace) -> int:
     t = time.perf_counter()
     rendered = out / "rendered"
     print(f"[2/4] render {args.views} (rgb, depth, seg, contact) every {args.every} frames -> {rendered}")
-    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.release import TrumansRelease
 
     segs = [s.name for s in TrumansRelease(release).segments if args.all_segments or not s.is_augmented]
     summary = render_release(release, rendered, views=args.views, modalities=("rgb", "depth", "seg"),

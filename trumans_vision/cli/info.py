@@ -27,7 +27,7 @@ def run(args: argparse.Namespace) -> int:
         return 0
     from pathlib import Path
 
-    from trumans_vision.loaders.trumans_info import inspect_release
+    from trumans_vision.release.info import inspect_release
 
     if not Path(args.root).is_dir():
         raise FileNotFoundError(f"{args.root}: TRUMANS release folder not found")

@@ -42,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from trumans_vision.renderers.regenerate import parse_shard, render_release
+    from trumans_vision.renderers.job import parse_shard, render_release
 
     torch.set_num_threads(args.threads if args.threads > 0 else max(1, min(2, torch.get_num_threads())))
     mods = [m.strip() for m in str(args.modalities).split(",") if m.strip()]

@@ -14,7 +14,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from trumans_vision.renderers.synth import synth_release
+    from trumans_vision.synthetic import synth_release
 
     info = synth_release(args.out, frames=args.frames, seed=args.seed, video=not args.no_video,
                          overwrite=args.force, progress=True)

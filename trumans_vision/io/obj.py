@@ -14,7 +14,7 @@ import numpy as np
 from .._checks import DataError
 from .atomic import atomic_write
 
-__all__ = ["Mesh", "read_obj", "write_obj"]
+__all__ = ["Mesh", "read_obj", "read_mesh", "write_obj"]
 
 
 @dataclass
@@ -69,6 +69,20 @@ def read_obj(path: str | Path) -> Mesh:
         if colors.max() > 1.0:  # some writers store 0..255
             colors = colors / 255.0
     return Mesh(v, fa, colors)
+
+
+def read_mesh(path: str | Path, what: str = "mesh") -> Mesh:
+    """:func:`read_obj` for geometry that is rendered or queried: a missing file, no faces or a non-finite
+    vertex is a one-line error naming the file and ``what`` it is (e.g. ``"scene mesh"``)."""
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path}: {what} not found")
+    m = read_obj(path)
+    if len(m.faces) == 0:
+        raise DataError(f"{path}: {what} has no faces")
+    if not np.isfinite(m.vertices).all():
+        raise DataError(f"{path}: {what} has non-finite vertices")
+    return m
 
 
 def write_obj(path: str | Path, vertices: np.ndarray, faces: np.ndarray, colors: np.ndarray | None = None) -> Path:

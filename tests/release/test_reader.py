@@ -11,17 +11,8 @@ import pytest
 import torch
 
 from trumans_vision._checks import DataError
-from trumans_vision.loaders.trumans import (
-    GRID_SHAPE,
-    PICKLE_KEYS,
-    Action,
-    TrumansRelease,
-    apply_chair_matrix,
-    base_name,
-    chair_matrix_to_column,
-    points_to_voxels,
-)
-from trumans_vision.loaders.trumans_cameras import (
+from trumans_vision.body import rest_pelvis
+from trumans_vision.cameras import (
     DEFAULT_K,
     cameras_for_views,
     ego_cameras,
@@ -30,8 +21,17 @@ from trumans_vision.loaders.trumans_cameras import (
     orbit_cameras_for,
     parse_views,
     recover_video_camera,
-    rest_pelvis,
     video_root_in_camera,
+)
+from trumans_vision.release import (
+    GRID_SHAPE,
+    PICKLE_KEYS,
+    Action,
+    TrumansRelease,
+    apply_chair_matrix,
+    base_name,
+    chair_matrix_to_column,
+    points_to_voxels,
 )
 
 
@@ -304,7 +304,7 @@ def test_recovered_camera_reproduces_the_in_camera_root(rel, trumans_synth, bm):
 
         err = np.linalg.norm(proj(pw) - proj(jc[:, 0]), axis=1)
         assert err.max() < 0.1, err.max()
-    j0 = rest_pelvis()
+    j0 = rest_pelvis("smplx", "male")
     assert j0.shape == (3,)
 
 
@@ -498,14 +498,3 @@ def test_truncated_pickle(trumans_synth, tmp_path, capsys):
     from trumans_vision.cli import main
 
     assert main(["info", "--quick", str(root)]) == 0  # --quick only checks presence
-
-
-def test_look_at_matches_the_renderers_definition():
-    from trumans_vision.loaders.trumans_cameras import look_at
-    from trumans_vision.renderers.views import look_at as look_at_r
-
-    rng = np.random.default_rng(5)
-    eye, target = rng.normal(size=(8, 3)), rng.normal(size=(8, 3))
-    np.testing.assert_allclose(look_at(eye, target), look_at_r(eye, target).double().numpy(), atol=1e-6)
-    T = look_at([0.0, 1.0, 3.0], [0.0, 1.0, 0.0])  # OpenCV axes: x right, y down, z forward
-    np.testing.assert_allclose(T[:3, :3] @ [1.0, 2.0, 0.0] + T[:3, 3], [1.0, -1.0, 3.0], atol=1e-12)

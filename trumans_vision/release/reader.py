@@ -1,4 +1,4 @@
-"""The public TRUMANS release as it lies on disk (``Data_release/``), read without Blender.
+"""The reader of the public TRUMANS release as it lies on disk (``Data_release/``), read without Blender.
 
 Facts and conventions: ``../shared/formats/trumans_release.md``. Metres, 30 fps, y-up world. Frame arrays
 are memory-mapped (numeric) or loaded (str/object, through the restricted unpickler); per-segment files
@@ -29,10 +29,10 @@ Example::
     rgb = rel.video(seg.name).read(0)          # (484, 648, 3) uint8 RGB
 """
 
+
 from __future__ import annotations
 
 import logging
-from collections.abc import Iterator
 from dataclasses import dataclass
 from functools import cached_property
 from pathlib import Path
@@ -40,119 +40,23 @@ from pathlib import Path
 import numpy as np
 
 from trumans_vision._checks import DataError, check_choice
+from trumans_vision.io.video import VideoReader
 
-__all__ = [
-    "FRAME_ARRAYS", "NUM_OBJECT_SLOTS", "NUM_CHAIR_NAMES", "ACTION_CHANNELS", "ROTATION_CONVENTIONS",
-    "GRID_SHAPE", "GRID_ORIGIN", "GRID_VOXEL", "PICKLE_KEYS",
-    "Segment", "Action", "ChairPose", "ObjectTrack", "PosedObject", "VideoReader", "TrumansRelease",
-    "base_name", "load_smplx_result", "chair_matrix_to_column", "apply_chair_matrix", "points_to_voxels",
-]
+from .conventions import (
+    FRAME_ARRAYS,
+    GRID_SHAPE,
+    NUM_OBJECT_SLOTS,
+    ROTATION_CONVENTIONS,
+    base_name,
+    chair_matrix_to_column,
+    points_to_voxels,
+)
+from .files import check_frame_rows, load_npy, load_object_pose, load_smplx_result, str_list
+from .objects import ChairPose, ObjectTrack, PosedObject, apply_transform, segment_object_poses
+
+__all__ = ["Segment", "Action", "TrumansRelease"]
 
 log = logging.getLogger(__name__)
-
-# name -> trailing shape after N (None = any); all are indexed by the global frame index
-FRAME_ARRAYS: dict[str, tuple] = {
-    "human_pose": (63,),
-    "human_orient": (3,),
-    "human_transl": (3,),
-    "left_hand_pose": (45,),
-    "right_hand_pose": (45,),
-    "human_joints": (24, 3),
-    "seg_name": (),
-    "frame_id": (),
-    "scene_flag": (),
-    "object_flag": (35,),
-    "object_mat": (5, 4, 4),
-    "action_label": (10,),
-}
-OTHER_ARRAYS = ("scene_list", "object_list", "bad_frames", "idx_start", "norm")
-OPTIONAL_ARRAYS = ("betas",)
-NUM_OBJECT_SLOTS = 5
-NUM_CHAIR_NAMES = 35
-ACTION_CHANNELS = ("lie_down", "squat", "mouse", "keyboard", "laptop", "phone", "book", "bottle", "pen", "vase")
-# human_joints columns: SMPL-X joints 0..21, 25 (left_index1), 40 (right_index1)
-HUMAN_JOINT_IDS = tuple(range(22)) + (25, 40)
-PICKLE_KEYS = ("betas", "global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose",
-               "expression", "transl", "start_losses", "final_losses", "final_steps", "gender")
-PICKLE_PARAM_WIDTHS = {"global_orient": 3, "body_pose": 63, "left_hand_pose": 45, "right_hand_pose": 45,
-                       "jaw_pose": 3, "expression": 10, "transl": 3}
-
-ROTATION_CONVENTIONS = ("official", "column")
-"""``official``: world = points @ M[:3,:3] + M[:3,3] (row vectors, the official loader);
-``column``: world = M[:3,:3] @ p + M[:3,3] (a third party's reading)."""
-
-GRID_SHAPE = (300, 100, 400)
-GRID_ORIGIN = np.array([-3.0, 0.0, -4.0])
-GRID_VOXEL = 0.02
-
-
-def base_name(seg_name: str) -> str:
-    """Original segment of a (possibly augmented) segment name: ``name.split('_augment')[0]``."""
-    return str(seg_name).split("_augment")[0]
-
-
-def chair_matrix_to_column(M, rotation: str = "official") -> np.ndarray:
-    """Chair transform(s) (..., 4, 4) as stored in object_mat -> standard column form ``p' = R p + t``.
-
-    ``official`` reads the stored 3x3 block as R transposed (the official loader's
-    ``points @ M[:3,:3] + M[:3,3]``); ``column`` reads it as R. Translation is ``M[:3,3]`` in both.
-    """
-    check_choice("rotation", rotation, ROTATION_CONVENTIONS)
-    M = np.asarray(M, dtype=np.float64)
-    out = np.zeros(M.shape, dtype=np.float64)
-    R = M[..., :3, :3]
-    out[..., :3, :3] = np.swapaxes(R, -1, -2) if rotation == "official" else R
-    out[..., :3, 3] = M[..., :3, 3]
-    out[..., 3, 3] = 1.0
-    return out
-
-
-def apply_chair_matrix(points, M, rotation: str = "official") -> np.ndarray:
-    """Object-frame points (P, 3) -> world (P, 3) with one stored object_mat entry M (4, 4)."""
-    check_choice("rotation", rotation, ROTATION_CONVENTIONS)
-    p = np.asarray(points, dtype=np.float64)
-    M = np.asarray(M, dtype=np.float64)
-    if rotation == "official":
-        return p @ M[:3, :3] + M[:3, 3]
-    return p @ M[:3, :3].T + M[:3, 3]
-
-
-def points_to_voxels(points) -> tuple[np.ndarray, np.ndarray]:
-    """World points (..., 3) m -> occupancy-grid indices (..., 3) int64 and an in-bounds mask (...,).
-
-    Voxel = floor((p - [-3, 0, -4]) / 0.02) in x-y-z order over the grid (300, 100, 400).
-    """
-    p = np.asarray(points, dtype=np.float64)
-    idx = np.floor((p - GRID_ORIGIN) / GRID_VOXEL).astype(np.int64)
-    inb = np.all((idx >= 0) & (idx < np.array(GRID_SHAPE)), axis=-1)
-    return idx, inb
-
-
-def load_smplx_result(path: str | Path) -> dict[str, np.ndarray]:
-    """Load one ``<seg>_smplx_results.pkl`` through the restricted unpickler and check it.
-
-    Returns the dict as stored (float32 arrays of T rows: global_orient (T,3), body_pose (T,63), hand poses
-    (T,45), jaw_pose (T,3), expression (T,10), transl (T,3), diagnostics; ``betas`` (0,), ``gender`` '').
-    A missing key or a wrong width raises a one-line DataError naming the file.
-    """
-    from trumans_vision.io import safe_load_pickle
-
-    path = Path(path)
-    d = safe_load_pickle(path)
-    if not isinstance(d, dict):
-        raise DataError(f"{path}: expected a dict, got {type(d).__name__}")
-    T = None
-    for k, w in PICKLE_PARAM_WIDTHS.items():
-        if k not in d:
-            raise DataError(f"{path}: missing key {k!r}")
-        a = np.asarray(d[k])
-        if a.ndim != 2 or a.shape[1] != w:
-            raise DataError(f"{path}: {k} expected shape (T, {w}), got {a.shape}")
-        if T is None:
-            T = a.shape[0]
-        elif a.shape[0] != T:
-            raise DataError(f"{path}: {k} has {a.shape[0]} rows, global_orient has {T}")
-    return d
 
 
 @dataclass(frozen=True)
@@ -185,268 +89,6 @@ class Action:
     start: int
     end: int
     text: str
-
-
-@dataclass(frozen=True)
-class ChairPose:
-    """A chair present in one frame: name from object_list, its slot in object_mat, the stored matrix and
-    the column-form object-to-world transform (4, 4) float64 (NaN when the stored entry is not finite)."""
-
-    name: str
-    index: int
-    slot: int
-    stored: np.ndarray
-    transform: np.ndarray
-    finite: bool
-
-
-@dataclass(frozen=True)
-class ObjectTrack:
-    """Pose track of one object over a segment: location (T, 3) m, rotation (T, 3) xyz Euler radians."""
-
-    name: str
-    location: np.ndarray
-    rotation: np.ndarray
-
-    def matrices(self) -> np.ndarray:
-        """(T, 4, 4) float64 object-to-world transforms ``p' = R p + t`` with R = Rz Ry Rx (extrinsic xyz)."""
-        return self.matrices_at(np.arange(len(self.location)))
-
-    def matrices_at(self, rows) -> np.ndarray:
-        """(len(rows), 4, 4) float64 transforms of the given track rows (see :meth:`matrices`)."""
-        import torch
-
-        from trumans_vision.geometry import euler_xyz_to_matrix
-
-        rows = np.asarray(rows, dtype=np.int64)
-        R = euler_xyz_to_matrix(torch.as_tensor(self.rotation[rows], dtype=torch.float64)).numpy()
-        T = np.tile(np.eye(4), (len(rows), 1, 1))
-        T[:, :3, :3] = R
-        T[:, :3, 3] = self.location[rows]
-        return T
-
-
-@dataclass(frozen=True)
-class PosedObject:
-    """A mesh placed in the world for one frame: ``kind`` is ``"chair"`` (object_mat) or ``"object"``
-    (Object_pose track); ``transform`` (4, 4) column-form object-to-world; ``vertices`` (V, 3) float32 world
-    metres; ``faces`` (F, 3) int64."""
-
-    name: str
-    kind: str
-    transform: np.ndarray
-    vertices: np.ndarray
-    faces: np.ndarray
-
-
-class VideoReader:
-    """Frames of one ``video_render/<seg>.pkl.mp4`` through OpenCV, as RGB (H, W, 3) uint8.
-
-    Sequential reads decode forward; a backward or long forward jump seeks, then checks the decoder's
-    reported position and, if it is not the requested frame, reopens and decodes forward from frame 0
-    (so every returned frame is the frame asked for). Open lazily; ``close()`` or use as a context manager.
-    """
-
-    def __init__(self, path: str | Path, *, max_skip: int = 60):
-        self.path = Path(path)
-        self.max_skip = max_skip
-        self._cap = None
-        self._pos = 0  # index of the next frame the decoder returns
-        self.seeks_verified = 0
-        self.seek_fallbacks = 0
-
-    def _open(self):
-        import cv2
-
-        if not self.path.is_file():
-            raise FileNotFoundError(f"{self.path}: video not found")
-        cap = cv2.VideoCapture(str(self.path))
-        if not cap.isOpened():
-            raise DataError(f"{self.path}: video cannot be opened (truncated or corrupt?)")
-        self._cap = cap
-        self._pos = 0
-        return cap
-
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-
-    def close(self) -> None:
-        if self._cap is not None:
-            self._cap.release()
-        self._cap = None
-
-    def __getstate__(self):
-        d = dict(self.__dict__)
-        d["_cap"] = None
-        d["_pos"] = 0
-        return d
-
-    @property
-    def reported_frame_count(self) -> int:
-        """Frame count from the container header (cheap; trust :meth:`count_frames` for truncation)."""
-        import cv2
-
-        cap = self._cap or self._open()
-        return int(cap.get(cv2.CAP_PROP_FRAME_COUNT))
-
-    @property
-    def size(self) -> tuple[int, int]:
-        """(width, height) in pixels."""
-        import cv2
-
-        cap = self._cap or self._open()
-        return int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
-
-    @property
-    def fps(self) -> float:
-        import cv2
-
-        cap = self._cap or self._open()
-        return float(cap.get(cv2.CAP_PROP_FPS))
-
-    def _decode(self, index: int) -> np.ndarray:
-        import cv2
-
-        ok, frame = self._cap.read()
-        if not ok or frame is None:
-            self.close()
-            raise DataError(f"{self.path}: frame {index} cannot be decoded (video truncated?)")
-        self._pos += 1
-        return cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
-
-    def _seek(self, index: int) -> bool:
-        """Position the decoder so the next read returns frame ``index``; True when it used a seek."""
-        import cv2
-
-        cap = self._cap
-        if 0 <= index - self._pos <= self.max_skip:
-            self._seek_forward(index)
-            return False
-        cap.set(cv2.CAP_PROP_POS_FRAMES, index)
-        if int(round(cap.get(cv2.CAP_PROP_POS_FRAMES))) == index:
-            self._pos = index
-            return True
-        self._fallback(index)
-        return False
-
-    def _fallback(self, index: int) -> None:
-        """Unreliable seek: reopen and decode forward from frame 0."""
-        self.seek_fallbacks += 1
-        self.close()
-        self._open()
-        self._seek_forward(index)
-
-    def _seek_forward(self, index: int) -> None:
-        while self._pos < index:
-            if not self._cap.grab():
-                self.close()
-                raise DataError(f"{self.path}: frame {self._pos} cannot be decoded (video truncated?)")
-            self._pos += 1
-
-    def _timestamp_ok(self, index: int) -> bool:
-        """The frame just decoded carries the timestamp of frame ``index`` (within half a frame)."""
-        import cv2
-
-        fps = self._cap.get(cv2.CAP_PROP_FPS)
-        if not fps > 0:
-            return True
-        return abs(self._cap.get(cv2.CAP_PROP_POS_MSEC) - index * 1000.0 / fps) < 500.0 / fps
-
-    def read(self, index: int) -> np.ndarray:
-        """Frame ``index`` (0-based) -> (H, W, 3) uint8 RGB.
-
-        After a seek the decoded frame's timestamp is checked; a mismatch falls back to sequential decoding.
-        """
-        if index < 0:
-            raise ValueError(f"index: expected >= 0, got {index}")
-        if self._cap is None:
-            self._open()
-        seeked = self._seek(index) if index != self._pos else False
-        frame = self._decode(index)
-        if seeked:
-            if self._timestamp_ok(index):
-                self.seeks_verified += 1
-            else:
-                self._fallback(index)
-                frame = self._decode(index)
-        return frame
-
-    def frames(self, start: int = 0, stop: int | None = None) -> Iterator[np.ndarray]:
-        """Decode frames ``start..stop-1`` sequentially (one verified seek to ``start`` if needed);
-        ``stop=None`` reads to the end of the video. Frames are (H, W, 3) uint8 RGB."""
-        import cv2
-
-        if stop is not None and start >= stop:
-            return
-        if self._cap is None:
-            self._open()
-        i = start
-        if start != self._pos:
-            yield self.read(start)
-            i += 1
-        while stop is None or i < stop:
-            if stop is not None:
-                yield self._decode(i)
-            else:
-                ok, frame = self._cap.read()
-                if not ok:
-                    return
-                self._pos += 1
-                yield cv2.cvtColor(frame, cv2.COLOR_BGR2RGB)
-            i += 1
-
-    def count_frames(self) -> int:
-        """Decode the whole video and count the frames (slow; exact)."""
-        self.close()
-        self._open()
-        n = 0
-        while self._cap.grab():
-            n += 1
-        self.close()
-        return n
-
-
-def _apply(T: np.ndarray, v: np.ndarray) -> np.ndarray:
-    return (np.asarray(v, np.float64) @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
-
-
-def _frames_ok(x: np.ndarray, path: Path, trailing: tuple) -> None:
-    if x.ndim < 1 or tuple(x.shape[1:]) != tuple(trailing):
-        raise DataError(f"{path}: expected shape (N, {', '.join(map(str, trailing))}), got {x.shape}"
-                        if trailing else f"{path}: expected shape (N,), got {x.shape}")
-
-
-def _load_npy(path: Path, *, mmap: bool) -> np.ndarray:
-    """Numeric .npy memory-mapped (or loaded); object arrays through the restricted unpickler."""
-    from trumans_vision.io import safe_load_npy
-
-    if not path.is_file():
-        raise FileNotFoundError(f"{path}: file not found")
-    with open(path, "rb") as f:
-        try:
-            version = np.lib.format.read_magic(f)
-            hdr = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                   else np.lib.format.read_array_header_2_0)
-            shape, fortran, dtype = hdr(f)
-            offset = f.tell()
-        except Exception as e:
-            raise DataError(f"{path}: not a .npy file ({e})") from None
-    if dtype.hasobject or dtype.kind in "US" or not mmap:
-        return safe_load_npy(path)
-    need = offset + int(np.prod(shape)) * dtype.itemsize
-    if path.stat().st_size < need:
-        raise DataError(f"{path}: truncated .npy ({path.stat().st_size} of {need} bytes)")
-    return np.load(path, mmap_mode="r", allow_pickle=False)
-
-
-def _str_list(x: np.ndarray) -> list[str]:
-    x = np.asarray(x)
-    if x.dtype.hasobject and x.ndim == 0:
-        x = np.asarray(x.item())
-    return [str(s) for s in x.reshape(-1)]
 
 
 class TrumansRelease:
@@ -509,9 +151,9 @@ class TrumansRelease:
         """A top-level array by file stem (``human_pose`` ...); numeric frame arrays are memory-mapped."""
         if name not in self._arrays:
             path = self.path(f"{name}.npy")
-            arr = _load_npy(path, mmap=name in FRAME_ARRAYS or name == "betas")
+            arr = load_npy(path, mmap=name in FRAME_ARRAYS or name == "betas")
             if name in FRAME_ARRAYS:
-                _frames_ok(arr, path, FRAME_ARRAYS[name])
+                check_frame_rows(arr, path, FRAME_ARRAYS[name])
             self._arrays[name] = arr
         return self._arrays[name]
 
@@ -531,12 +173,12 @@ class TrumansRelease:
     @cached_property
     def scene_list(self) -> list[str]:
         """Scene names in the stored order (NOT sorted: scene_flag indexes this list)."""
-        return _str_list(self.array("scene_list"))
+        return str_list(self.array("scene_list"))
 
     @cached_property
     def object_list(self) -> list[str]:
         """The 35 sittable-object names, in the stored order (object_flag columns)."""
-        names = _str_list(self.array("object_list"))
+        names = str_list(self.array("object_list"))
         return names
 
     @cached_property
@@ -606,20 +248,14 @@ class TrumansRelease:
 
     def scene_mesh(self, scene: str) -> tuple[np.ndarray, np.ndarray]:
         """Scene_mesh/<scene>.obj -> vertices (V, 3) float32 m (world, y-up), faces (F, 3) int64."""
-        from trumans_vision.io import read_obj
-
-        path = self.path("Scene_mesh", f"{scene}.obj")
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: scene mesh not found")
-        m = read_obj(path)
-        return m.vertices, m.faces
+        return self._mesh(self.path("Scene_mesh", f"{scene}.obj"), "scene mesh")
 
     def occupancy(self, scene: str) -> np.ndarray:
         """Scene/<scene>.npy -> (300, 100, 400) bool occupancy over x [-3,3], y [0,2], z [-4,4], 2 cm voxels."""
         path = self.path("Scene", f"{scene}.npy")
         if not path.is_file():
             raise FileNotFoundError(f"{path}: scene occupancy grid not found")
-        g = _load_npy(path, mmap=True)
+        g = load_npy(path, mmap=True)
         if tuple(g.shape) != GRID_SHAPE:
             raise DataError(f"{path}: expected occupancy shape {GRID_SHAPE}, got {g.shape}")
         return np.asarray(g).astype(bool)
@@ -635,11 +271,9 @@ class TrumansRelease:
 
     # ---- objects ----------------------------------------------------------------------------------
     def _mesh(self, path: Path, what: str) -> tuple[np.ndarray, np.ndarray]:
-        from trumans_vision.io import read_obj
+        from trumans_vision.io import read_mesh
 
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: {what} not found")
-        m = read_obj(path)
+        m = read_mesh(path, what)
         return m.vertices, m.faces
 
     def chair_mesh(self, name: str) -> tuple[np.ndarray, np.ndarray]:
@@ -649,7 +283,7 @@ class TrumansRelease:
     def chair_points(self, name: str) -> np.ndarray:
         """Object_chairs/Object/<name>.npy -> (P, 3) float32 point set in object coordinates."""
         path = self.path("Object_chairs", "Object", f"{name}.npy")
-        p = np.asarray(_load_npy(path, mmap=False), dtype=np.float32)
+        p = np.asarray(load_npy(path, mmap=False), dtype=np.float32)
         if p.ndim != 2 or p.shape[1] != 3:
             raise DataError(f"{path}: expected chair points (P, 3), got {p.shape}")
         return p
@@ -710,50 +344,17 @@ class TrumansRelease:
             raise KeyError(f"object tracks exist only for original segments; use {base_name(segment)!r} "
                            f"for {segment!r}")
         path = self.path("Object_all", "Object_pose", f"{segment}.npy")
-        if not path.is_file():
-            raise FileNotFoundError(f"{path}: object pose file not found")
-        raw = path.read_bytes()
-        if raw[:6] == b"\x93NUMPY":
-            x = _load_npy(path, mmap=False)
-            d = x.item() if isinstance(x, np.ndarray) and x.ndim == 0 else x
-        else:
-            from trumans_vision.io import safe_loads
-
-            d = safe_loads(raw, source=str(path))
-        if not isinstance(d, dict):
-            raise DataError(f"{path}: expected a pickled dict of object tracks, got {type(d).__name__}")
-        out = {}
-        for name, tr in d.items():
-            if not isinstance(tr, dict) or "location" not in tr or "rotation" not in tr:
-                raise DataError(f"{path}: object {name!r} lacks 'location'/'rotation'")
-            loc = np.asarray(tr["location"], dtype=np.float64).reshape(-1, 3)
-            rot = np.asarray(tr["rotation"], dtype=np.float64).reshape(-1, 3)
-            if len(loc) != len(rot):
-                raise DataError(f"{path}: object {name!r} has {len(loc)} locations and {len(rot)} rotations")
-            out[str(name)] = ObjectTrack(str(name), loc, rot)
-        return out
+        return {name: ObjectTrack(name, loc, rot) for name, (loc, rot) in load_object_pose(path).items()}
 
     def posed_objects(self, frame: int, *, chairs: bool = True, tracks: bool = True) -> list[PosedObject]:
-        """Every object placed in global frame ``frame``: present chairs (finite transforms only; a
-        non-finite one raises a one-line DataError naming object_mat.npy) and the Object_pose tracks of the
-        frame's segment (row ``frame_id[frame]``; an augmented copy uses its base's tracks, as its motion
-        is the base's). Meshes are read once per name and cached."""
+        """Every object placed in global frame ``frame``, sorted by name (:func:`segment_object_poses`, the
+        one posing path the renderers use too): present chairs and the Object_pose tracks of the frame's
+        segment (an augmented copy uses its base's). Meshes are read once per name and cached."""
         out: list[PosedObject] = []
-        if chairs:
-            for c in self.chairs(frame, strict=True):
-                v, f = self._cached_mesh("chair", c.name)
-                out.append(PosedObject(c.name, "chair", c.transform, _apply(c.transform, v), f))
-        if tracks:
-            seg = self.segment_of(frame)
-            path = self.path("Object_all", "Object_pose", f"{seg.base}.npy")
-            if path.is_file():
-                row = int(self.array("frame_id")[frame])
-                for name, tr in self._cached_tracks(seg.base).items():
-                    if not 0 <= row < len(tr.location):
-                        raise DataError(f"{path}: track {name!r} has {len(tr.location)} rows, frame_id is {row}")
-                    T = tr.matrices_at([row])[0]
-                    v, f = self._cached_mesh("object", name)
-                    out.append(PosedObject(name, "object", T, _apply(T, v), f))
+        for o in segment_object_poses(self, self.segment_of(frame), [frame], chairs=chairs, tracks=tracks):
+            if o.present[0]:
+                v, f = self._cached_mesh(o.kind, o.name)
+                out.append(PosedObject(o.name, o.kind, o.poses[0], apply_transform(o.poses[0], v), f))
         return out
 
     def _cached_mesh(self, kind: str, name: str):
@@ -843,8 +444,7 @@ class TrumansRelease:
 
     # ---- cameras ---------------------------------------------------------------------------------
     def video_cameras(self, segment: str, *, pelvis_rest=None, K=None):
-        """The video camera per frame of ``segment`` (see :func:`trumans_cameras.follow_cameras`)."""
-        from trumans_vision.loaders.trumans_cameras import follow_cameras
+        """The video camera per frame of ``segment`` (see :func:`trumans_vision.cameras.follow_cameras`)."""
+        from trumans_vision.cameras import follow_cameras
 
         return follow_cameras(self, segment, pelvis_rest=pelvis_rest, K=K)
-

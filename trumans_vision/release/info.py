@@ -14,14 +14,9 @@ from pathlib import Path
 import numpy as np
 
 from trumans_vision._checks import DataError
-from trumans_vision.loaders.trumans import (
-    FRAME_ARRAYS,
-    GRID_SHAPE,
-    NUM_CHAIR_NAMES,
-    NUM_OBJECT_SLOTS,
-    OTHER_ARRAYS,
-    TrumansRelease,
-)
+
+from .conventions import FRAME_ARRAYS, GRID_SHAPE, NUM_CHAIR_NAMES, NUM_OBJECT_SLOTS, OTHER_ARRAYS
+from .reader import TrumansRelease
 
 __all__ = ["ReleaseReport", "inspect_release"]
 

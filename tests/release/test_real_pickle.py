@@ -7,7 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from trumans_vision.loaders.trumans import PICKLE_KEYS, load_smplx_result
+from trumans_vision.release import PICKLE_KEYS, load_smplx_result
 
 REAL = Path(__file__).resolve().parents[2] / ".." / "shared" / "real"
 PKL = REAL / "2023-02-12@22-16-01_smplx_results.pkl"

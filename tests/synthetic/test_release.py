@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 import torch
 
-from trumans_vision.loaders.trumans import TrumansRelease
-from trumans_vision.renderers import synth_scenes as sc
-from trumans_vision.renderers.synth import synth_release
+from trumans_vision.release import TrumansRelease
+from trumans_vision.synthetic import shapes as sc
+from trumans_vision.synthetic import synth_release
 
 
 @pytest.fixture(scope="module")
@@ -130,7 +130,7 @@ def test_hand_on_the_table(rel, posed, trumans_synth):
 
 
 def test_video_is_rendered_from_the_follow_camera(rel, posed, trumans_synth):
-    from trumans_vision.renderers.synth import COLORS
+    from trumans_vision.synthetic.layout import COLORS
 
     _, j, _ = posed
     for seg in trumans_synth.segments[:2]:

@@ -1,5 +1,10 @@
-"""Cameras for TRUMANS segments: the recovered video camera and the view rigs ``follow``, ``ego``,
-``orbit:N`` and ``file:PATH``, as plain functions returning :class:`Cameras`.
+"""Camera maths and the view rigs of TRUMANS segments (the one camera module): :func:`look_at`,
+:func:`intrinsics_from_fov`, the recovered video camera and the rigs ``follow``, ``ego``, ``orbit:N``
+(pulled in front of walls) and ``file:PATH``, as plain numpy functions returning :class:`Cameras`.
+Rotation conversions go through :mod:`trumans_vision.geometry` (kornia); the body's move into a camera
+is :func:`trumans_vision.geometry.move_body_to_camera`.
+
+About 500 lines on purpose: one vocabulary (camera maths + rigs) that callers import as one.
 
 Conventions: world y-up metres; OpenCV camera axes (x right, y down, z forward); ``world_to_cam`` 4x4 with
 ``X_cam = R X_world + t``; ``K`` 3x3; pixel centres at integer + 0.5.
@@ -23,6 +28,7 @@ Example::
 
 from __future__ import annotations
 
+import functools
 import logging
 import math
 from dataclasses import dataclass
@@ -37,7 +43,7 @@ log = logging.getLogger(__name__)
 __all__ = [
     "DEFAULT_FOV_X_DEG", "DEFAULT_IMAGE_SIZE", "DEFAULT_K", "VIEW_KINDS", "HEAD_CHAIN", "EGO_OFFSET",
     "Cameras", "ViewSpec", "default_intrinsics", "intrinsics_from_fov", "look_at",
-    "recover_video_camera", "video_root_in_camera", "rest_pelvis", "head_transforms",
+    "recover_video_camera", "video_root_in_camera", "head_transforms", "ego_from_heads", "orbit_eyes",
     "follow_cameras", "ego_cameras", "orbit_cameras_for", "file_cameras",
     "parse_views", "cameras_for_views", "ray_mesh_hits", "pull_in_eyes", "ORBIT_MARGIN", "ORBIT_MIN_DISTANCE",
 ]
@@ -85,7 +91,15 @@ class ViewSpec:
 
 
 def intrinsics_from_fov(fov_x_deg: float, width: int, height: int) -> np.ndarray:
-    """(3, 3) float64 K with square pixels and the principal point at the image centre."""
+    """(3, 3) float64 pinhole K with horizontal field of view ``fov_x_deg``, square pixels, centred.
+
+    ``fx = fy = (W / 2) / tan(fov_x / 2)``, ``cx = W / 2``, ``cy = H / 2`` (pixel centres at +0.5, so the
+    image centre is exactly on the optical axis).
+    """
+    if not 0 < fov_x_deg < 180:
+        raise ValueError(f"fov_x_deg: expected a field of view in (0, 180) degrees, got {fov_x_deg}")
+    if int(width) <= 0 or int(height) <= 0:
+        raise ValueError(f"width, height: expected positive pixel sizes, got {width}x{height}")
     f = (width / 2.0) / math.tan(math.radians(fov_x_deg) / 2.0)
     return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
 
@@ -96,15 +110,19 @@ def default_intrinsics() -> np.ndarray:
 
 
 def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
-    """world_to_cam (..., 4, 4) float64, OpenCV axes: z towards ``target``, y down (against ``up``).
+    """world_to_cam (..., 4, 4) float64 for cameras at ``eye`` (..., 3) looking at ``target`` (world m).
 
-    Same definition as ``trumans_vision.renderers.views.look_at`` (loaders may not import renderers).
+    OpenCV axes: camera z from ``eye`` to ``target``, y "down" (against ``up`` projected on the image
+    plane), x to the right. Raises ValueError when the view direction is parallel to ``up``.
     """
     eye = np.asarray(eye, dtype=np.float64)
     target = np.asarray(target, dtype=np.float64)
     up = np.broadcast_to(np.asarray(up, dtype=np.float64), eye.shape)
     z = target - eye
-    z = z / np.linalg.norm(z, axis=-1, keepdims=True)
+    nz = np.linalg.norm(z, axis=-1, keepdims=True)
+    if np.any(nz < 1e-12):
+        raise ValueError("look_at: eye and target coincide (zero-length view direction)")
+    z = z / nz
     x = np.cross(z, up)
     n = np.linalg.norm(x, axis=-1, keepdims=True)
     if np.any(n < 1e-9):
@@ -119,23 +137,14 @@ def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     return T
 
 
-def _aa_to_R(aa: np.ndarray) -> np.ndarray:
-    """Axis-angle (..., 3) -> (..., 3, 3) float64 (Rodrigues, exact at 0)."""
+def _aa_to_R(aa) -> np.ndarray:
+    """Axis-angle (..., 3) -> (..., 3, 3) float64 through :func:`trumans_vision.geometry.axis_angle_to_matrix`."""
+    import torch
+
+    from trumans_vision.geometry import axis_angle_to_matrix
+
     aa = np.asarray(aa, dtype=np.float64)
-    th = np.linalg.norm(aa, axis=-1, keepdims=True)
-    k = np.where(th > 1e-12, aa / np.maximum(th, 1e-300), 0.0)
-    kx, ky, kz = k[..., 0], k[..., 1], k[..., 2]
-    zero = np.zeros_like(kx)
-    Kx = np.stack([zero, -kz, ky, kz, zero, -kx, -ky, kx, zero], -1).reshape(aa.shape[:-1] + (3, 3))
-    s, c = np.sin(th)[..., None], np.cos(th)[..., None]
-    return np.eye(3) + s * Kx + (1 - c) * (Kx @ Kx)
-
-
-def _R_to_aa(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    R = np.asarray(R, dtype=np.float64)
-    return Rotation.from_matrix(R.reshape(-1, 3, 3)).as_rotvec().reshape(R.shape[:-2] + (3,))
+    return axis_angle_to_matrix(torch.from_numpy(aa.reshape(-1, 3))).numpy().reshape(aa.shape[:-1] + (3, 3))
 
 
 def recover_video_camera(orient_world, transl_world, orient_cam, transl_cam, pelvis_rest) -> np.ndarray:
@@ -160,29 +169,30 @@ def recover_video_camera(orient_world, transl_world, orient_cam, transl_cam, pel
 
 
 def video_root_in_camera(orient_world, transl_world, world_to_cam, pelvis_rest) -> tuple[np.ndarray, np.ndarray]:
-    """Inverse of :func:`recover_video_camera`: the in-camera root (orient (T,3), transl (T,3)) float64."""
-    Rw = _aa_to_R(orient_world)
-    T = np.asarray(world_to_cam, dtype=np.float64)
-    R, t = T[..., :3, :3], T[..., :3, 3]
-    j0 = np.asarray(pelvis_rest, dtype=np.float64).reshape(3)
-    tw = np.asarray(transl_world, dtype=np.float64)
-    orient = _R_to_aa(R @ Rw)
-    transl = (R @ (j0 + tw)[..., None])[..., 0] + t - j0
-    return orient, transl
+    """Inverse of :func:`recover_video_camera`: the in-camera root (orient (T,3), transl (T,3)) float64
+    (:func:`trumans_vision.geometry.move_body_to_camera` on numpy arrays)."""
+    import torch
+
+    from trumans_vision.geometry import move_body_to_camera
+
+    f = lambda x: torch.as_tensor(np.asarray(x, dtype=np.float64))  # noqa: E731
+    orient, transl = move_body_to_camera(f(orient_world), f(transl_world), f(world_to_cam),
+                                         f(pelvis_rest).reshape(3))
+    return orient.numpy(), transl.numpy()
 
 
-_PELVIS_CACHE: dict = {}
+@functools.lru_cache(maxsize=1)
+def _release_body_model():
+    """The release's body model (MALE SMPL-X, mannequin without licensed files), built once per process."""
+    from trumans_vision.body import BodyModel
+
+    return BodyModel("smplx", gender="male")
 
 
-def rest_pelvis(body_model=None) -> np.ndarray:
-    """(3,) float64 rest pelvis J0 of the body model (default: MALE SMPL-X, zero betas)."""
-    if body_model is None:
-        if "male" not in _PELVIS_CACHE:
-            from trumans_vision.body import BodyModel
+def _release_pelvis() -> np.ndarray:
+    from trumans_vision.body import rest_pelvis
 
-            _PELVIS_CACHE["male"] = BodyModel("smplx", gender="male")
-        body_model = _PELVIS_CACHE["male"]
-    return np.asarray(body_model.rest_joints()[0, 0].detach().cpu().numpy(), dtype=np.float64)
+    return rest_pelvis("smplx", "male")
 
 
 def _segment(release, segment):
@@ -197,7 +207,7 @@ def follow_cameras(release, segment, *, pelvis_rest=None, K=None) -> Cameras:
     MALE SMPL-X rest pelvis; ``K`` defaults to DEFAULT_K.
     """
     seg = _segment(release, segment)
-    j0 = rest_pelvis() if pelvis_rest is None else np.asarray(pelvis_rest, dtype=np.float64)
+    j0 = _release_pelvis() if pelvis_rest is None else np.asarray(pelvis_rest, dtype=np.float64)
     w = release.smplx_result(seg.name, in_cam=False)
     c = release.smplx_result(seg.name, in_cam=True)
     fid = np.asarray(release.array("frame_id")[seg.start:seg.stop], dtype=np.int64)
@@ -236,6 +246,16 @@ EGO_OFFSET = (0.0, 0.09, 0.12)
 forward, i.e. just in front of the eyes, so the camera sits outside the head mesh."""
 
 
+def ego_from_heads(heads, offset=EGO_OFFSET) -> np.ndarray:
+    """world_to_cam (T, 4, 4) float64 of cameras fixed to heads (T, 4, 4) head-to-world (+z forward, +y up):
+    at the head origin plus ``offset`` (x, y, z) m in the head frame, looking along the head's +z, image
+    up = head +y."""
+    H = np.asarray(heads, dtype=np.float64).reshape(-1, 4, 4)
+    fwd, up = H[:, :3, 2], H[:, :3, 1]
+    eye = H[:, :3, 3] + H[:, :3, :3] @ np.asarray(offset, dtype=np.float64)
+    return look_at(eye, eye + fwd, up)
+
+
 def ego_cameras(release, segment, *, body_model=None, K=None, offset=EGO_OFFSET) -> Cameras:
     """Ego view from the head: camera at the head joint plus ``offset`` (x, y, z) metres in the head frame
     (+z forward, +y up; ``(0, 0, 0)`` = exactly at the joint), looking along the head's forward (+z) axis,
@@ -243,15 +263,11 @@ def ego_cameras(release, segment, *, body_model=None, K=None, offset=EGO_OFFSET)
     """
     seg = _segment(release, segment)
     if body_model is None:
-        rest_pelvis()
-        body_model = _PELVIS_CACHE["male"]
+        body_model = _release_body_model()
     rj = body_model.rest_joints()[0].detach().cpu().numpy()
     fr = np.arange(seg.start, seg.stop)
     p = release.body_params(fr)
-    H = head_transforms(p["body_pose"], p["global_orient"], p["transl"], rj)
-    fwd, up = H[:, :3, 2], H[:, :3, 1]
-    eye = H[:, :3, 3] + H[:, :3, :3] @ np.asarray(offset, dtype=np.float64)
-    T = look_at(eye, eye + fwd, up)
+    T = ego_from_heads(head_transforms(p["body_pose"], p["global_orient"], p["transl"], rj), offset)
     return Cameras("ego", default_intrinsics() if K is None else np.asarray(K, np.float64), T,
                    fr.astype(np.int64))
 
@@ -365,6 +381,18 @@ def _segment_obstacles(release, seg) -> tuple[np.ndarray, np.ndarray]:
     return np.concatenate(verts), np.concatenate(faces)
 
 
+def orbit_eyes(centre, n: int, *, radius: float = 2.2, height: float = 1.6) -> np.ndarray:
+    """(n, 3) float64 nominal orbit eyes: on a circle of ``radius`` m about the vertical through ``centre``
+    (3,), at ABSOLUTE world height ``height`` m; eye k at angle 2 pi k / n from +z about the y axis."""
+    if int(n) < 1:
+        raise ValueError(f"orbit: expected N >= 1, got {n}")
+    if not radius > 0:
+        raise ValueError(f"radius: expected a positive distance in metres, got {radius}")
+    c = np.asarray(centre, dtype=np.float64).reshape(3)
+    a = 2 * math.pi * np.arange(n) / n
+    return np.stack([c[0] + radius * np.sin(a), np.full(n, float(height)), c[2] + radius * np.cos(a)], 1)
+
+
 def orbit_cameras_for(release, segment, n: int, *, radius: float = 2.2, height: float = 1.6,
                       K=None, keep_inside: bool = True, margin: float = ORBIT_MARGIN,
                       min_distance: float = ORBIT_MIN_DISTANCE) -> list[Cameras]:
@@ -384,8 +412,7 @@ def orbit_cameras_for(release, segment, n: int, *, radius: float = 2.2, height: 
     seg = _segment(release, segment)
     c = np.asarray(release.array("human_joints")[seg.start:seg.stop, 0], dtype=np.float64).mean(0)
     fr = np.arange(seg.start, seg.stop, dtype=np.int64)
-    a = 2 * math.pi * np.arange(n) / n
-    eyes = np.stack([c[0] + radius * np.sin(a), np.full(n, float(height)), c[2] + radius * np.cos(a)], 1)
+    eyes = orbit_eyes(c, n, radius=radius, height=height)
     if keep_inside:
         v, f = _segment_obstacles(release, seg)
         eyes, dist, blocked = pull_in_eyes(c, eyes, v, f, margin=margin, min_distance=min_distance)

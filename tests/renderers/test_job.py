@@ -1,4 +1,4 @@
-"""The regeneration job (renderers.regenerate + renderers.scene) on the synthetic release: contact labels of
+"""The regeneration job (renderers.job, outputs, manifest, scene) on the synthetic release: contact labels of
 the sitting / standing mannequin, the on-disk format, resume after a failure, sharding, bad input."""
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def two_segments(trumans_synth):
 @pytest.fixture(scope="module")
 def full(trumans_synth, two_segments, tmp_path_factory, body):
     """One uninterrupted, unsharded run (2 segments x 2 frames x 2 views at quarter size)."""
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out = tmp_path_factory.mktemp("full") / "out"
     render_release(trumans_synth.root, out, segments=two_segments, body_model=body, **FAST)
@@ -72,7 +72,7 @@ def _phase_frames(seg: dict, phase: str) -> np.ndarray:
 def test_sitting_mannequin_touches_the_seat_not_with_the_head(trumans_synth, body):
     from trumans_vision.body import body_part_vertices
     from trumans_vision.contact.sdf import signed_distances
-    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.release import TrumansRelease
     from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(trumans_synth.root)
@@ -103,7 +103,7 @@ def test_sitting_mannequin_touches_the_seat_not_with_the_head(trumans_synth, bod
 
 def test_standing_soles_touch_the_floor(trumans_synth, body):
     from trumans_vision.body import body_part_vertices
-    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.release import TrumansRelease
     from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(trumans_synth.root)
@@ -124,7 +124,7 @@ def test_standing_soles_touch_the_floor(trumans_synth, body):
 
 
 def test_vertex_one_cm_inside_the_chair_is_negative(trumans_synth, body):
-    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.release import TrumansRelease
     from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(trumans_synth.root)
@@ -182,7 +182,7 @@ def test_format_on_disk(full, trumans_synth, two_segments):
 
 # ------------------------------------------------------------------------------------------ resume / shard
 def test_failure_then_rerun_gives_identical_files(full, trumans_synth, two_segments, tmp_path, monkeypatch, body):
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out = tmp_path / "out"
     monkeypatch.setenv("TRUMANS_VISION_FAIL_AFTER", "1")
@@ -207,7 +207,7 @@ def test_sigkill_then_rerun_gives_identical_files(full, trumans_synth, two_segme
     import sys
     import time
 
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "trumans_vision", "render", str(trumans_synth.root), str(out), "--quiet",
@@ -228,7 +228,7 @@ def test_sigkill_then_rerun_gives_identical_files(full, trumans_synth, two_segme
 
 
 def test_union_of_two_shards_equals_unsharded(full, trumans_synth, two_segments, tmp_path, body):
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out = tmp_path / "out"
     a = render_release(trumans_synth.root, out, segments=two_segments, body_model=body, shard=(0, 2), **FAST)
@@ -238,7 +238,7 @@ def test_union_of_two_shards_equals_unsharded(full, trumans_synth, two_segments,
 
 
 def test_shard_parsing_and_env(monkeypatch):
-    from trumans_vision.renderers.regenerate import parse_shard, shard_from_env
+    from trumans_vision.renderers.job import parse_shard, shard_from_env
 
     assert parse_shard("1/4") == (1, 4) and parse_shard(None) == (0, 1)
     for bad in ("4/4", "a/b", "1"):

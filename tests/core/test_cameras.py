@@ -10,15 +10,15 @@ import shutil
 import numpy as np
 import pytest
 
-from trumans_vision.io import write_obj
-from trumans_vision.loaders.trumans import TrumansRelease
-from trumans_vision.loaders.trumans_cameras import (
+from trumans_vision.cameras import (
     ORBIT_MARGIN,
     ORBIT_MIN_DISTANCE,
     orbit_cameras_for,
     pull_in_eyes,
     ray_mesh_hits,
 )
+from trumans_vision.io import write_obj
+from trumans_vision.release import TrumansRelease
 
 _CUBE_V = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0], [0, 0, 1], [1, 0, 1], [1, 1, 1], [0, 1, 1]], float)
 _CUBE_F = np.array([[0, 2, 1], [0, 3, 2], [4, 5, 6], [4, 6, 7], [0, 1, 5], [0, 5, 4],
@@ -141,11 +141,11 @@ def test_orbit_cameras_in_a_box_room(box_release):
 
 def test_orbit_camera_against_a_wall_warns(box_release, caplog):
     rel, seg, c = box_release
-    with caplog.at_level(logging.WARNING, logger="trumans_vision.loaders.trumans_cameras"):
+    with caplog.at_level(logging.WARNING, logger="trumans_vision.cameras"):
         cams = orbit_cameras_for(rel, seg, 4, radius=3.0, height=1.6)
     assert not caplog.records
     # with min_distance 1.95 m every ray meets a wall within min_distance + margin (2.04 < 2.1)
-    with caplog.at_level(logging.WARNING, logger="trumans_vision.loaders.trumans_cameras"):
+    with caplog.at_level(logging.WARNING, logger="trumans_vision.cameras"):
         cams = orbit_cameras_for(rel, seg, 4, radius=3.0, height=1.6, min_distance=1.95)
     assert len(caplog.records) == 4 and "orbit_0 of segment" in caplog.records[0].getMessage()
     for cam in cams:  # every wall is 2 m away horizontally, 2.04 m along the ray < 1.95 + 0.15: kept at 1.95

@@ -1,5 +1,8 @@
 """The regeneration job: TRUMANS release -> rendered dataset (views, depth, segmentation, normals, contact).
 
+This module is the loop (selection, sharding, preflight, resume); the file writers are in
+:mod:`.outputs`, the manifest in :mod:`.manifest`, the per-frame geometry in :mod:`.scene`.
+
 Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on disk")::
 
     <out>/manifest.json                 format + version, source release, views, modalities, contact
@@ -34,11 +37,7 @@ for a kill at a random point).
 
 from __future__ import annotations
 
-import contextlib
-import io
-import json
 import os
-import zipfile
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -47,18 +46,12 @@ import numpy as np
 import torch
 
 from trumans_vision._checks import DataError, check_choice
-from trumans_vision.contact.sdf import DEFAULT_CLAMP, DEFAULT_THRESHOLD, pack_labels
+from trumans_vision.contact.sdf import DEFAULT_CLAMP, DEFAULT_THRESHOLD
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "MODALITIES", "RenderSummary", "render_release", "parse_shard",
-           "shard_from_env", "read_manifest", "merge_manifest", "save_npz", "frame_file"]
+from .manifest import check_header, job_header, merge_header_views, merge_manifest, read_manifest, write_segment_entry
+from .outputs import MODALITIES, remove_stale_temporaries, render_views, write_body, write_contact, write_view_files
 
-FORMAT = "trumans-vision-rendered"
-FORMAT_VERSION = 1
-MODALITIES = ("rgb", "depth", "seg", "normal")
-_EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
-JPEG_QUALITY = 95
-_HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
-                "contact", "contact_threshold", "contact_clamp", "every", "scale", "body_model", "gender")
+__all__ = ["RenderSummary", "render_release", "parse_shard", "shard_from_env", "preflight"]
 
 
 @dataclass
@@ -70,11 +63,6 @@ class RenderSummary:
     skipped: list[str]
     frames: int
     seconds: float
-
-
-def frame_file(out: Path, segment: str, view: str, modality: str, frame_id: int) -> Path:
-    """Path of one frame's file in the rendered dataset."""
-    return Path(out) / segment / view / modality / f"{int(frame_id):06d}.{_EXT[modality]}"
 
 
 def parse_shard(spec: str | None) -> tuple[int, int]:
@@ -101,80 +89,7 @@ def shard_from_env() -> tuple[int, int]:
     return rank, world
 
 
-def save_npz(path: Path, **arrays) -> Path:
-    """Write an uncompressed ``.npz`` atomically and byte-deterministically (fixed zip timestamps)."""
-    from trumans_vision.io import atomic_write
-
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
-        for name in sorted(arrays):
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            b = io.BytesIO()
-            np.lib.format.write_array(b, np.asanyarray(arrays[name]), allow_pickle=False)
-            zf.writestr(info, b.getvalue())
-    with atomic_write(path) as tmp:
-        tmp.write_bytes(buf.getvalue())
-    return Path(path)
-
-
-def _write_json(path: Path, obj) -> None:
-    from trumans_vision.io import atomic_write_text
-
-    atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True) + "\n")
-
-
-def read_manifest(out: str | Path) -> dict | None:
-    """The merged manifest of ``out`` (None when there is none)."""
-    p = Path(out) / "manifest.json"
-    if not p.is_file():
-        return None
-    try:
-        return json.loads(p.read_text())
-    except json.JSONDecodeError:
-        raise DataError(f"{p}: not a valid manifest (JSON)") from None
-
-
-@contextlib.contextmanager
-def _locked(out: Path):
-    import fcntl
-
-    out.mkdir(parents=True, exist_ok=True)
-    with open(out / ".manifest.lock", "a+") as fh:
-        fcntl.flock(fh, fcntl.LOCK_EX)
-        try:
-            yield
-        finally:
-            fcntl.flock(fh, fcntl.LOCK_UN)
-
-
-def merge_manifest(out: str | Path, header: dict) -> dict:
-    """Re-merge ``manifest.json`` from ``header`` and every ``manifest.d/<seg>.json`` (under a lock)."""
-    out = Path(out)
-    with _locked(out):
-        parts = {}
-        d = out / "manifest.d"
-        if d.is_dir():
-            for p in sorted(d.glob("*.json")):
-                e = json.loads(p.read_text())
-                parts[e["name"]] = e
-        man = dict(header)
-        man["segments"] = {k: parts[k] for k in sorted(parts)}
-        _write_json(out / "manifest.json", man)
-    return man
-
-
-def _check_header(out: Path, header: dict) -> None:
-    old = read_manifest(out)
-    if old is None:
-        return
-    diff = [k for k in _HEADER_KEYS if old.get(k) != header.get(k)]
-    if diff:
-        k = diff[0]
-        raise ValueError(f"{out / 'manifest.json'}: output holds a rendered dataset with other settings "
-                         f"({k}: {old.get(k)!r} there, {header.get(k)!r} asked); choose another OUT")
-
-
-def _preflight(release, seg, frames, views_needing_video: bool) -> None:
+def preflight(release, seg, frames, views_needing_video: bool) -> None:
     """Fail early (one line) on bad input, before anything of the segment is written."""
     scene_obj = release.path("Scene_mesh", f"{seg.scene}.obj")
     if not scene_obj.is_file():
@@ -196,49 +111,6 @@ def _preflight(release, seg, frames, views_needing_video: bool) -> None:
             raise DataError(f"{release.root}: non-finite {k} in segment {seg.name}")
     for fr in frames:
         release.chairs(int(fr), strict=True)
-
-
-def _render_views(geo, views: dict, k: int, modalities, rgb_video, out, seg, fid, torch_faces):
-    """Rasterize frame ``k`` in every view and write the modalities whose files are missing."""
-    import cv2
-
-    from trumans_vision.io import atomic_write, write_exr, write_png16
-    from trumans_vision.renderers import rasterize
-    from trumans_vision.renderers.shading import normal_map, segmentation_image, shade_lambert
-
-    v_world = torch.from_numpy(geo.vertices.astype(np.float32))
-    inst = torch.from_numpy(geo.face_instance)
-    cols = torch.from_numpy(geo.face_colors)
-    for name, cam in views.items():
-        todo = [m for m in modalities if not frame_file(out, seg, name, m, fid).is_file()]
-        if not todo:
-            continue
-        T = torch.from_numpy(cam.world_to_cam[k].astype(np.float32))
-        v_cam = v_world @ T[:3, :3].T + T[:3, 3]
-        K = torch.from_numpy(np.asarray(cam.K, np.float32))
-        frags = rasterize(v_cam, torch_faces, K, image_size=tuple(cam.image_size))
-        for m in todo:
-            path = frame_file(out, seg, name, m, fid)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            if m == "rgb":
-                if name == "follow" and rgb_video is not None:
-                    rgb = rgb_video()
-                    h, w = (int(x) for x in cam.image_size)
-                    if rgb.shape[:2] != (h, w):
-                        rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
-                else:
-                    rgb = shade_lambert(frags, v_cam, torch_faces, face_colors=cols).permute(1, 2, 0).numpy()
-                with atomic_write(path) as tmp:
-                    if not cv2.imwrite(str(tmp), cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR),
-                                       [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
-                        raise OSError(f"{path}: cannot write JPEG")
-            elif m == "depth":
-                write_exr(path, frags.depth.numpy().astype(np.float32))
-            elif m == "seg":
-                write_png16(path, segmentation_image(inst, frags).numpy().astype(np.uint16))
-            elif m == "normal":
-                n = normal_map(frags, v_cam, torch_faces).permute(1, 2, 0).numpy()
-                write_exr(path, n, half=True)
 
 
 def render_release(release_root: str | Path, out: str | Path, *, views: str = "follow,ego,orbit:4",
@@ -268,8 +140,8 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
 
     from tqdm import tqdm
 
-    from trumans_vision.loaders.trumans import TrumansRelease
-    from trumans_vision.loaders.trumans_cameras import cameras_for_views, parse_views
+    from trumans_vision.cameras import cameras_for_views, parse_views
+    from trumans_vision.release import TrumansRelease
 
     from .scene import load_segment_scene
 
@@ -308,15 +180,10 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
 
         body_model = BodyModel("smplx", gender="male")
     pelvis = body_model.rest_joints()[0, 0].detach().cpu().numpy().astype(np.float64)
-    header = {
-        "format": FORMAT, "format_version": FORMAT_VERSION, "source_release": str(Path(release_root).resolve()),
-        "rotation": rotation, "views": view_names, "view_spec": str(views),
-        "modalities": list(modalities), "contact": bool(contact), "contact_threshold": float(threshold),
-        "contact_clamp": float(clamp), "every": int(every), "scale": float(scale), "body_model": "smplx",
-        "gender": getattr(body_model, "gender", "male"), "num_vertices": int(body_model.num_vertices),
-        "mannequin": bool(getattr(body_model, "is_mannequin", False)),
-    }
-    _check_header(out, header)
+    header = job_header(release_root, rotation=rotation, view_names=view_names, view_spec=views,
+                        modalities=modalities, contact=contact, threshold=threshold, clamp=clamp, every=every,
+                        scale=scale, body_model=body_model)
+    check_header(out, header)
     done_dir = out / "manifest.d"
     todo, skipped = [], []
     for seg in mine:
@@ -324,7 +191,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
     plans = []
     for seg in todo:
         frames = np.arange(seg.start, seg.stop, int(every), dtype=np.int64)
-        _preflight(rel, seg, frames, "follow" in view_names and "rgb" in modalities)
+        preflight(rel, seg, frames, "follow" in view_names and "rgb" in modalities)
         plans.append((seg, frames))
     faces_t = body_model.faces.to(torch.int64)
     body_faces = faces_t.cpu().numpy()
@@ -350,15 +217,11 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                 views_k[name] = type(c)(c.name, K, np.asarray(c.world_to_cam)[local], frames, size)
             sc = load_segment_scene(rel, seg, frames, body_faces, contact=contact, cache=cache)
             seg_dir = out / seg.name
-            _remove_stale_temporaries(seg_dir)
+            remove_stale_temporaries(seg_dir)
             header.setdefault("intrinsics", {})
             header.setdefault("image_size", {})
+            write_view_files(seg_dir, views_k, frames, fids, sc.instances)
             for name, c in views_k.items():
-                vd = seg_dir / name
-                vd.mkdir(parents=True, exist_ok=True)
-                save_npz(vd / "cameras.npz", K=np.asarray(c.K, np.float64), world_to_cam=c.world_to_cam,
-                         frames=frames, frame_ids=fids, image_size=np.asarray(c.image_size, np.int64))
-                _write_json(vd / "instances.json", {str(k): v for k, v in sc.instances.items()})
                 header["intrinsics"][name] = np.asarray(c.K, np.float64).tolist()
                 header["image_size"][name] = [int(x) for x in c.image_size]
             params = rel.body_params(frames)
@@ -373,7 +236,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                     k = a + j
                     geo = sc.geometry(k, verts[j])
                     rgb_video = (lambda v=video, f=int(fids[k]): v.read(f)) if video is not None else None
-                    _render_views(geo, views_k, k, modalities, rgb_video, out, seg.name, int(fids[k]),
+                    render_views(geo, views_k, k, modalities, rgb_video, out, seg.name, int(fids[k]),
                                   torch.from_numpy(geo.faces))
                     if contact:
                         signed_all[k] = np.clip(sc.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
@@ -384,16 +247,10 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
             if video is not None:
                 video.close()
             if contact:
-                labels = signed_all.astype(np.float32) < threshold
-                save_npz(seg_dir / "contact.npz", labels=pack_labels(labels), signed=signed_all, frames=frames,
-                         frame_ids=fids, threshold=np.float32(threshold), clamp=np.float32(clamp),
-                         num_vertices=np.int64(body_model.num_vertices))
-            save_npz(seg_dir / "body.npz", frames=frames, frame_ids=fids, pelvis_rest=pelvis,
-                     body_model=np.array("smplx"), gender=np.array(header["gender"]),
-                     **{k: v.astype(np.float32) for k, v in params.items()})
-            entry = {"name": seg.name, "scene": seg.scene, "num_frames": int(len(frames)),
-                     "frame_ids": [int(x) for x in fids], "views": view_names, "complete": True}
-            _write_json(done_dir / f"{seg.name}.json", entry)
+                write_contact(seg_dir, signed_all, frames, fids, threshold=threshold, clamp=clamp,
+                              num_vertices=body_model.num_vertices)
+            write_body(seg_dir, params, frames, fids, pelvis_rest=pelvis, gender=header["gender"])
+            write_segment_entry(out, seg, fids, view_names)
             merge_manifest(out, header)
             rendered.append(seg.name)
     finally:
@@ -403,23 +260,5 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
         if old is not None:
             header.setdefault("intrinsics", old.get("intrinsics", {}))
             header.setdefault("image_size", old.get("image_size", {}))
-    _merge_header_views(out, header)
+    merge_header_views(out, header)
     return RenderSummary(out, rendered, [s.name for s in skipped], written, time.perf_counter() - t0)
-
-
-def _remove_stale_temporaries(seg_dir: Path) -> None:
-    """Delete temporary files a killed run left behind (atomic_write names them ``.<name>.*.tmp<ext>``)."""
-    if seg_dir.is_dir():
-        for p in seg_dir.rglob(".*.tmp*"):
-            if p.is_file():
-                p.unlink()
-
-
-def _merge_header_views(out: Path, header: dict) -> None:
-    """Final merge; keeps intrinsics written by other shards (same settings, so the same values)."""
-    old = read_manifest(out) or {}
-    for key in ("intrinsics", "image_size"):
-        merged = dict(old.get(key, {}))
-        merged.update(header.get(key, {}))
-        header[key] = merged
-    merge_manifest(out, header)

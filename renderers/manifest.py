@@ -1,0 +1,108 @@
+"""The rendered dataset's manifest: ``<out>/manifest.d/<seg>.json`` per complete segment and their merge
+``<out>/manifest.json`` (rebuilt under an exclusive lock on ``<out>/.manifest.lock``, so concurrent shards never
+lose each other's entries); the job header and the check that a resumed run uses the same settings."""
+
+from __future__ import annotations
+
+import contextlib
+import json
+from pathlib import Path
+
+from trumans_vision._checks import DataError
+
+__all__ = ["FORMAT", "FORMAT_VERSION", "HEADER_KEYS", "job_header", "read_manifest", "merge_manifest",
+           "check_header", "merge_header_views", "write_json", "write_segment_entry"]
+
+FORMAT = "trumans-vision-rendered"
+FORMAT_VERSION = 1
+HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
+               "contact", "contact_threshold", "contact_clamp", "every", "scale", "body_model", "gender")
+"""Keys that must match between a resumed run and the manifest already in ``out``."""
+
+
+def job_header(release_root, *, rotation: str, view_names: list[str], view_spec: str, modalities, contact: bool,
+               threshold: float, clamp: float, every: int, scale: float, body_model) -> dict:
+    """The manifest header of one job (everything but the per-view intrinsics and image sizes)."""
+    return {
+        "format": FORMAT, "format_version": FORMAT_VERSION, "source_release": str(Path(release_root).resolve()),
+        "rotation": rotation, "views": view_names, "view_spec": str(view_spec),
+        "modalities": list(modalities), "contact": bool(contact), "contact_threshold": float(threshold),
+        "contact_clamp": float(clamp), "every": int(every), "scale": float(scale), "body_model": "smplx",
+        "gender": getattr(body_model, "gender", "male"), "num_vertices": int(body_model.num_vertices),
+        "mannequin": bool(getattr(body_model, "is_mannequin", False)),
+    }
+
+
+def write_json(path: Path, obj) -> None:
+    from trumans_vision.io import atomic_write_text
+
+    atomic_write_text(path, json.dumps(obj, indent=1, sort_keys=True) + "\n")
+
+
+def read_manifest(out: str | Path) -> dict | None:
+    """The merged manifest of ``out`` (None when there is none)."""
+    p = Path(out) / "manifest.json"
+    if not p.is_file():
+        return None
+    try:
+        return json.loads(p.read_text())
+    except json.JSONDecodeError:
+        raise DataError(f"{p}: not a valid manifest (JSON)") from None
+
+
+@contextlib.contextmanager
+def _locked(out: Path):
+    import fcntl
+
+    out.mkdir(parents=True, exist_ok=True)
+    with open(out / ".manifest.lock", "a+") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def merge_manifest(out: str | Path, header: dict) -> dict:
+    """Re-merge ``manifest.json`` from ``header`` and every ``manifest.d/<seg>.json`` (under a lock)."""
+    out = Path(out)
+    with _locked(out):
+        parts = {}
+        d = out / "manifest.d"
+        if d.is_dir():
+            for p in sorted(d.glob("*.json")):
+                e = json.loads(p.read_text())
+                parts[e["name"]] = e
+        man = dict(header)
+        man["segments"] = {k: parts[k] for k in sorted(parts)}
+        write_json(out / "manifest.json", man)
+    return man
+
+
+def check_header(out: Path, header: dict) -> None:
+    """Stop (ValueError, one line) when ``out`` holds a rendered dataset with other settings."""
+    old = read_manifest(out)
+    if old is None:
+        return
+    diff = [k for k in HEADER_KEYS if old.get(k) != header.get(k)]
+    if diff:
+        k = diff[0]
+        raise ValueError(f"{out / 'manifest.json'}: output holds a rendered dataset with other settings "
+                         f"({k}: {old.get(k)!r} there, {header.get(k)!r} asked); choose another OUT")
+
+
+def merge_header_views(out: Path, header: dict) -> None:
+    """Final merge; keeps intrinsics written by other shards (same settings, so the same values)."""
+    old = read_manifest(out) or {}
+    for key in ("intrinsics", "image_size"):
+        merged = dict(old.get(key, {}))
+        merged.update(header.get(key, {}))
+        header[key] = merged
+    merge_manifest(out, header)
+
+
+def write_segment_entry(out: Path, seg, frame_ids, view_names: list[str]) -> None:
+    """``manifest.d/<seg>.json``: written last, it marks the segment complete."""
+    entry = {"name": seg.name, "scene": seg.scene, "num_frames": int(len(frame_ids)),
+             "frame_ids": [int(x) for x in frame_ids], "views": view_names, "complete": True}
+    write_json(Path(out) / "manifest.d" / f"{seg.name}.json", entry)
