@@ -68,7 +68,7 @@ def write_report(report, *, title: str = "trumans-vision label check") -> Path:
     from trumans_vision.io import atomic_write_text
 
     from .plots import score_histogram
-    from .run import frame_dict
+    from .results import frame_dict
 
     out = Path(report.out_dir)
     names = _used_scores(report)
