@@ -1,10 +1,16 @@
-"""The regeneration job's outputs are byte-identical to those of commit e8f4b05 (before the issue-12 speed-ups)
-on the synthetic release, except for the deliberate changes listed in CHANGES (golden digests written by
-``tests/renderers/golden/job_digests.py`` at that commit)."""
+"""The regeneration job's outputs are byte-identical to those of the code before the issue-12 work on the
+synthetic release, except for the deliberate changes listed in CHANGES.
+
+``golden/job_digests.json``: digests written by ``tests/renderers/golden/job_digests.py`` with main at
+c24409c (the issue-10 layout, issue-12 kernels not yet merged; at e8f4b05 the same except the float64
+rounding of some ``cameras.npz`` poses, which the issue-10 camera move changed). ``golden/job_digests_changed.json``:
+the new digests of the files a deliberate change touched, nothing else."""
 
 from __future__ import annotations
 
+import fnmatch
 import json
+import sys
 from pathlib import Path
 
 import pytest
@@ -12,12 +18,10 @@ import pytest
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 GOLDEN = Path(__file__).parent / "golden"
-# Deliberate changes since e8f4b05, whose digests were re-generated (every other file still has the digest
-# written at e8f4b05; see the git history of job_digests.json):
+# Deliberate changes: file pattern -> why (their digests are in job_digests_changed.json)
 CHANGES = {
-    "<view>/normal/*.exr": "normals turned towards the camera by the sign of n . view ray instead of n_z "
-                           "(wrong at grazing angles near the edge of a wide view); shaded RGB is unchanged "
-                           "(two-sided |n . l|)",
+    "*/normal/*.exr": "normals turned towards the camera by the sign of n . view ray instead of n_z (wrong at "
+                      "grazing angles near the edge of a wide view); shaded RGB is unchanged (two-sided |n . l|)",
 }
 
 
@@ -29,16 +33,19 @@ def body():
 
 
 def test_outputs_identical_to_the_golden_commit(trumans_synth, tmp_path, body):
-    import sys
-
     sys.path.insert(0, str(GOLDEN))
     try:
         from job_digests import render_all
     finally:
         sys.path.remove(str(GOLDEN))
-    want = json.loads((GOLDEN / "job_digests.json").read_text())
+    base = json.loads((GOLDEN / "job_digests.json").read_text())
+    changed = json.loads((GOLDEN / "job_digests_changed.json").read_text())
     got = render_all(trumans_synth.root, tmp_path, body)
-    for run in want:
-        assert sorted(got[run]) == sorted(want[run]), run
-        diff = [k for k in want[run] if got[run][k] != want[run][k]]
-        assert not diff, f"{run}: {len(diff)} files differ from the golden commit, e.g. {diff[:4]}"
+    for run in base:
+        assert sorted(got[run]) == sorted(base[run]), run
+        deliberate = [k for k in base[run] if any(fnmatch.fnmatch(k, pat) for pat in CHANGES)]
+        assert set(changed[run]) <= set(deliberate), run          # only files of a listed change differ
+        for k in base[run]:
+            want = changed[run][k] if k in changed[run] else base[run][k]
+            assert got[run][k] == want, f"{run}: {k} differs from the golden digest"
+        assert any(changed[run][k] != base[run][k] for k in changed[run])       # the change is real

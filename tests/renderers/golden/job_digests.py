@@ -1,7 +1,7 @@
 """Digests of a regeneration job's outputs on the synthetic release, to prove later commits byte-identical.
 
-``job_digests.json`` beside this file was written by ``python tests/renderers/golden/job_digests.py`` at
-commit e8f4b05 (before the issue-12 speed-ups); ``tests/renderers/test_job_identity.py`` re-renders the
+``job_digests.json`` beside this file was written by ``python tests/renderers/golden/job_digests.py`` with
+main at c24409c (before the issue-12 work); ``tests/renderers/test_job_identity.py`` re-renders the
 same runs with the current code and compares. Digest = sha256 of the file's bytes, except EXR (decoded
 pixels: OpenImageIO stamps a DateTime into every header) and manifest.json (without the absolute
 ``source_release`` path). Deliberate changes since then are listed in ``CHANGES`` of the test.
@@ -47,8 +47,8 @@ def run_kwargs(name: str, segment_names: list[str]) -> dict:
 
 
 def render_all(release: Path, out: Path, body_model, **extra) -> dict[str, dict[str, str]]:
-    from trumans_vision.loaders.trumans import TrumansRelease
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.release import TrumansRelease
+    from trumans_vision.renderers.job import render_release
 
     names = [s.name for s in TrumansRelease(release).segments]
     res = {}
@@ -66,7 +66,7 @@ def main() -> None:
     import torch
 
     from trumans_vision.body import BodyModel
-    from trumans_vision.renderers.synth import synth_release
+    from trumans_vision.synthetic import synth_release
 
     warnings.simplefilter("ignore")
     torch.set_num_threads(1)
