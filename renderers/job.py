@@ -26,18 +26,22 @@ complete segments and, inside an incomplete one, re-renders only the frames whos
 (outputs are deterministic, so the result is byte-identical to an uninterrupted run). A run whose
 settings differ from an existing output's manifest stops before writing anything.
 
-Sharding: the selected segments (release order) are dealt round-robin, segment ``i`` to shard
-``i % N``; ``shard=(i, N)`` or, under ``torchrun``, ``RANK``/``WORLD_SIZE``. Shards write disjoint
-segment folders and their own ``manifest.d`` entries; ``manifest.json`` is re-merged from all entries
-under an exclusive file lock, so concurrent shards never lose each other's entries.
+Sharding (:mod:`.shards`): the selected segments are dealt by frame counts (longest first, each to the
+shard with the fewest frames; deterministic, disjoint), shard ``(i, N)`` from ``shard=``, torchrun's
+``RANK``/``WORLD_SIZE`` or Slurm's task ids. Shards write disjoint segment folders and their own
+``manifest.d`` entries; ``manifest.json`` is re-merged from all entries under an exclusive file lock, so
+concurrent shards never lose each other's entries.
 
-Testing hook: ``TRUMANS_VISION_FAIL_AFTER=N`` makes the job raise after writing N frames (a stand-in
-for a kill at a random point).
+Speed (:mod:`.frames`): static scene state cached per segment, the body posed for chunks of frames, one
+pixel-normal pass per view, contact on the job's device; JPEG / EXR / PNG encoding and fsync run on a
+small writer pool (:class:`~trumans_vision.io.writer_pool.WriterPool`, bounded queue) that overlaps the
+next frame's compute. The pool is flushed before a segment's ``manifest.d`` entry is written, and the
+first write error stops the job (files are atomic, so none is partial). ``device="cuda"``: body posing,
+rasterization, shading and contact on the GPU, only encoding on the CPU.
 """
 
 from __future__ import annotations
 
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,7 +53,8 @@ from trumans_vision._checks import DataError, check_choice
 from trumans_vision.contact.sdf import DEFAULT_CLAMP, DEFAULT_THRESHOLD
 
 from .manifest import check_header, job_header, merge_header_views, merge_manifest, read_manifest, write_segment_entry
-from .outputs import MODALITIES, remove_stale_temporaries, render_views, write_body, write_contact, write_view_files
+from .outputs import MODALITIES, remove_stale_temporaries, write_body, write_contact, write_view_files
+from .shards import balanced_shards, parse_shard, shard_from_env
 
 __all__ = ["RenderSummary", "render_release", "parse_shard", "shard_from_env", "preflight"]
 
@@ -63,30 +68,6 @@ class RenderSummary:
     skipped: list[str]
     frames: int
     seconds: float
-
-
-def parse_shard(spec: str | None) -> tuple[int, int]:
-    """``"i/N"`` -> (i, N) with 0 <= i < N; None -> (0, 1)."""
-    if spec is None:
-        return 0, 1
-    try:
-        a, b = (int(x) for x in str(spec).split("/"))
-    except ValueError:
-        raise ValueError(f"shard: expected i/N (e.g. 0/2), got {spec!r}") from None
-    if not (b >= 1 and 0 <= a < b):
-        raise ValueError(f"shard: expected 0 <= i < N, got {spec!r}")
-    return a, b
-
-
-def shard_from_env() -> tuple[int, int]:
-    """(RANK, WORLD_SIZE) from the environment (torchrun), (0, 1) when unset."""
-    try:
-        rank, world = int(os.environ.get("RANK", "0")), int(os.environ.get("WORLD_SIZE", "1"))
-    except ValueError:
-        raise ValueError("RANK/WORLD_SIZE: expected integers") from None
-    if not (world >= 1 and 0 <= rank < world):
-        raise ValueError(f"RANK/WORLD_SIZE: expected 0 <= RANK < WORLD_SIZE, got {rank}/{world}")
-    return rank, world
 
 
 def preflight(release, seg, frames, views_needing_video: bool) -> None:
@@ -118,7 +99,8 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                    threshold: float = DEFAULT_THRESHOLD, clamp: float = DEFAULT_CLAMP, every: int = 1,
                    segments: Sequence[str] | None = None, shard: tuple[int, int] | None = None,
                    rotation: str = "official", scale: float = 1.0, body_model=None,
-                   progress: bool = True) -> RenderSummary:
+                   progress: bool = True, device: str | torch.device = "cpu", writers: int = 2,
+                   body_chunk: int = 16) -> RenderSummary:
     """Render ``views`` x ``modalities`` (+ contact) of a TRUMANS release into ``out``.
 
     Args:
@@ -130,20 +112,23 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
             clamped to [-clamp, clamp] m, float16).
         every: render every K-th frame of each segment (local index 0, K, 2K, ...).
         segments: segment names to render (default all, in release order).
-        shard: (i, N): render segments i, i + N, ... of the selection (default: RANK/WORLD_SIZE).
+        shard: (i, N): render shard i of N of the selection, dealt by frame counts (default: RANK/WORLD_SIZE,
+            else Slurm's SLURM_PROCID/SLURM_NTASKS and array task ids, see :mod:`.shards`).
         rotation: chair-matrix reading passed to TrumansRelease.
         scale: image scale for every view (K scaled, image size rounded; the follow video frame is
             resized with area averaging), e.g. 0.25 for quick previews and tests.
         body_model: a ``trumans_vision.body.BodyModel`` (default MALE SMPL-X, as the official code).
+        device: where body posing, rasterization, shading and contact run (``"cpu"``, ``"cuda"``, ...).
+        writers: writer threads for encoding + fsync (0: write inline).
+        body_chunk: frames posed per body-model call.
     """
     import time
 
     from tqdm import tqdm
 
-    from trumans_vision.cameras import cameras_for_views, parse_views
+    from trumans_vision.cameras import parse_views
+    from trumans_vision.io.writer_pool import WriterPool
     from trumans_vision.release import TrumansRelease
-
-    from .scene import load_segment_scene
 
     t0 = time.perf_counter()
     out = Path(out)
@@ -174,11 +159,20 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                                  f"(e.g. {', '.join(list(known)[:3])})")
         wanted = set(segments)
         all_segs = [s for s in all_segs if s.name in wanted]
-    mine = all_segs[shard[0]::shard[1]]
+    device = torch.device(device)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise ValueError(f"device: {device} asked but torch sees no CUDA device")
+    lengths = [len(range(s.start, s.stop, int(every))) for s in all_segs]
+    mine = [all_segs[i] for i in balanced_shards(lengths, shard[1])[shard[0]]]
     if body_model is None:
         from trumans_vision.body import BodyModel
 
         body_model = BodyModel("smplx", gender="male")
+    pose_model = body_model                    # cameras use body_model where it is; posing runs on device
+    if body_model.device != device:
+        import copy
+
+        pose_model = copy.deepcopy(body_model).to(device)
     pelvis = body_model.rest_joints()[0, 0].detach().cpu().numpy().astype(np.float64)
     header = job_header(release_root, rotation=rotation, view_names=view_names, view_spec=views,
                         modalities=modalities, contact=contact, threshold=threshold, clamp=clamp, every=every,
@@ -195,64 +189,19 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
         plans.append((seg, frames))
     faces_t = body_model.faces.to(torch.int64)
     body_faces = faces_t.cpu().numpy()
-    fail_after = int(os.environ.get("TRUMANS_VISION_FAIL_AFTER", "0") or 0)
     written = 0
     cache: dict = {}
     total = sum(len(f) for _, f in plans)
     bar = tqdm(total=total, desc=f"render {shard[0]}/{shard[1]}", unit="frame", disable=not progress)
     rendered = []
     try:
-        for seg, frames in plans:
-            fids = np.asarray(rel.array("frame_id")[frames], dtype=np.int64)
-            cams = cameras_for_views(rel, seg, view_specs, body_model=body_model)
-            local = frames - seg.start
-            views_k = {}
-            for name in view_names:
-                c = cams[name]
-                K, size = np.asarray(c.K, np.float64), tuple(int(x) for x in c.image_size)
-                if scale != 1.0:
-                    K = K.copy()
-                    K[:2] *= scale
-                    size = (int(round(size[0] * scale)), int(round(size[1] * scale)))
-                views_k[name] = type(c)(c.name, K, np.asarray(c.world_to_cam)[local], frames, size)
-            sc = load_segment_scene(rel, seg, frames, body_faces, contact=contact, cache=cache)
-            seg_dir = out / seg.name
-            remove_stale_temporaries(seg_dir)
-            header.setdefault("intrinsics", {})
-            header.setdefault("image_size", {})
-            write_view_files(seg_dir, views_k, frames, fids, sc.instances)
-            for name, c in views_k.items():
-                header["intrinsics"][name] = np.asarray(c.K, np.float64).tolist()
-                header["image_size"][name] = [int(x) for x in c.image_size]
-            params = rel.body_params(frames)
-            video = rel.video(seg.name) if ("follow" in views_k and "rgb" in modalities) else None
-            signed_all = np.zeros((len(frames), body_model.num_vertices), np.float16)
-            chunk = 16
-            for a in range(0, len(frames), chunk):
-                with torch.no_grad():
-                    bo = body_model({k: torch.from_numpy(v[a:a + chunk]) for k, v in params.items()})
-                verts = bo.vertices.detach().cpu().numpy()
-                for j in range(len(verts)):
-                    k = a + j
-                    geo = sc.geometry(k, verts[j])
-                    rgb_video = (lambda v=video, f=int(fids[k]): v.read(f)) if video is not None else None
-                    render_views(geo, views_k, k, modalities, rgb_video, out, seg.name, int(fids[k]),
-                                  torch.from_numpy(geo.faces))
-                    if contact:
-                        signed_all[k] = np.clip(sc.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
-                    written += 1
-                    bar.update(1)
-                    if fail_after and written >= fail_after:
-                        raise RuntimeError(f"TRUMANS_VISION_FAIL_AFTER={fail_after}: injected failure")
-            if video is not None:
-                video.close()
-            if contact:
-                write_contact(seg_dir, signed_all, frames, fids, threshold=threshold, clamp=clamp,
-                              num_vertices=body_model.num_vertices)
-            write_body(seg_dir, params, frames, fids, pelvis_rest=pelvis, gender=header["gender"])
-            write_segment_entry(out, seg, fids, view_names)
-            merge_manifest(out, header)
-            rendered.append(seg.name)
+        # about two frames of files in flight: enough to overlap encoding with the next frame, bounded memory
+        with WriterPool(workers=writers, max_pending=2 * max(1, len(view_names) * len(modalities))) as pool:
+            for seg, frames in plans:
+                written += _render_segment(rel, seg, frames, out, header, view_specs, view_names, modalities,
+                                           contact, threshold, clamp, scale, body_model, pose_model, body_faces,
+                                           pelvis, cache, pool, device, body_chunk, bar)
+                rendered.append(seg.name)
     finally:
         bar.close()
     if not plans:
@@ -262,3 +211,62 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
             header.setdefault("image_size", old.get("image_size", {}))
     merge_header_views(out, header)
     return RenderSummary(out, rendered, [s.name for s in skipped], written, time.perf_counter() - t0)
+
+
+def _render_segment(rel, seg, frames, out, header, view_specs, view_names, modalities, contact, threshold, clamp,
+                    scale, body_model, pose_model, body_faces, pelvis, cache, pool, device, body_chunk,
+                    bar) -> int:
+    """Render one segment's frames, then (all its files written) its contact / body arrays and its
+    ``manifest.d`` entry. Returns the number of frames rendered."""
+    from trumans_vision.cameras import cameras_for_views
+
+    from .frames import SegmentRenderer
+    from .scene import load_segment_scene
+
+    fids = np.asarray(rel.array("frame_id")[frames], dtype=np.int64)
+    cams = cameras_for_views(rel, seg, view_specs, body_model=body_model)
+    local = frames - seg.start
+    views_k = {}
+    for name in view_names:
+        c = cams[name]
+        K, size = np.asarray(c.K, np.float64), tuple(int(x) for x in c.image_size)
+        if scale != 1.0:
+            K = K.copy()
+            K[:2] *= scale
+            size = (int(round(size[0] * scale)), int(round(size[1] * scale)))
+        views_k[name] = type(c)(c.name, K, np.asarray(c.world_to_cam)[local], frames, size)
+    sc = load_segment_scene(rel, seg, frames, body_faces, contact=contact, cache=cache)
+    seg_dir = out / seg.name
+    remove_stale_temporaries(seg_dir)
+    header.setdefault("intrinsics", {})
+    header.setdefault("image_size", {})
+    write_view_files(seg_dir, views_k, frames, fids, sc.instances)
+    for name, c in views_k.items():
+        header["intrinsics"][name] = np.asarray(c.K, np.float64).tolist()
+        header["image_size"][name] = [int(x) for x in c.image_size]
+    params = rel.body_params(frames)
+    video = rel.video(seg.name) if ("follow" in views_k and "rgb" in modalities) else None
+    renderer = SegmentRenderer(sc, views_k, modalities, out, device=device, pool=pool)
+    signed_all = np.zeros((len(frames), body_model.num_vertices), np.float16)
+    try:
+        for a in range(0, len(frames), body_chunk):
+            with torch.no_grad():
+                verts = pose_model({k: torch.from_numpy(v[a:a + body_chunk]) for k, v in params.items()}).vertices
+                for j in range(len(verts)):
+                    k = a + j
+                    rgb_video = (lambda v=video, f=int(fids[k]): v.read(f)) if video is not None else None
+                    renderer.render(k, int(fids[k]), verts[j], rgb_video)
+                    if contact:
+                        signed_all[k] = np.clip(renderer.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
+                    bar.update(1)
+    finally:
+        if video is not None:
+            video.close()
+    pool.flush()  # every frame file of the segment exists before its arrays and entry
+    if contact:
+        write_contact(seg_dir, signed_all, frames, fids, threshold=threshold, clamp=clamp,
+                      num_vertices=body_model.num_vertices)
+    write_body(seg_dir, params, frames, fids, pelvis_rest=pelvis, gender=header["gender"])
+    write_segment_entry(out, seg, fids, view_names)
+    merge_manifest(out, header)
+    return len(frames)

@@ -182,15 +182,28 @@ def test_format_on_disk(full, trumans_synth, two_segments):
 
 # ------------------------------------------------------------------------------------------ resume / shard
 def test_failure_then_rerun_gives_identical_files(full, trumans_synth, two_segments, tmp_path, monkeypatch, body):
+    """A crash after the first frame (injected from the test: the second frame's render raises) leaves
+    complete files only; the re-run fills in the rest, identical to an uninterrupted run."""
+    from trumans_vision.renderers import frames
     from trumans_vision.renderers.job import render_release
 
     out = tmp_path / "out"
-    monkeypatch.setenv("TRUMANS_VISION_FAIL_AFTER", "1")
+    real = frames.SegmentRenderer.render
+    calls = []
+
+    def crash_after_one(self, *a, **kw):
+        calls.append(1)
+        if len(calls) > 1:
+            raise RuntimeError("injected failure")
+        return real(self, *a, **kw)
+
+    monkeypatch.setattr(frames.SegmentRenderer, "render", crash_after_one)
     with pytest.raises(RuntimeError, match="injected failure"):
         render_release(trumans_synth.root, out, segments=two_segments, body_model=body, **FAST)
     partial = _tree(out)
     assert not (out / "manifest.json").exists() and any(k.endswith(".jpg") for k in partial)
-    monkeypatch.delenv("TRUMANS_VISION_FAIL_AFTER")
+    assert not [k for k in partial if ".tmp" in k]
+    monkeypatch.undo()
     s = render_release(trumans_synth.root, out, segments=two_segments, body_model=body, **FAST)
     assert s.frames == 4
     assert _tree(out) == _tree(full)
@@ -198,6 +211,29 @@ def test_failure_then_rerun_gives_identical_files(full, trumans_synth, two_segme
     s = render_release(trumans_synth.root, out, segments=two_segments, body_model=body, **FAST)
     assert s.frames == 0 and sorted(s.skipped) == sorted(two_segments)
     assert _tree(out) == _tree(full)
+
+
+def test_failing_write_stops_the_job_with_one_line_and_no_partial_file(trumans_synth, two_segments, tmp_path,
+                                                                       capsys):
+    """A folder nothing can be written into (a stand-in for a full disk): the CLI stops with one line naming
+    it, exit 2; no temporary or partial file anywhere, no manifest entry for the segment."""
+    from tests.fixtures.readonly import read_only_dir
+    from trumans_vision.cli import main
+
+    out = tmp_path / "out"
+    seg = two_segments[0]
+    with read_only_dir(out / seg / "ego" / "depth") as ro:
+        code = main(["render", str(trumans_synth.root), str(out), "--quiet", "--scale", "0.25", "--every", "20",
+                     "--views", "follow,ego", "--modalities", "rgb,depth,seg", "--threads", "1",
+                     "--segments", seg])
+        err = capsys.readouterr().err.strip()
+        assert code == 2
+        assert len(err.splitlines()) == 1 and str(ro) in err, err
+        assert list(ro.iterdir()) == []
+    files = [p for p in out.rglob("*") if p.is_file()]
+    assert not [p for p in files if ".tmp" in p.name]
+    assert not (out / "manifest.d" / f"{seg}.json").exists() and not (out / "manifest.json").exists()
+    assert not (out / seg / "contact.npz").exists()
 
 
 def test_sigkill_then_rerun_gives_identical_files(full, trumans_synth, two_segments, tmp_path, body):
@@ -247,6 +283,31 @@ def test_shard_parsing_and_env(monkeypatch):
     monkeypatch.setenv("RANK", "2")
     monkeypatch.setenv("WORLD_SIZE", "3")
     assert shard_from_env() == (2, 3)
+    monkeypatch.delenv("RANK")
+    monkeypatch.delenv("WORLD_SIZE")
+    monkeypatch.setenv("SLURM_ARRAY_TASK_ID", "1")
+    monkeypatch.setenv("SLURM_ARRAY_TASK_COUNT", "2")
+    assert shard_from_env() == (1, 2)
+
+
+def test_slurm_array_shards_by_frame_counts(trumans_synth, tmp_path, body, monkeypatch):
+    """Three segments of 40, 40 and 40 frames rendered at every 20 / every 10 / ...: shards from a Slurm
+    array's task ids, disjoint, covering, balanced by rendered frames."""
+    from trumans_vision.renderers.job import render_release
+
+    names = [s["name"] for s in trumans_synth.segments]
+    out = tmp_path / "out"
+    got = []
+    for task in range(2):
+        monkeypatch.setenv("SLURM_ARRAY_TASK_ID", str(task))
+        monkeypatch.setenv("SLURM_ARRAY_TASK_COUNT", "2")
+        s = render_release(trumans_synth.root, out, body_model=body, contact=False,
+                           **{**FAST, "modalities": ("depth",), "views": "ego", "every": 40})
+        got.append(s.rendered)
+    assert sorted(got[0] + got[1]) == sorted(names) and not set(got[0]) & set(got[1])
+    assert sorted(len(g) for g in got) == [1, 2]                 # 3 equal segments: 2 + 1
+    man = json.loads((out / "manifest.json").read_text())
+    assert sorted(man["segments"]) == sorted(names)
 
 
 # ------------------------------------------------------------------------------------------ bad input

@@ -1,0 +1,156 @@
+"""The per-frame work of the regeneration job on one device: the frame's triangle soup, every view's
+rasterization and shading, the body's signed distances; file encoding goes to a writer pool.
+
+Per segment (:class:`SegmentRenderer`), built once: the scene's float32 vertices, and per set of present
+objects the soup's faces, instance ids and colours on the device (they change only when an object
+appears or leaves), the views' intrinsics on the device, the contact pieces moved to the device. Per
+frame: the posed objects' vertices (numpy float64, as :meth:`SegmentScene.geometry`), the body's vertices
+(posed on the device by the job), then per view: camera transform, :func:`rasterize`, the pixel normals
+once (shared by the shaded RGB and the normal map), segmentation; only the arrays leave the device, and
+JPEG / EXR / PNG encoding + fsync run on the :class:`~trumans_vision.io.writer_pool.WriterPool`.
+
+On the CPU the outputs are byte-identical to :meth:`SegmentScene.geometry` + the per-view calls of the
+earlier job (tests/renderers/test_job_identity.py). On CUDA the same code runs on the device; rasterizer
+and shading results match the CPU within their float32 tolerances, contact uses
+:mod:`trumans_vision.contact.torch_sdf` (1e-6 m of the numpy path).
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from .outputs import JPEG_QUALITY, frame_file
+from .scene import SegmentScene
+
+__all__ = ["SegmentRenderer"]
+
+
+def _write_jpeg(path: Path, rgb: np.ndarray) -> None:
+    import cv2
+
+    from trumans_vision.io import atomic_write
+
+    with atomic_write(path) as tmp:
+        if not cv2.imwrite(str(tmp), cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR),
+                           [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
+            raise OSError(f"{path}: cannot write JPEG")
+
+
+class SegmentRenderer:
+    """Renders the frames of one segment (a :class:`SegmentScene`) in ``views`` on ``device``.
+
+    ``views``: name -> cameras (``K`` (3, 3), ``world_to_cam`` (T, 4, 4) float64, ``image_size`` (H, W)) of
+    the segment's rendered frames; ``out``: the rendered dataset's folder; ``pool``: where file writes go.
+    """
+
+    def __init__(self, sc: SegmentScene, views: dict, modalities, out: Path, *, device="cpu", pool=None):
+        self.sc, self.views, self.modalities, self.out = sc, views, tuple(modalities), Path(out)
+        self.device = torch.device(device)
+        self.pool = pool
+        self._scene_v = sc.scene_vertices.astype(np.float32)
+        self._soups: dict = {}
+        self._K = {n: torch.from_numpy(np.asarray(c.K, np.float32)).to(self.device) for n, c in views.items()}
+        self._dirs: set = set()
+
+    # ------------------------------------------------------------------------------------ geometry
+    def _soup(self, k: int):
+        """(faces (F, 3) int64, face_instance (F,) int32, face_colors (F, 3) float32) on the device for the
+        objects present in frame ``k`` (cached per set of present objects)."""
+        key = tuple(bool(o.present[k]) for o in self.sc.objects)
+        hit = self._soups.get(key)
+        if hit is None:
+            geo = self.sc.geometry(k, np.zeros((0, 3), np.float32))      # the body's faces come last
+            faces, inst, cols = geo.faces, geo.face_instance, geo.face_colors
+            faces_t = torch.from_numpy(faces)
+            hit = (faces_t if self.device.type == "cpu" else faces_t.to(self.device),
+                   torch.from_numpy(inst).to(self.device), torch.from_numpy(cols).to(self.device))
+            if len(self._soups) >= 8:
+                self._soups.pop(next(iter(self._soups)))
+            self._soups[key] = hit
+        return hit
+
+    def _static_vertices(self, k: int) -> np.ndarray:
+        """Scene + posed present objects of frame ``k``, (N, 3) float32 world m (the arithmetic of
+        :meth:`SegmentScene.geometry`)."""
+        verts = [self._scene_v]
+        for o in self.sc.objects:
+            if o.present[k]:
+                T = o.poses[k]
+                verts.append((o.vertices @ T[:3, :3].T + T[:3, 3]).astype(np.float32))
+        return np.concatenate(verts) if len(verts) > 1 else verts[0]
+
+    # --------------------------------------------------------------------------------------- views
+    def render(self, k: int, fid: int, body_vertices: torch.Tensor, rgb_video=None) -> None:
+        """Render frame ``k`` (index into the segment's rendered frames, release frame id ``fid``) with the
+        posed body ``body_vertices`` (V, 3) float32 world m, writing the missing modality files;
+        ``rgb_video``: a callable giving the follow view's video frame (H, W, 3) uint8 RGB, or None."""
+        from trumans_vision.io import write_exr, write_png16
+
+        from .raster import rasterize
+        from .shading import normal_map, pixel_normals, segmentation_image, shade_lambert
+
+        faces, inst, cols = self._soup(k)
+        static = torch.from_numpy(self._static_vertices(k))
+        bv = body_vertices.to(torch.float32)
+        v_world = torch.cat([static.to(bv.device), bv]).to(self.device)
+        seg = self.sc.segment
+        for name, cam in self.views.items():
+            todo = [m for m in self.modalities if not frame_file(self.out, seg, name, m, fid).is_file()]
+            if not todo:
+                continue
+            T = torch.from_numpy(cam.world_to_cam[k].astype(np.float32)).to(self.device)
+            v_cam = v_world @ T[:3, :3].T + T[:3, 3]
+            size = tuple(int(x) for x in cam.image_size)
+            frags = rasterize(v_cam, faces, self._K[name], image_size=size)
+            shaded = "rgb" in todo and not (name == "follow" and rgb_video is not None)
+            normals = pixel_normals(frags, v_cam, faces) if (shaded or "normal" in todo) else None
+            for m in todo:
+                path = frame_file(self.out, seg, name, m, fid)
+                if path.parent not in self._dirs:
+                    path.parent.mkdir(parents=True, exist_ok=True)
+                    self._dirs.add(path.parent)
+                if m == "rgb":
+                    if shaded:
+                        rgb = shade_lambert(frags, v_cam, faces, face_colors=cols, normals=normals)
+                        rgb = rgb.permute(1, 2, 0).cpu().numpy()
+                    else:
+                        rgb = rgb_video()
+                        h, w = size
+                        if rgb.shape[:2] != (h, w):
+                            import cv2
+
+                            rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+                    self._write(_write_jpeg, path, rgb)
+                elif m == "depth":
+                    self._write(write_exr, path, frags.depth.cpu().numpy().astype(np.float32))
+                elif m == "seg":
+                    self._write(write_png16, path, segmentation_image(inst, frags).cpu().numpy().astype(np.uint16))
+                elif m == "normal":
+                    n = normal_map(frags, v_cam, faces, normals=normals).permute(1, 2, 0).cpu().numpy()
+                    self._write(write_exr, path, n, half=True)
+
+    def _write(self, fn, *args, **kwargs) -> None:
+        if self.pool is None:
+            fn(*args, **kwargs)
+        else:
+            self.pool.submit(fn, *args, **kwargs)
+
+    # ------------------------------------------------------------------------------------- contact
+    def signed_distances(self, k: int, body_vertices: torch.Tensor, *, clamp: float) -> np.ndarray:
+        """Clamped signed distances (V,) float32 m of the body vertices of frame ``k`` (numpy path on the
+        CPU, :mod:`~trumans_vision.contact.torch_sdf` on other devices)."""
+        if self.device.type == "cpu":
+            return self.sc.signed_distances(k, body_vertices.cpu().numpy(), clamp=clamp)
+        from trumans_vision.contact.torch_sdf import device_piece, signed_distances_torch
+
+        pieces = [device_piece(p, self.device) for p in self.sc.pieces]
+        poses: list = [None] * len(pieces)
+        for o in self.sc.objects:
+            if o.present[k]:
+                pieces.append(device_piece(o.piece, self.device))
+                poses.append(o.poses[k])
+        d = signed_distances_torch(body_vertices.to(self.device), pieces, poses, clamp=clamp)
+        return d.cpu().numpy()
