@@ -368,3 +368,31 @@ def test_completed_output_is_never_overwritten_by_a_failing_run(full, trumans_sy
     err = capsys.readouterr().err.strip()
     assert code == 2 and "other settings" in err and len(err.splitlines()) == 1
     assert _tree(full) == before
+
+
+@pytest.mark.cuda
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs a CUDA device")
+def test_cuda_job_matches_cpu(full, trumans_synth, two_segments, tmp_path, body):
+    """``device="cuda"``: the same files as the CPU run within the stated tolerances: depth 1e-4 m relative
+    where both hit, segmentation / face-id flips on < 0.5 % of pixels (edge ties), contact signed distances
+    1e-3 m (float16 storage) and identical labels on > 99.9 % of vertices."""
+    from trumans_vision.io import read_exr, read_png16
+    from trumans_vision.renderers.job import render_release
+
+    out = tmp_path / "out"
+    render_release(trumans_synth.root, out, segments=two_segments, body_model=body, device="cuda", **FAST)
+    a, b = _tree(full), _tree(out)
+    assert sorted(a) == sorted(b)
+    for k in a:
+        p, q = full / k, out / k
+        if k.endswith(".exr") and "/depth/" in k:
+            da, db = read_exr(p), read_exr(q)
+            both = (da > 0) & (db > 0)
+            assert ((da > 0) != (db > 0)).mean() < 5e-3
+            assert np.abs(da[both] - db[both]).max() <= 1e-4 * da[both].max()
+        elif k.endswith(".png"):
+            assert (read_png16(p) != read_png16(q)).mean() < 5e-3
+        elif k.endswith("contact.npz"):
+            ca, cb = np.load(p), np.load(q)
+            assert np.abs(ca["signed"].astype(np.float32) - cb["signed"].astype(np.float32)).max() <= 1e-3
+            assert (np.unpackbits(ca["labels"]) == np.unpackbits(cb["labels"])).mean() > 0.999

@@ -1,13 +1,15 @@
 """Regenerate views, depth, segmentation, normals and per-vertex contact from a TRUMANS release.
 
 Writes the rendered dataset format (manifest.json, <seg>/contact.npz, <seg>/<view>/...); resumable
-(re-run the same command after a kill), sharded with --shard i/N or torchrun's RANK/WORLD_SIZE.
+(re-run the same command after a kill), sharded by frame counts with --shard i/N, torchrun's RANK/WORLD_SIZE
+or Slurm's task ids (SLURM_PROCID/SLURM_NTASKS, SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT).
 
 Example::
 
     trumans-vision render Data_release rendered --views follow,ego,orbit:4 \\
         --modalities rgb,depth,seg,normal --contact --threshold 0.02 --every 2
-    torchrun --nproc_per_node 8 -m trumans_vision render Data_release rendered   # 8 shards
+    torchrun --nproc_per_node 8 -m trumans_vision render Data_release rendered --device cuda   # 8 shards
+    sbatch --array=0-63 --gres=gpu:1 --wrap "trumans-vision render Data_release rendered --device cuda"
 """
 
 from __future__ import annotations
@@ -30,7 +32,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--clamp", type=float, default=0.1, help="stored signed distances clamp, metres (0.1)")
     parser.add_argument("--every", type=int, default=1, help="render every K-th frame of each segment")
     parser.add_argument("--segments", nargs="+", default=None, help="segment names to render (default all)")
-    parser.add_argument("--shard", default=None, help="i/N: render segments i, i+N, ... (default RANK/WORLD_SIZE)")
+    parser.add_argument("--shard", default=None,
+                        help="i/N: render shard i of N, segments dealt by frame counts (default RANK/WORLD_SIZE "
+                             "or Slurm's task ids)")
+    parser.add_argument("--device", default="cpu",
+                        help="where posing, rasterization, shading and contact run: cpu (default), cuda, cuda:1")
+    parser.add_argument("--writers", type=int, default=2, help="writer threads for encoding + fsync (default 2)")
     parser.add_argument("--rotation", default="official", choices=("official", "column"),
                         help="reading of the chair matrices in object_mat.npy (default official: row vectors)")
     parser.add_argument("--scale", type=float, default=1.0,
@@ -49,7 +56,8 @@ def run(args: argparse.Namespace) -> int:
     summary = render_release(args.release, args.out, views=args.views, modalities=mods, contact=args.contact,
                              threshold=args.threshold, clamp=args.clamp, every=args.every,
                              segments=args.segments, shard=parse_shard(args.shard) if args.shard else None,
-                             rotation=args.rotation, scale=args.scale, progress=not args.quiet)
+                             rotation=args.rotation, scale=args.scale, progress=not args.quiet,
+                             device=args.device, writers=args.writers)
     fps = summary.frames / summary.seconds if summary.seconds > 0 else 0.0
     print(f"rendered dataset: {summary.out}  ({len(summary.rendered)} segments rendered, "
           f"{len(summary.skipped)} already complete, {summary.frames} frames in {summary.seconds:.1f} s, "
