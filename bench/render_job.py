@@ -1,19 +1,23 @@
-"""Regeneration-job benchmark: frames/s of the full job, the contact step vs Open3D, loader throughput.
+"""Regeneration-job benchmark: the whole job against its two kernels and against the peer floor, old vs new.
 
-1. Full job on the synthetic release (``trumans-vision synth``): views follow + ego, modalities
-   depth + seg, contact on; frames per second over all rendered frames (rasterization, file writes,
-   body posing and contact included).
-2. Contact step: signed distances of the 10475 posed SMPL-X vertices of one frame against the same
-   meshes, ours (:func:`trumans_vision.contact.sdf.signed_distances`, pieces prebuilt as in the job)
-   vs Open3D ``RaycastingScene.compute_signed_distance`` (scene prebuilt too), median ms; on the synthetic
-   scene and on a denser one (the scene plus a 20480-triangle sphere under the body, about 20k triangles,
-   the size quoted in issue 4). Open3D is optional (``pip install open3d``): skipped with a message when
-   missing. Open3D signs by ray parity, so inside an inward-facing room shell its sign differs on purpose;
-   the agreement line compares unsigned distances.
-3. Loader throughput: ``TrumansFrames`` (rgb + depth + seg, follow + ego) through a DataLoader with 2
-   workers vs a DataLoader with 2 workers doing only the plain OpenCV / OpenImageIO reads of the same files.
+1. Job vs kernels vs peers (issue 12), on ONE segment of the synthetic release (``trumans-vision synth``)
+   at 648x484, views follow + ego, modalities rgb + depth + seg, contact on:
+   * job ms/frame: ``render_release`` wall time / frames (per-segment setup, video decode, posing,
+     rasterization, shading, contact, encoding and fsync included; process start, imports and the body
+     model's construction excluded by a one-frame warm-up run on another segment), each run in a fresh
+     subprocess; with ``--baseline
+     REV`` the same job with the code of git revision REV (a temporary worktree + venv), runs interleaved
+     old, new, old, new; frames/s before and after;
+   * on the same frames, in this process: our rasterizer ms per view (:func:`rasterize` of the frame's
+     soup), our contact ms per frame (the job's signed distances), the peer floor = moderngl/EGL
+     rasterization (depth + face id + barycentrics read back) x views + Open3D
+     ``RaycastingScene.compute_signed_distance`` of the body vertices against the same triangles
+     (scene prebuilt per segment), medians over the frames, calls interleaved;
+   * ratios job / (views x raster + contact) (target <= 1.5) and job / peer floor (target <= 2.5).
+2. ``--contact-only``: signed distances ours vs Open3D on the synthetic scene and a denser one.
+3. ``--loader``: ``TrumansFrames`` throughput vs plain OpenCV / OpenImageIO reads of the same files.
 
-    python bench/render_job.py [--frames 48] [--every 4] [--threads 2] [--release DIR] [--out DIR]
+    python bench/render_job.py [--frames 30] [--every 1] [--threads 2] [--baseline REV] [--device cpu]
 """
 
 from __future__ import annotations
@@ -27,13 +31,180 @@ from pathlib import Path
 import numpy as np
 import torch
 
-
-def bench_job(release: Path, out: Path, every: int) -> tuple[float, int]:
+_JOB = """
+import json, shutil, sys, time, warnings
+warnings.simplefilter("ignore")
+import torch
+torch.set_num_threads({threads})
+try:
     from trumans_vision.renderers.job import render_release
+except ImportError:
+    from trumans_vision.renderers.regenerate import render_release
+from trumans_vision.body import BodyModel
+body = BodyModel("smplx", gender="male")
+kw = dict(views="follow,ego", modalities=("rgb", "depth", "seg"), contact=True, progress=False, body_model=body)
+if {device!r} != "cpu":
+    kw["device"] = {device!r}
+if {writers!r} is not None:
+    kw["writers"] = {writers!r}
+# warm-up (imports, first-call caches): one frame of another segment, not timed
+render_release({release!r}, {out!r} + "_warm", segments=[{warm!r}], every=10 ** 6, **kw)
+shutil.rmtree({out!r} + "_warm")
+s = render_release({release!r}, {out!r}, segments=[{segment!r}], every={every}, **kw)
+print(json.dumps({{"frames": s.frames, "seconds": s.seconds}}))
+"""
 
-    s = render_release(release, out, views="follow,ego", modalities=("depth", "seg"), contact=True,
-                       every=every, progress=False)
-    return s.frames / s.seconds, s.frames
+
+def run_job(python: str, release: Path, out: Path, segment: str, every: int, threads: int, device: str,
+            writers: int | None = None) -> float:
+    """ms per frame of one job run in a fresh subprocess of ``python``."""
+    import json
+    import shutil
+    import subprocess
+
+    shutil.rmtree(out, ignore_errors=True)
+    from trumans_vision.release import TrumansRelease
+
+    warm = next(s.name for s in TrumansRelease(release).segments if s.name != segment)
+    code = _JOB.format(threads=threads, every=every, segment=segment, device=device, release=str(release),
+                       out=str(out), writers=writers, warm=warm)
+    res = subprocess.run([python, "-c", code], capture_output=True, text=True)
+    if res.returncode:
+        raise RuntimeError(f"job run with {python} failed: {res.stderr.strip().splitlines()[-1:]}")
+    r = json.loads(res.stdout.strip().splitlines()[-1])
+    return r["seconds"] * 1000.0 / r["frames"]
+
+
+def baseline_python(rev: str, where: Path) -> str:
+    """A python whose ``trumans_vision`` is git revision ``rev`` of this checkout: a detached worktree in
+    ``where`` with a light venv (this interpreter's packages + that worktree installed editable)."""
+    import subprocess
+    import sys
+
+    repo = Path(__file__).resolve().parents[1]
+    subprocess.run(["git", "-C", str(repo), "worktree", "add", "-q", "--detach", str(where), rev], check=True)
+    subprocess.run([sys.executable, "-m", "venv", str(where / ".venv")], check=True)
+    py = str(where / ".venv" / "bin" / "python")
+    site = subprocess.run([py, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"],
+                          capture_output=True, text=True, check=True).stdout.strip()
+    Path(site, "zz_base.pth").write_text(str(Path(torch.__file__).resolve().parents[1]) + "\n")  # the packages
+    subprocess.run([py, "-m", "pip", "install", "-q", "--no-deps", "-e", str(where)],
+                   check=True, capture_output=True)
+    return py
+
+
+def bench_kernels(release: Path, segment: str, every: int, repeats: int) -> dict:
+    """Median ms of our rasterizer per view, our contact per frame, moderngl per view and Open3D signed
+    distances per frame, over the job's frames of ``segment`` (calls interleaved)."""
+    import warnings
+
+    from trumans_vision.body import BodyModel
+    from trumans_vision.cameras import cameras_for_views
+    from trumans_vision.release import TrumansRelease
+    from trumans_vision.renderers import rasterize
+    from trumans_vision.renderers.scene import load_segment_scene
+
+    warnings.simplefilter("ignore")
+    rel = TrumansRelease(release)
+    seg = next(s for s in rel.segments if s.name == segment)
+    frames = np.arange(seg.start, seg.stop, every, dtype=np.int64)
+    bm = BodyModel("smplx", gender="male")
+    cams = cameras_for_views(rel, seg, "follow,ego", body_model=bm)
+    sc = load_segment_scene(rel, seg, frames, bm.faces.numpy(), contact=True)
+    with torch.no_grad():
+        verts = bm({k: torch.from_numpy(v) for k, v in rel.body_params(frames).items()}).vertices.numpy()
+    local = frames - seg.start
+    peer = o3d = None
+    try:
+        import importlib.util
+
+        spec = importlib.util.spec_from_file_location("bench_raster", Path(__file__).with_name("raster.py"))
+        br = importlib.util.module_from_spec(spec)
+        spec.loader.exec_module(br)
+        peer = br.Peer()
+    except Exception as e:  # noqa: BLE001 - the peer is optional
+        print(f"moderngl/EGL peer skipped: {type(e).__name__}: {str(e).splitlines()[0] if str(e) else ''}")
+    try:
+        import open3d as o3d
+    except ImportError:
+        print("Open3D peer skipped: pip install open3d-cpu")
+    t = {"raster": [], "contact": [], "moderngl": [], "open3d": []}
+    for _ in range(repeats):
+        for k in range(len(frames)):
+            geo = sc.geometry(k, verts[k])
+            faces = torch.from_numpy(geo.faces)
+            v_world = torch.from_numpy(geo.vertices.astype(np.float32))
+            for name in ("follow", "ego"):
+                c = cams[name]
+                T = torch.from_numpy(np.asarray(c.world_to_cam)[local[k]].astype(np.float32))
+                K = torch.from_numpy(np.asarray(c.K, np.float32))
+                a = time.perf_counter()
+                v_cam = v_world @ T[:3, :3].T + T[:3, 3]
+                rasterize(v_cam, faces, K, image_size=tuple(c.image_size))
+                t["raster"].append(time.perf_counter() - a)
+                if peer is not None:
+                    t["moderngl"].append(_peer_view(peer, br, geo.vertices.astype(np.float32), geo.faces,
+                                                    np.asarray(c.K), T, tuple(c.image_size)))
+            a = time.perf_counter()
+            sc.signed_distances(k, verts[k], clamp=0.1)
+            t["contact"].append(time.perf_counter() - a)
+            if o3d is not None:
+                scene = _o3d_scene(o3d, sc, k)
+                q = o3d.core.Tensor(verts[k].astype(np.float32))
+                a = time.perf_counter()
+                scene.compute_signed_distance(q)
+                t["open3d"].append(time.perf_counter() - a)
+    return {k: statistics.median(v) * 1000.0 for k, v in t.items() if v}
+
+
+_O3D_CACHE: dict = {}
+
+
+def _o3d_scene(o3d, sc, k):
+    """Open3D raycasting scene of frame ``k``'s scene + present objects (built once per set of poses)."""
+    key = tuple(tuple(np.round(o.poses[k].ravel(), 9)) if o.present[k] else None for o in sc.objects)
+    if key not in _O3D_CACHE:
+        vv, ff, n = [sc.scene_vertices], [sc.scene_faces], len(sc.scene_vertices)
+        for o in sc.objects:
+            if o.present[k]:
+                T = o.poses[k]
+                vv.append(o.vertices @ T[:3, :3].T + T[:3, 3])
+                ff.append(o.faces + n)
+                n += len(o.vertices)
+        scene = o3d.t.geometry.RaycastingScene()
+        scene.add_triangles(o3d.core.Tensor(np.concatenate(vv).astype(np.float32)),
+                            o3d.core.Tensor(np.concatenate(ff).astype(np.uint32)))
+        _O3D_CACHE.clear()
+        _O3D_CACHE[key] = scene
+    return _O3D_CACHE[key]
+
+
+def _peer_view(peer, br, v_world, faces, K, w2c, size) -> float:
+    """Seconds of one moderngl view: upload the frame's vertices, draw, read depth/bary + face id back."""
+    ctx, (height, width) = peer.ctx, size
+    key = (faces.shape, faces[:3].tobytes(), size)
+    if getattr(peer, "_job_key", None) != key:
+        vbo = ctx.buffer(reserve=v_world.nbytes)
+        ibo = ctx.buffer(faces.astype(np.int32).tobytes())
+        vao = ctx.vertex_array(peer.prog, [(vbo, "3f", "in_pos")], index_buffer=ibo, index_element_size=4)
+        tex_bz = ctx.texture((width, height), 4, dtype="f4")
+        tex_face = ctx.texture((width, height), 1, dtype="f4")
+        depth_rb = ctx.depth_renderbuffer((width, height))
+        fbo = ctx.framebuffer(color_attachments=[tex_bz, tex_face], depth_attachment=depth_rb)
+        peer._job = (vbo, vao, fbo, np.empty((height, width, 4), np.float32), np.empty((height, width), np.float32))
+        peer._job_key = key
+        ctx.enable(ctx.DEPTH_TEST)
+    vbo, vao, fbo, bz, face = peer._job
+    peer.prog["proj"].write(np.ascontiguousarray(br._gl_projection(K, height, width).T).tobytes())
+    a = time.perf_counter()
+    peer.prog["w2c"].write(np.ascontiguousarray(w2c.numpy().T, np.float32).tobytes())
+    vbo.write(v_world.tobytes())
+    fbo.use()
+    fbo.clear(0.0, 0.0, 0.0, 0.0, depth=1.0)
+    vao.render()
+    fbo.read_into(bz, components=4, attachment=0, dtype="f4")
+    fbo.read_into(face, components=1, attachment=1, dtype="f4")
+    return time.perf_counter() - a
 
 
 def bench_contact(release: Path, repeats: int) -> None:
@@ -159,15 +330,23 @@ def bench_loader(out: Path, passes: int) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--frames", type=int, default=48, help="frames per synthetic segment")
-    ap.add_argument("--every", type=int, default=4, help="render every K-th frame")
-    ap.add_argument("--threads", type=int, default=2)
-    ap.add_argument("--repeats", type=int, default=10, help="timed repeats of the contact step")
+    ap.add_argument("--frames", type=int, default=30, help="frames per synthetic segment")
+    ap.add_argument("--every", type=int, default=1, help="render every K-th frame")
+    ap.add_argument("--threads", type=int, default=1,
+                    help="torch threads (default 1: on a shared 2-core machine 2 threads ran 4x slower)")
+    ap.add_argument("--writers", type=int, default=None, help="the new job's writer threads (default: its own)")
+    ap.add_argument("--device", default="cpu", help="the new job's device (the baseline runs on the CPU)")
+    ap.add_argument("--baseline", default=None, help="git revision of the old code to time in the same run")
+    ap.add_argument("--job-runs", type=int, default=2, help="job runs per code version (interleaved)")
+    ap.add_argument("--repeats", type=int, default=2, help="passes over the frames for the kernel timings")
+    ap.add_argument("--contact-only", action="store_true", help="only the contact comparison")
+    ap.add_argument("--loader", action="store_true", help="also the loader throughput")
     ap.add_argument("--passes", type=int, default=3, help="loader passes over the rendered set")
-    ap.add_argument("--contact-only", action="store_true", help="only the contact comparison (needs --release)")
     ap.add_argument("--release", default=None, help="use this release instead of synthesising one")
     ap.add_argument("--out", default=None, help="output folder (default: a temporary folder)")
     args = ap.parse_args()
+    import sys
+
     torch.set_num_threads(args.threads)
     tmp = tempfile.TemporaryDirectory(prefix="bench_render_")
     base = Path(args.out) if args.out else Path(tmp.name)
@@ -181,19 +360,54 @@ def main() -> None:
         synth_release(release, frames=args.frames)
         print(f"synthetic release: {args.frames} frames per segment in {time.perf_counter() - t:.1f} s")
     if args.contact_only:
-        bench_contact(release, args.repeats)
+        bench_contact(release, 10)
         return
-    out = base / "rendered"
-    fps, n = bench_job(release, out, args.every)
-    print(f"full job (follow + ego, depth + seg + contact, 648x484, every {args.every}): {n} frames, "
-          f"{fps:.2f} frames/s (threads={args.threads})")
-    bench_contact(release, args.repeats)
-    from trumans_vision.renderers.job import render_release
+    from trumans_vision.release import TrumansRelease
 
-    out_rgb = base / "rendered_rgb"
-    render_release(release, out_rgb, views="follow,ego", modalities=("rgb", "depth", "seg"), contact=True,
-                   every=args.every, progress=False)
-    bench_loader(out_rgb, args.passes)
+    segment = TrumansRelease(release).segments[0].name
+    pythons = {"new": sys.executable}
+    try:
+        if args.baseline:
+            pythons = {"old": baseline_python(args.baseline, base / "baseline"), "new": sys.executable}
+        job = {k: [] for k in pythons}
+        for r in range(args.job_runs):
+            for k, py in pythons.items():
+                job[k].append(run_job(py, release, base / f"job_{k}_{r}", segment, args.every, args.threads,
+                                      args.device if k == "new" else "cpu", args.writers if k == "new" else None))
+    finally:
+        if args.baseline:
+            import subprocess
+
+            subprocess.run(["git", "-C", str(Path(__file__).resolve().parents[1]), "worktree", "remove", "--force",
+                            str(base / "baseline")], capture_output=True)
+    ms = {k: statistics.median(v) for k, v in job.items()}
+    n = len(range(0, TrumansRelease(release).segments[0].num_frames, args.every))
+    kern = bench_kernels(release, segment, args.every, args.repeats)
+    views = 2
+    print(f"segment {segment}: {n} frames, 648x484, views follow+ego, rgb+depth+seg+contact, threads={args.threads}")
+    for k in job:
+        print(f"job [{k}{' ' + args.baseline if k == 'old' else ''}]: {ms[k]:.0f} ms/frame = {1000 / ms[k]:.2f} "
+              f"frames/s (runs: {', '.join(f'{x:.0f}' for x in job[k])} ms/frame)")
+    print(f"our rasterizer {kern['raster']:.1f} ms/view, our contact {kern['contact']:.1f} ms/frame")
+    kernels = views * kern["raster"] + kern["contact"]
+    print(f"job [new] / (2 x raster + contact) = {ms['new']:.0f} / {kernels:.0f} = {ms['new'] / kernels:.2f} "
+          f"(target <= 1.5)" + (f"; old: {ms['old'] / kernels:.2f}" if "old" in ms else ""))
+    if "moderngl" in kern and "open3d" in kern:
+        floor = views * kern["moderngl"] + kern["open3d"]
+        print(f"peer floor: moderngl {kern['moderngl']:.1f} ms/view x {views} + Open3D signed distance "
+              f"{kern['open3d']:.1f} ms = {floor:.1f} ms/frame")
+        print(f"job [new] / peer floor = {ms['new'] / floor:.2f} (target <= 2.5)"
+              + (f"; old: {ms['old'] / floor:.2f}" if "old" in ms else ""))
+    if "old" in ms:
+        print(f"frames/s old -> new: {1000 / ms['old']:.2f} -> {1000 / ms['new']:.2f} "
+              f"(x{ms['old'] / ms['new']:.2f})")
+    if args.loader:
+        from trumans_vision.renderers.job import render_release
+
+        out_rgb = base / "rendered_rgb"
+        render_release(release, out_rgb, views="follow,ego", modalities=("rgb", "depth", "seg"), contact=True,
+                       every=4, progress=False)
+        bench_loader(out_rgb, args.passes)
 
 
 if __name__ == "__main__":
