@@ -55,6 +55,17 @@ class Fragments:
         """(..., H, W) bool, True where a surface was hit."""
         return self.face_id >= 0
 
+    def face_rows(self, num_faces: int) -> torch.Tensor:
+        """(..., H, W) int64: ``face_id`` with background pixels mapped to ``num_faces`` (the row index into a
+        per-face table with one extra background row). Cached until ``face_id`` changes (in-place writes
+        included), so the shading passes of one view compute it once."""
+        key = (int(num_faces), self.face_id.data_ptr(), self.face_id._version)
+        hit = self.__dict__.get("_rows")
+        if hit is None or hit[0] != key:
+            hit = (key, torch.where(self.face_id >= 0, self.face_id, int(num_faces)))
+            self.__dict__["_rows"] = hit
+        return hit[1]
+
 
 # ----------------------------------------------------------------------------------------------- setup
 def _face_setup(v: torch.Tensor, faces_t: torch.Tensor, Kinv: torch.Tensor):
@@ -406,7 +417,7 @@ def interpolate(attributes: torch.Tensor, faces: torch.Tensor, fragments: Fragme
     lead = attributes.shape[:-2]
     table = attributes.index_select(-2, faces.view(-1)).reshape(lead + (nf, 3 * c))
     table = torch.cat([table, table.new_zeros(lead + (1, 3 * c))], -2)     # row F: background
-    idx = torch.where(fid >= 0, fid, nf)
+    idx = fragments.face_rows(nf)
     if batched:
         idx = idx + (torch.arange(fid.shape[0], device=fid.device) * (nf + 1)).view(-1, 1, 1)
     g = table.reshape(-1, 3 * c).index_select(0, idx.reshape(-1))          # (P, 3C)

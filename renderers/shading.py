@@ -65,7 +65,7 @@ def _face_gather(per_face: torch.Tensor, frags: Fragments) -> torch.Tensor:
     per_face = per_face.to(fid.device)
     lead = per_face.shape[:-2]
     table = torch.cat([per_face, per_face.new_zeros(lead + (1, c))], -2)
-    idx = torch.where(fid >= 0, fid, nf)
+    idx = frags.face_rows(nf)
     if fid.dim() == 3:
         if table.dim() == 2:
             table = table[None].expand(fid.shape[0], -1, -1)
@@ -166,8 +166,7 @@ def segmentation_image(face_instance: torch.Tensor, frags: Fragments) -> torch.T
     if frags.face_id.numel() and int(frags.face_id.max()) >= ids.shape[0]:
         raise ValueError(f"face_instance: expected one id per face (at least {int(frags.face_id.max()) + 1}), "
                          f"got {ids.shape[0]}")
-    seg = ids[frags.face_id.clamp(min=0)]
-    return torch.where(frags.mask, seg, 0)
+    return _face_gather(ids[:, None], frags)[..., 0]                    # background row: 0
 
 
 def depth_image(depth: torch.Tensor, *, near: float | None = None, far: float | None = None) -> torch.Tensor:
