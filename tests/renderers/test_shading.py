@@ -169,7 +169,7 @@ def test_normals_face_the_camera_along_the_view_ray_at_a_wide_views_edge():
     """A wall seen at a grazing angle near the right edge of a 76-degree view: its visible side's normal
     (-1, 0, 0.3) has n_z > 0 but n . ray < 0. Orientation by the view ray keeps it; orienting by the sign
     of n_z (the old rule) flipped it to the back side."""
-    K = intrinsics_from_fov(76.0, 64, 48)
+    K = torch.as_tensor(intrinsics_from_fov(76.0, 64, 48), dtype=torch.float32)
     n_vis = torch.tensor([-1.0, 0.0, 0.3]) / math.sqrt(1.09)
     # plane -x + 0.3 z = -0.55 (x = 0.55 + 0.3 z), a quad over y in [-1, 1], z in [1.2, 1.8]
     pts = torch.tensor([[0.55 + 0.3 * z, y, z] for z in (1.2, 1.8) for y in (-1.0, 1.0)])
