@@ -1,0 +1,198 @@
+"""Per-segment arrays of the rendered dataset, format version 2: one frame's rows read alone.
+
+Format version 1 kept a segment's per-frame arrays in ``.npz`` archives (``contact.npz`` holds
+signed distances T x 10475 float16, ~55 MB at T = 2660), so serving one frame read the whole
+archive. Version 2 stores each array as an uncompressed C-order ``.npy`` file; a reader parses the
+header once and reads one row with a single ``os.pread`` (bytes read = the row's bytes), so the
+per-sample cost does not depend on the segment's length::
+
+    <seg>/arrays/meta.json                    {"format_version": 2, "num_frames": T, "num_vertices": V,
+                                               "pelvis_rest": [3] m, "gender", "body_model",
+                                               "contact_threshold", "contact_clamp", "views": [...],
+                                               "K": {view: 3x3}, "image_size": {view: [h, w]}}
+    <seg>/arrays/frame_ids.npy                (T,) int64 frame ids (file names of the frame files)
+    <seg>/arrays/frames.npy                   (T,) int64 global release frame indexes
+    <seg>/arrays/body.<block>.npy             (T, n) float32 world-frame SMPL-X parameters (smplx names)
+    <seg>/arrays/contact.labels.npy           (T, ceil(V / 8)) uint8, labels bit-packed (np.packbits)
+    <seg>/arrays/contact.signed.npy           (T, V) float16 signed distances, m, clamped
+    <seg>/arrays/cam.<view>.world_to_cam.npy  (T, 4, 4) float64, TRUMANS world -> OpenCV camera
+
+``meta.json`` is written last: a segment folder without it is incomplete. Every file goes through
+:func:`trumans_vision.io.atomic_write`.
+
+Example::
+
+    write_segment_arrays(seg_dir, frame_ids=fids, frames=frames, body=params, pelvis_rest=j0,
+                         cameras={"follow": (K, w2c, (484, 648))}, labels=bits, signed=signed)
+    arr = SegmentArrays(seg_dir)
+    arr.row("contact.signed", 1234)      # (10475,) float16, reads 20950 bytes
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from collections.abc import Mapping
+from pathlib import Path
+
+import numpy as np
+
+from trumans_vision._checks import DataError
+
+__all__ = ["ARRAYS_VERSION", "NpyRows", "write_npy", "write_segment_arrays", "SegmentArrays"]
+
+ARRAYS_VERSION = 2
+
+
+def write_npy(path: str | Path, array: np.ndarray) -> Path:
+    """Write ``array`` as an uncompressed C-order ``.npy`` (no pickles), atomically."""
+    from .atomic import atomic_write
+
+    a = np.ascontiguousarray(array)
+    with atomic_write(path) as tmp, open(tmp, "wb") as f:
+        np.lib.format.write_array(f, a, allow_pickle=False)
+    return Path(path)
+
+
+class NpyRows:
+    """Row access to one ``.npy`` file: the header is parsed on first use, each read is one ``pread``.
+
+    Holds no open file (safe to pickle to DataLoader workers; no descriptor limits with many files).
+    """
+
+    def __init__(self, path: str | Path):
+        self.path = str(path)
+        self._hdr: tuple[int, tuple, np.dtype] | None = None
+
+    def _header(self) -> tuple[int, tuple, np.dtype]:
+        if self._hdr is None:
+            if not os.path.isfile(self.path):
+                raise FileNotFoundError(f"{self.path}: array file not found")
+            with open(self.path, "rb") as f:
+                try:
+                    major, _ = np.lib.format.read_magic(f)
+                    read = (np.lib.format.read_array_header_1_0 if major == 1 else
+                            np.lib.format.read_array_header_2_0)
+                    shape, fortran, dtype = read(f)
+                except ValueError as e:
+                    raise DataError(f"{self.path}: not a .npy file ({e})") from None
+                if fortran or dtype.hasobject:
+                    raise DataError(f"{self.path}: expected a C-order array without objects")
+                self._hdr = (f.tell(), tuple(shape), dtype)
+        return self._hdr
+
+    @property
+    def shape(self) -> tuple:
+        return self._header()[1]
+
+    @property
+    def dtype(self) -> np.dtype:
+        return self._header()[2]
+
+    def __len__(self) -> int:
+        return int(self.shape[0])
+
+    def rows(self, start: int, stop: int) -> np.ndarray:
+        """Rows ``start:stop`` (a copy), reading only their bytes."""
+        off, shape, dtype = self._header()
+        n = int(shape[0])
+        if not 0 <= start <= stop <= n:
+            raise IndexError(f"{self.path}: rows {start}:{stop} out of range for {n} rows")
+        row_bytes = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize
+        want = (stop - start) * row_bytes
+        fd = os.open(self.path, os.O_RDONLY)
+        try:
+            buf = os.pread(fd, want, off + start * row_bytes)
+        finally:
+            os.close(fd)
+        if len(buf) != want:
+            raise DataError(f"{self.path}: truncated (row {stop - 1} of {n} is past the end of the file)")
+        return np.frombuffer(buf, dtype).reshape((stop - start,) + shape[1:]).copy()
+
+    def row(self, i: int) -> np.ndarray:
+        """Row ``i`` (shape ``shape[1:]``), reading only its bytes."""
+        return self.rows(int(i), int(i) + 1)[0]
+
+    def read(self) -> np.ndarray:
+        """The whole array."""
+        return self.rows(0, len(self))
+
+
+def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: np.ndarray,
+                         body: Mapping[str, np.ndarray], pelvis_rest: np.ndarray,
+                         cameras: Mapping[str, tuple], gender: str = "male", body_model: str = "smplx",
+                         labels: np.ndarray | None = None, signed: np.ndarray | None = None,
+                         num_vertices: int | None = None, threshold: float | None = None,
+                         clamp: float | None = None) -> Path:
+    """Write a segment's per-frame arrays in format version 2 (see the module docstring).
+
+    Args:
+        frame_ids, frames: (T,) int64.
+        body: block name -> (T, n) world-frame SMPL-X parameters (stored float32).
+        pelvis_rest: (3,) m, the body model's rest pelvis (moves bodies into cameras).
+        cameras: view -> (K (3, 3), world_to_cam (T, 4, 4), image_size (h, w)).
+        labels: (T, ceil(V / 8)) uint8 bit-packed contact labels; signed: (T, V) float16 m.
+    Returns the ``arrays`` folder.
+    """
+    d = Path(seg_dir) / "arrays"
+    T = len(frame_ids)
+    meta = {"format_version": ARRAYS_VERSION, "num_frames": int(T), "gender": str(gender),
+            "body_model": str(body_model), "pelvis_rest": [float(x) for x in np.asarray(pelvis_rest).ravel()],
+            "views": list(cameras), "K": {}, "image_size": {}, "body_blocks": sorted(body)}
+    write_npy(d / "frame_ids.npy", np.asarray(frame_ids, np.int64))
+    write_npy(d / "frames.npy", np.asarray(frames, np.int64))
+    for k in sorted(body):
+        write_npy(d / f"body.{k}.npy", np.asarray(body[k], np.float32).reshape(T, -1))
+    for v, (K, w2c, size) in cameras.items():
+        w2c = np.asarray(w2c, np.float64)
+        if w2c.shape != (T, 4, 4):
+            raise ValueError(f"cameras[{v!r}]: expected world_to_cam ({T}, 4, 4), got {w2c.shape}")
+        write_npy(d / f"cam.{v}.world_to_cam.npy", w2c)
+        meta["K"][v] = np.asarray(K, np.float64).tolist()
+        meta["image_size"][v] = [int(x) for x in size]
+    if labels is not None:
+        write_npy(d / "contact.labels.npy", np.asarray(labels, np.uint8))
+        write_npy(d / "contact.signed.npy", np.asarray(signed, np.float16))
+        meta.update(num_vertices=int(num_vertices), contact_threshold=float(threshold),
+                    contact_clamp=float(clamp))
+    from .atomic import atomic_write_text
+
+    atomic_write_text(d / "meta.json", json.dumps(meta, indent=1, sort_keys=True) + "\n")
+    return d
+
+
+class SegmentArrays:
+    """Reader of one segment's v2 arrays: ``meta`` (dict) and ``row(name, t)`` (one row, one pread).
+
+    Opens nothing until asked; holds no open file.
+    """
+
+    def __init__(self, seg_dir: str | Path):
+        self.dir = Path(seg_dir) / "arrays"
+        self._meta: dict | None = None
+        self._files: dict[str, NpyRows] = {}
+
+    @property
+    def meta(self) -> dict:
+        if self._meta is None:
+            p = self.dir / "meta.json"
+            if not p.is_file():
+                raise FileNotFoundError(f"{p}: segment arrays not found (incomplete segment or format version 1)")
+            try:
+                self._meta = json.loads(p.read_text())
+            except json.JSONDecodeError:
+                raise DataError(f"{p}: not valid JSON") from None
+        return self._meta
+
+    def array(self, name: str) -> NpyRows:
+        """The ``.npy`` file ``name`` (e.g. ``"contact.signed"``, ``"body.transl"``, ``"cam.ego.world_to_cam"``)."""
+        if name not in self._files:
+            self._files[name] = NpyRows(self.dir / f"{name}.npy")
+        return self._files[name]
+
+    def row(self, name: str, t: int) -> np.ndarray:
+        return self.array(name).row(t)
+
+    def body_row(self, t: int) -> dict[str, np.ndarray]:
+        """World-frame SMPL-X parameters of row ``t``: block -> (n,) float32."""
+        return {k: self.row(f"body.{k}", t) for k in self.meta["body_blocks"]}
