@@ -246,19 +246,17 @@ class ShardSource:
         i = self.full.position(seg, view, t)
         r = self._index.row(i)
         shard = self.root / self.shards[int(r[0])]
-        out = {}
+        spans = [(m, int(r[1 + 2 * j]), int(r[2 + 2 * j])) for j, m in enumerate(self.members)
+                 if int(r[2 + 2 * j]) >= 0]
+        lo, hi = min(o for _, o, _ in spans), max(o + n for _, o, n in spans)
         fd = os.open(shard, os.O_RDONLY)
         try:
-            for j, m in enumerate(self.members):
-                off, size = int(r[1 + 2 * j]), int(r[2 + 2 * j])
-                if size < 0:
-                    continue
-                data = os.pread(fd, size, off)
-                if len(data) != size:
-                    raise DataError(f"{shard}: truncated shard (member {m} of sample {i} is past the end)")
-                out[m] = data
+            data = os.pread(fd, hi - lo, lo)  # a sample's members are contiguous: one read
         finally:
             os.close(fd)
+        if len(data) != hi - lo:
+            raise DataError(f"{shard}: truncated shard (sample {i} is past the end of the file)")
+        out = {m: data[o - lo:o - lo + n] for m, o, n in spans}
         out["_name"] = f"{shard}:{i}"
         self._cache["last"] = (key, out)
         return out
