@@ -10,7 +10,9 @@ and index construction time / bytes per sample for a 1 M-sample manifest.
    short serve the same images. Frame files are linked only for the samples drawn, not for all of them.
 3. ``DataLoader(TrumansFrames(...), batch_size=8, num_workers=2)`` over ``--samples`` indices drawn
    uniformly from the whole dataset and visited in shuffled order; samples/s after the first batch,
-   configurations interleaved over ``--repeats`` rounds; printed as ratios to v2-short of the same round.
+   configurations interleaved over ``--repeats`` rounds; printed as ratios to v2-short of the same run.
+   Also the same samples read in one process from a cold copy of the dataset (ms per sample), which is
+   less noisy than the DataLoader figure on a shared machine.
 4. Construction: a synthetic manifest of ``--index-samples`` (default 1 M) samples; seconds to
    construct ``TrumansFrames`` and its pickled size per sample (what each worker receives), for v2
    and (unless ``--skip-v1-index``) v1, which reads one ``cameras.npz`` per segment and view.
@@ -72,7 +74,8 @@ def _load_base(base: Path) -> dict:
         a = SegmentArrays(d)
         m = a.meta
         out["frame_ids"] = a.array("frame_ids").read()
-        out["body"] = {k: a.array(f"body.{k}").read() for k in m["body_blocks"]}
+        body = a.array("body").read()
+        out["body"] = {k: body[:, i:j] for k, (i, j) in m["body_blocks"].items()}
         out["pelvis_rest"], out["gender"] = np.asarray(m["pelvis_rest"]), m["gender"]
         out["labels"], out["signed"] = a.array("contact.labels").read(), a.array("contact.signed").read()
         out["cams"] = {v: (np.asarray(m["K"][v]), a.array(f"cam.{v}.world_to_cam").read(), m["image_size"][v])
@@ -192,6 +195,17 @@ def bench_loader(args, work: Path) -> None:
             sets[(v, kind)] = (ds, idx)
             print(f"v{v} {kind}: {args.segments} segments x {rows} rows x {len(views)} views = {len(ds)} samples "
                   f"(written in {time.perf_counter() - t0:.1f} s)")
+    single: dict = {k: [] for k in sets}  # one process, no DataLoader: the per-sample cost itself
+    for r in range(args.repeats):
+        for k, (ds, idx) in sets.items():
+            if k == (1, "long") and r >= args.v1_long_repeats:
+                continue
+            fresh = pickle.loads(pickle.dumps(ds))  # cold caches, as a new worker
+            fresh[int(idx[0])]
+            t0 = time.perf_counter()
+            for i in idx[1:]:
+                fresh[int(i)]
+            single[k].append((time.perf_counter() - t0) / (len(idx) - 1) * 1e3)
     rates: dict = {k: [] for k in sets}
     for r in range(args.repeats):
         for k, (ds, idx) in sets.items():
@@ -205,6 +219,14 @@ def bench_loader(args, work: Path) -> None:
     for k in sorted(rates):
         rs = rates[k]
         print(f"  v{k[0]} {k[1]:5s}  {statistics.median(rs):7.1f} samples/s   {statistics.median(rs) / ref_rate:5.2f}x")
+    print("one process, cold dataset copy, ms per sample (median of rounds):")
+    for k in sorted(single):
+        print(f"  v{k[0]} {k[1]:5s}  {statistics.median(single[k]):7.2f} ms")
+    for v in versions:
+        if (v, "long") in single and (v, "short") in single:
+            ratio = statistics.median(single[(v, "short")]) / statistics.median(single[(v, "long")])
+            print(f"  v{v}: long / short speed = {ratio:.2f}")
+    print("DataLoader ratios:")
     for v in versions:
         if (v, "long") in rates and (v, "short") in rates:
             ratio = statistics.median(rates[(v, "long")]) / statistics.median(rates[(v, "short")])

@@ -136,8 +136,8 @@ def pack_rendered(root: str | Path, out: str | Path, *, shard_size: int | str = 
     size_limit = parse_size(shard_size)
     if (root / "shards.json").is_file():
         raise ValueError(f"{root}: already a shard folder (pack reads a rendered dataset)")
-    probe = TrumansFrames(root, views=(), modalities=())
-    man = probe.manifest
+    TrumansFrames(root, views=(), modalities=())  # validates the folder (one-line errors)
+    man = json.loads((root / "manifest.json").read_text())  # with the frame ids, for the shard index
     mods = [m for m in man["modalities"] if m in MEMBER_OF]
     if "rgb" not in mods:
         raise DataError(f"{root / 'manifest.json'}: no rgb rendered; nothing to pack")

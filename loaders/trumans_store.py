@@ -28,7 +28,7 @@ import numpy as np
 
 from trumans_vision._checks import DataError
 
-__all__ = ["FrameIndex", "Row", "FileSource", "ShardSource", "SMPLX_BLOCKS", "EXT", "open_source",
+__all__ = ["FrameIndex", "Row", "FileSource", "ShardSource", "SMPLX_BLOCKS", "EXT", "open_source", "slim_manifest",
            "SHARDS_FORMAT", "row_to_npz", "row_from_npz"]
 
 SMPLX_BLOCKS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression",
@@ -75,6 +75,14 @@ class FrameIndex:
         s, v = divmod(b, len(self.views))
         t = int(i - self.block_start[b])
         return self.segments[s], self.views[v], t, int(self.frame_ids[self.seg_start[s] + t])
+
+    def find(self, segment: str, view: str, frame_id: int) -> int:
+        """Sample index of ``frame_id`` of ``segment`` in ``view`` (ValueError when absent)."""
+        s = self._seg_pos[segment]
+        hit = np.flatnonzero(self.frame_ids[self.seg_start[s]:self.seg_start[s + 1]] == int(frame_id))
+        if not len(hit):
+            raise ValueError(f"segment {segment}: no frame {frame_id}")
+        return self.position(segment, view, int(hit[0]))
 
     def position(self, segment: str, view: str, row: int) -> int:
         """Inverse of :meth:`locate` (ValueError when absent)."""
@@ -223,6 +231,8 @@ class ShardSource:
         self.shards = [s["name"] for s in info["shards"]]
         self.full = FrameIndex.from_manifest(info["manifest"], sorted(info["manifest"]["segments"]),
                                              tuple(info["views"]))
+        info = dict(info, manifest=slim_manifest(info["manifest"]))
+        self.info = info
         self._index = NpyRows(self.root / "index.npy")
         for s in info["shards"]:  # a truncated or missing shard is reported before any sample is read
             p = self.root / s["name"]
@@ -275,6 +285,15 @@ class ShardSource:
     def row(self, seg: str, view: str, t: int, *, signed: bool = False) -> Row:
         mem = self._members(seg, view, t)
         return row_from_npz(mem["npz"], self.instances(seg, view), f"{mem['_name']}.npz")
+
+
+def slim_manifest(man: dict) -> dict:
+    """The manifest without the per-frame lists of its segment entries (they live in a FrameIndex), so
+    what is kept and pickled to workers holds no per-sample Python objects."""
+    out = dict(man)
+    out["segments"] = {k: {kk: vv for kk, vv in e.items() if kk != "frame_ids"}
+                       for k, e in man.get("segments", {}).items()}
+    return out
 
 
 def open_source(root: Path):

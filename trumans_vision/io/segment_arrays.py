@@ -12,7 +12,8 @@ per-sample cost does not depend on the segment's length::
                                                "K": {view: 3x3}, "image_size": {view: [h, w]}}
     <seg>/arrays/frame_ids.npy                (T,) int64 frame ids (file names of the frame files)
     <seg>/arrays/frames.npy                   (T,) int64 global release frame indexes
-    <seg>/arrays/body.<block>.npy             (T, n) float32 world-frame SMPL-X parameters (smplx names)
+    <seg>/arrays/body.npy                     (T, D) float32 world-frame SMPL-X parameters, the blocks (smplx
+                                              names) side by side: meta["body_blocks"] = {name: [start, stop]}
     <seg>/arrays/contact.labels.npy           (T, ceil(V / 8)) uint8, labels bit-packed (np.packbits)
     <seg>/arrays/contact.signed.npy           (T, V) float16 signed distances, m, clamped
     <seg>/arrays/cam.<view>.world_to_cam.npy  (T, 4, 4) float64, TRUMANS world -> OpenCV camera
@@ -138,11 +139,16 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
     T = len(frame_ids)
     meta = {"format_version": ARRAYS_VERSION, "num_frames": int(T), "gender": str(gender),
             "body_model": str(body_model), "pelvis_rest": [float(x) for x in np.asarray(pelvis_rest).ravel()],
-            "views": list(cameras), "K": {}, "image_size": {}, "body_blocks": sorted(body)}
+            "views": list(cameras), "K": {}, "image_size": {}, "body_blocks": {}}
     write_npy(d / "frame_ids.npy", np.asarray(frame_ids, np.int64))
     write_npy(d / "frames.npy", np.asarray(frames, np.int64))
+    cols, a = [], 0
     for k in sorted(body):
-        write_npy(d / f"body.{k}.npy", np.asarray(body[k], np.float32).reshape(T, -1))
+        b = np.asarray(body[k], np.float32).reshape(T, -1)
+        meta["body_blocks"][k] = [a, a + b.shape[1]]
+        a += b.shape[1]
+        cols.append(b)
+    write_npy(d / "body.npy", np.concatenate(cols, axis=1) if cols else np.zeros((T, 0), np.float32))
     for v, (K, w2c, size) in cameras.items():
         w2c = np.asarray(w2c, np.float64)
         if w2c.shape != (T, 4, 4):
@@ -185,7 +191,7 @@ class SegmentArrays:
         return self._meta
 
     def array(self, name: str) -> NpyRows:
-        """The ``.npy`` file ``name`` (e.g. ``"contact.signed"``, ``"body.transl"``, ``"cam.ego.world_to_cam"``)."""
+        """The ``.npy`` file ``name`` (e.g. ``"contact.signed"``, ``"body"``, ``"cam.ego.world_to_cam"``)."""
         if name not in self._files:
             self._files[name] = NpyRows(self.dir / f"{name}.npy")
         return self._files[name]
@@ -194,5 +200,6 @@ class SegmentArrays:
         return self.array(name).row(t)
 
     def body_row(self, t: int) -> dict[str, np.ndarray]:
-        """World-frame SMPL-X parameters of row ``t``: block -> (n,) float32."""
-        return {k: self.row(f"body.{k}", t) for k in self.meta["body_blocks"]}
+        """World-frame SMPL-X parameters of row ``t``: block -> (n,) float32 (one read)."""
+        r = self.row("body", t)
+        return {k: r[a:b] for k, (a, b) in sorted(self.meta["body_blocks"].items())}
