@@ -146,19 +146,18 @@ def load_segment_scene(release, segment, frames, body_faces, *, contact: bool = 
     if contact and not pieces:
         pieces = scene_pieces(m.vertices, m.faces, name=scene)
         cache[key] = (m, pieces)
-    objects = [(o.name, o.cls, o.poses, o.present, o.mesh) for o in segment_object_poses(release, segment, frames)]
     out = []
-    for i, (name, cls, poses, present, path) in enumerate(objects):
-        mk = ("mesh", str(path))
+    for i, o in enumerate(segment_object_poses(release, segment, frames)):  # sorted by name: stable ids
+        mk = ("mesh", str(o.mesh))
         if mk not in cache:
-            om = read_mesh(path, "chair mesh" if cls == "chair" else "object mesh")
-            cache[mk] = (om, MeshPiece.build(om.vertices, om.faces, name=name) if contact else None)
+            om = read_mesh(o.mesh, f"{o.kind} mesh")
+            cache[mk] = (om, MeshPiece.build(om.vertices, om.faces, name=o.name) if contact else None)
         om, piece = cache[mk]
         if contact and piece is None:
-            piece = MeshPiece.build(om.vertices, om.faces, name=name)
+            piece = MeshPiece.build(om.vertices, om.faces, name=o.name)
             cache[mk] = (om, piece)
-        out.append(SceneObject(name, cls, SCENE_ID + 1 + i, om.vertices.astype(np.float64), om.faces,
-                               om.colors, poses, present, piece))
+        out.append(SceneObject(o.name, o.cls, SCENE_ID + 1 + i, om.vertices.astype(np.float64), om.faces,
+                               om.colors, o.poses, o.present, piece))
     face_cols = _face_colors(m.colors, m.faces, _COLORS["scene"])
     return SegmentScene(segment.name, scene, frames, m.vertices, m.faces, face_cols, out,
                         np.asarray(body_faces, dtype=np.int64), list(pieces))

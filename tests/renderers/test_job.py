@@ -307,3 +307,29 @@ def test_completed_output_is_never_overwritten_by_a_failing_run(full, trumans_sy
     err = capsys.readouterr().err.strip()
     assert code == 2 and "other settings" in err and len(err.splitlines()) == 1
     assert _tree(full) == before
+
+
+def test_augmented_copy_renders_its_base_objects_where_the_reader_puts_them(trumans_synth, body):
+    """One object-posing path: the renderer's scene and TrumansRelease.posed_objects agree, and the augmented
+    copy gets its base's Object_all vase at the base's Euler pose (hand-built R = Rz Ry Rx, location)."""
+    from scipy.spatial.transform import Rotation
+
+    from trumans_vision.release import TrumansRelease
+    from trumans_vision.renderers.scene import load_segment_scene
+
+    rel = TrumansRelease(trumans_synth.root)
+    a, _, aug = rel.segments
+    frames = np.array([aug.start, aug.stop - 1])
+    sc = load_segment_scene(rel, aug, frames, body.faces.numpy(), contact=False)
+    names = [o.name for o in sc.objects]
+    assert names == sorted(names) and "vase_01" in names and "chair_07(augment_1)" in names
+    vase = next(o for o in sc.objects if o.name == "vase_01")
+    o = trumans_synth.objects["vase_01"]
+    R = Rotation.from_euler("xyz", o["rotation"]).as_matrix()
+    for k in range(len(frames)):
+        np.testing.assert_allclose(vase.poses[k][:3, :3], R, atol=1e-6)
+        np.testing.assert_allclose(vase.poses[k][:3, 3], o["location"], atol=1e-6)
+    for k, fr in enumerate(frames):
+        posed = {p.name: p for p in rel.posed_objects(int(fr))}
+        assert sorted(posed) == sorted(o.name for o in sc.objects if o.present[k])
+        np.testing.assert_allclose(posed["vase_01"].transform, vase.poses[k], atol=1e-12)
