@@ -1,4 +1,4 @@
-"""The regeneration job (renderers.regenerate + renderers.scene) on the synthetic release: contact labels of
+"""The regeneration job (renderers.job, outputs, manifest, scene) on the synthetic release: contact labels of
 the sitting / standing mannequin, the on-disk format, resume after a failure, sharding, bad input."""
 
 from __future__ import annotations
@@ -35,7 +35,7 @@ def two_segments(trumans_synth):
 @pytest.fixture(scope="module")
 def full(trumans_synth, two_segments, tmp_path_factory, body):
     """One uninterrupted, unsharded run (2 segments x 2 frames x 2 views at quarter size)."""
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out = tmp_path_factory.mktemp("full") / "out"
     render_release(trumans_synth.root, out, segments=two_segments, body_model=body, **FAST)
@@ -72,7 +72,7 @@ def _phase_frames(seg: dict, phase: str) -> np.ndarray:
 def test_sitting_mannequin_touches_the_seat_not_with_the_head(trumans_synth, body):
     from trumans_vision.body import body_part_vertices
     from trumans_vision.contact.sdf import signed_distances
-    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.release import TrumansRelease
     from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(trumans_synth.root)
@@ -103,7 +103,7 @@ def test_sitting_mannequin_touches_the_seat_not_with_the_head(trumans_synth, bod
 
 def test_standing_soles_touch_the_floor(trumans_synth, body):
     from trumans_vision.body import body_part_vertices
-    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.release import TrumansRelease
     from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(trumans_synth.root)
@@ -124,7 +124,7 @@ def test_standing_soles_touch_the_floor(trumans_synth, body):
 
 
 def test_vertex_one_cm_inside_the_chair_is_negative(trumans_synth, body):
-    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.release import TrumansRelease
     from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(trumans_synth.root)
@@ -182,7 +182,7 @@ def test_format_on_disk(full, trumans_synth, two_segments):
 
 # ------------------------------------------------------------------------------------------ resume / shard
 def test_failure_then_rerun_gives_identical_files(full, trumans_synth, two_segments, tmp_path, monkeypatch, body):
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out = tmp_path / "out"
     monkeypatch.setenv("TRUMANS_VISION_FAIL_AFTER", "1")
@@ -207,7 +207,7 @@ def test_sigkill_then_rerun_gives_identical_files(full, trumans_synth, two_segme
     import sys
     import time
 
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out = tmp_path / "out"
     cmd = [sys.executable, "-m", "trumans_vision", "render", str(trumans_synth.root), str(out), "--quiet",
@@ -228,7 +228,7 @@ def test_sigkill_then_rerun_gives_identical_files(full, trumans_synth, two_segme
 
 
 def test_union_of_two_shards_equals_unsharded(full, trumans_synth, two_segments, tmp_path, body):
-    from trumans_vision.renderers.regenerate import render_release
+    from trumans_vision.renderers.job import render_release
 
     out = tmp_path / "out"
     a = render_release(trumans_synth.root, out, segments=two_segments, body_model=body, shard=(0, 2), **FAST)
@@ -238,7 +238,7 @@ def test_union_of_two_shards_equals_unsharded(full, trumans_synth, two_segments,
 
 
 def test_shard_parsing_and_env(monkeypatch):
-    from trumans_vision.renderers.regenerate import parse_shard, shard_from_env
+    from trumans_vision.renderers.job import parse_shard, shard_from_env
 
     assert parse_shard("1/4") == (1, 4) and parse_shard(None) == (0, 1)
     for bad in ("4/4", "a/b", "1"):
@@ -307,3 +307,29 @@ def test_completed_output_is_never_overwritten_by_a_failing_run(full, trumans_sy
     err = capsys.readouterr().err.strip()
     assert code == 2 and "other settings" in err and len(err.splitlines()) == 1
     assert _tree(full) == before
+
+
+def test_augmented_copy_renders_its_base_objects_where_the_reader_puts_them(trumans_synth, body):
+    """One object-posing path: the renderer's scene and TrumansRelease.posed_objects agree, and the augmented
+    copy gets its base's Object_all vase at the base's Euler pose (hand-built R = Rz Ry Rx, location)."""
+    from scipy.spatial.transform import Rotation
+
+    from trumans_vision.release import TrumansRelease
+    from trumans_vision.renderers.scene import load_segment_scene
+
+    rel = TrumansRelease(trumans_synth.root)
+    a, _, aug = rel.segments
+    frames = np.array([aug.start, aug.stop - 1])
+    sc = load_segment_scene(rel, aug, frames, body.faces.numpy(), contact=False)
+    names = [o.name for o in sc.objects]
+    assert names == sorted(names) and "vase_01" in names and "chair_07(augment_1)" in names
+    vase = next(o for o in sc.objects if o.name == "vase_01")
+    o = trumans_synth.objects["vase_01"]
+    R = Rotation.from_euler("xyz", o["rotation"]).as_matrix()
+    for k in range(len(frames)):
+        np.testing.assert_allclose(vase.poses[k][:3, :3], R, atol=1e-6)
+        np.testing.assert_allclose(vase.poses[k][:3, 3], o["location"], atol=1e-6)
+    for k, fr in enumerate(frames):
+        posed = {p.name: p for p in rel.posed_objects(int(fr))}
+        assert sorted(posed) == sorted(o.name for o in sc.objects if o.present[k])
+        np.testing.assert_allclose(posed["vase_01"].transform, vase.poses[k], atol=1e-12)
