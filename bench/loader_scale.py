@@ -42,14 +42,8 @@ _EXT = {"rgb": "jpg", "depth": "exr", "seg": "png"}
 
 def render_base(work: Path, scale: float, frames: int) -> Path:
     """One segment of the synthetic release rendered by the real job; returns the rendered root."""
-    try:
-        from trumans_vision.renderers.regenerate import render_release
-    except ImportError:  # after the job split
-        from trumans_vision.renderers.job import render_release
-    try:
-        from trumans_vision.renderers.synth import synth_release
-    except ImportError:
-        from trumans_vision.synthetic import synth_release
+    from trumans_vision.renderers.job import render_release
+    from trumans_vision.synthetic import synth_release
 
     rel = synth_release(work / "Data_release", frames=40, seed=0, video=True)
     seg = rel.segments[0]["name"]
@@ -97,11 +91,7 @@ def _load_base(base: Path) -> dict:
 def write_replica(base: Path, b: dict, out: Path, n_seg: int, rows: int, version: int) -> None:
     """``n_seg`` segments of ``rows`` rows tiled from the base (frame files linked later, on demand)."""
     from trumans_vision.io.segment_arrays import write_segment_arrays
-
-    try:
-        from trumans_vision.renderers.regenerate import save_npz
-    except ImportError:
-        from trumans_vision.renderers.outputs import save_npz
+    from trumans_vision.renderers.outputs import save_npz
     T0 = len(b["frame_ids"])
     tile = np.arange(rows) % T0
     fids = np.arange(rows, dtype=np.int64)
@@ -235,10 +225,7 @@ def bench_loader(args, work: Path) -> None:
 
 def write_index_manifest(root: Path, n_samples: int, rows: int, version: int) -> None:
     """A manifest of ``n_samples`` samples (one view) and, for v1, the small per-segment cameras files."""
-    try:
-        from trumans_vision.renderers.regenerate import save_npz
-    except ImportError:
-        from trumans_vision.renderers.outputs import save_npz
+    from trumans_vision.renderers.outputs import save_npz
     n_seg = -(-n_samples // rows)
     K = [[300.0, 0, 162], [0, 300.0, 121], [0, 0, 1]]
     man = {"format": "trumans-vision-rendered", "format_version": version, "views": ["follow"],

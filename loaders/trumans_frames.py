@@ -1,18 +1,22 @@
 """``TrumansFrames``: the rendered TRUMANS dataset (written by ``trumans-vision render``) as a map-style
 PyTorch dataset emitting the shared sample schema (:mod:`trumans_vision.sample`).
 
-Expected folder tree (ARCHITECTURE.md, "Rendered dataset on disk")::
+Expected folder tree (ARCHITECTURE.md, "Rendered dataset on disk"), format version 2::
 
     <root>/manifest.json                      views, modalities, contact threshold, complete segments
-    <root>/<seg>/contact.npz                  labels (T, 1310) bit-packed, signed (T, 10475) float16 m
-    <root>/<seg>/body.npz                     world-frame SMPL-X parameters (T, n), pelvis_rest (3,)
-    <root>/<seg>/<view>/cameras.npz           K (3, 3), world_to_cam (T, 4, 4), frame_ids (T,)
+    <root>/<seg>/arrays/*.npy, meta.json      per-frame arrays, one .npy each (trumans_vision.io.segment_arrays):
+                                              contact labels bit-packed, signed distances float16 m,
+                                              world-frame SMPL-X parameters, world_to_cam per view
     <root>/<seg>/<view>/instances.json        id -> {"name", "class"}
     <root>/<seg>/<view>/rgb/<frame:06d>.jpg   depth/<frame:06d>.exr   seg/<frame:06d>.png   normal/...
 
+Format version 1 (``contact.npz``, ``body.npz``, ``<view>/cameras.npz``) is still read, at its cost: a
+segment's archives load whole. ``root`` may also be a folder of tar shards written by
+``trumans-vision pack`` (it holds ``shards.json``): the samples are identical.
+
 One item = one (segment, view, frame). Body parameters are moved from the TRUMANS world into the
 view's camera with the rest-pelvis formula (``global_orient -> R global_orient``,
-``transl -> R (J0 + transl) + t - J0``, J0 = the rest pelvis stored in body.npz), so posing them with
+``transl -> R (J0 + transl) + t - J0``, J0 = the rest pelvis stored with the segment), so posing them with
 the same body model in camera coordinates reproduces the rendered body.
 
 ``body_model="smpl"`` is an approximation (documented, use with care): contact labels move to SMPL
@@ -21,8 +25,10 @@ through :func:`trumans_vision.body.convert_body` (``global_orient`` and the 21 s
 SMPL's hand joints 22, 23 set to 0, betas copied (zero in TRUMANS), ``transl`` shifted so SMPL's rest
 pelvis lands where SMPL-X's was). Shapes of the two models differ, so vertices agree only roughly.
 
-``__init__`` reads the manifest and the small ``cameras.npz`` files only; images, depth, contact and
-body files open lazily in the worker that needs them (safe with ``num_workers > 0``).
+``__init__`` reads the manifest only and keeps the sample index in numpy arrays
+(:class:`~trumans_vision.loaders.trumans_store.FrameIndex`, ~4 bytes per frame); every file opens
+lazily in the worker that needs it, and a sample reads only its own rows (safe with ``num_workers > 0``;
+per-sample cost independent of segment length and count).
 
 Example::
 
@@ -33,9 +39,7 @@ Example::
 
 from __future__ import annotations
 
-import json
 import zlib
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -43,15 +47,14 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from trumans_vision._checks import DataError, check_choice
+from trumans_vision._checks import check_choice
+
+from .trumans_store import SMPLX_BLOCKS, FileSource, FrameIndex, Row, open_source, slim_manifest
 
 __all__ = ["TrumansFrames"]
 
 SPLITS = ("all", "train", "val")
-_SEGMENT_CACHE = 8  # per-process cache of segment files (body.npz, contact.npz)
-_EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
-_SMPLX_BLOCKS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression",
-                 "betas", "transl")
+_SMPLX_BLOCKS = SMPLX_BLOCKS
 
 
 def _split_of(segment: str) -> str:
@@ -65,7 +68,7 @@ class TrumansFrames(Dataset):
     """Rendered TRUMANS frames (see the module docstring for the folder tree).
 
     Args:
-        root: output folder of ``trumans-vision render``.
+        root: output folder of ``trumans-vision render``, or of ``trumans-vision pack`` (tar shards).
         split: ``"all"`` (default), ``"train"`` or ``"val"`` (segment-level, deterministic).
         transform: callable applied to each sample dict.
         body_model: ``"smplx"`` (native) or ``"smpl"`` (approximate, see the module docstring).
@@ -88,18 +91,7 @@ class TrumansFrames(Dataset):
                  bbox: str = "auto"):
         self.root = Path(root)
         self.model_path = None if model_path is None else str(model_path)
-        self._root_str = str(self.root)
-        man_path = self.root / "manifest.json"
-        if not man_path.is_file():
-            raise FileNotFoundError(f"{man_path}: rendered dataset manifest not found (run trumans-vision render)")
-        try:
-            man = json.loads(man_path.read_text())
-        except json.JSONDecodeError:
-            raise DataError(f"{man_path}: not a valid manifest (JSON)") from None
-        if man.get("format") != "trumans-vision-rendered":
-            raise DataError(f"{man_path}: not a trumans-vision rendered dataset (format {man.get('format')!r})")
-        if int(man.get("format_version", 0)) != 1:
-            raise DataError(f"{man_path}: format version {man.get('format_version')} not supported (expected 1)")
+        man, self._source = open_source(self.root)
         self.manifest = man
         check_choice("body_model", body_model, ("smplx", "smpl"))
         check_choice("split", split or "all", SPLITS)
@@ -126,22 +118,13 @@ class TrumansFrames(Dataset):
         if segments is not None:
             for s in segments:
                 check_choice("segments", s, segs)
-            segs = [s for s in segs if s in set(segments)]
+            keep = set(segments)
+            segs = [s for s in segs if s in keep]
         if self.split != "all":
             segs = [s for s in segs if _split_of(s) == self.split]
         self.segments = segs
-        self._cams: dict[tuple[str, str], dict] = {}
-        index = []
-        from trumans_vision.io import safe_load_npz
-
-        for s in segs:
-            for v in self.views:
-                c = safe_load_npz(self.root / s / v / "cameras.npz")
-                self._cams[(s, v)] = {"K": np.asarray(c["K"], np.float32),
-                                      "world_to_cam": np.asarray(c["world_to_cam"], np.float32),
-                                      "frame_ids": np.asarray(c["frame_ids"], np.int64)}
-                index.extend((s, v, t) for t in range(len(c["frame_ids"])))
-        self._index = index
+        self._index = FrameIndex.from_manifest(man, segs, self.views)
+        self.manifest = slim_manifest(man)  # frame ids live in the numpy index only
         self._cache: dict = {}  # per process, filled lazily
 
     def __len__(self) -> int:
@@ -158,29 +141,10 @@ class TrumansFrames(Dataset):
         d["_cache"] = {}
         return d
 
-    # ---- lazily loaded per-segment files ---------------------------------------------------------
-    def _seg_file(self, seg: str, name: str) -> dict:
-        """body.npz / contact.npz of a segment, kept for the last few segments used by this process."""
-        lru = self._cache.setdefault("segment_files", OrderedDict())
-        key = (seg, name)
-        if key in lru:
-            lru.move_to_end(key)
-            return lru[key]
-        from trumans_vision.io import safe_load_npz
-
-        lru[key] = safe_load_npz(self.root / seg / f"{name}.npz")
-        while len(lru) > _SEGMENT_CACHE:
-            lru.popitem(last=False)
-        return lru[key]
-
-    def _instances(self, seg: str, view: str) -> dict:
-        key = (seg, view, "instances")
-        if key not in self._cache:
-            p = self.root / seg / view / "instances.json"
-            if not p.is_file():
-                raise FileNotFoundError(f"{p}: instance table not found")
-            self._cache[key] = json.loads(p.read_text())
-        return self._cache[key]
+    def locate(self, i: int) -> tuple[str, str, int]:
+        """(segment, view, row) of sample ``i``."""
+        seg, view, t, _ = self._index.locate(int(i))
+        return seg, view, t
 
     def _smpl_transfer(self):
         if "smpl_transfer" not in self._cache:
@@ -198,57 +162,63 @@ class TrumansFrames(Dataset):
         return self._cache["smplx_model"]
 
     def path(self, seg: str, view: str, modality: str, frame_id: int) -> str:
-        """Path (str) of one rendered file."""
-        return f"{self._root_str}/{seg}/{view}/{modality}/{int(frame_id):06d}.{_EXT[modality]}"
+        """Path (str) of one rendered file (rendered folders only)."""
+        if not isinstance(self._source, FileSource):
+            raise ValueError(f"{self.root}: a shard folder has no per-frame files")
+        return self._source.path(seg, view, modality, frame_id)
 
     # ---- one sample ---------------------------------------------------------------------------------
-    def _body(self, seg: str, t: int, T_wc: np.ndarray) -> tuple[dict, np.ndarray]:
-        """World-frame parameters of row ``t`` moved into the camera ``T_wc`` by
+    @staticmethod
+    def _body(row: Row, T_wc: np.ndarray) -> dict:
+        """World-frame parameters of the row moved into the camera ``T_wc`` by
         :func:`trumans_vision.geometry.move_body_to_camera` (float64)."""
         from trumans_vision.geometry import move_body_to_camera
 
-        b = self._seg_file(seg, "body")
-        j0 = np.asarray(b["pelvis_rest"], np.float64)
-        params = {k: np.asarray(b[k][t], np.float32) for k in _SMPLX_BLOCKS if k in b}
+        j0 = np.asarray(row.pelvis_rest, np.float64)
+        params = {k: np.asarray(row.body[k], np.float32) for k in _SMPLX_BLOCKS if k in row.body}
         f64 = lambda x: torch.from_numpy(np.asarray(x, np.float64))  # noqa: E731
         go, tr = move_body_to_camera(f64(params["global_orient"]), f64(params["transl"]), f64(T_wc), f64(j0))
         params["global_orient"], params["transl"] = go.numpy().astype(np.float32), tr.numpy().astype(np.float32)
-        params["gender"] = str(b.get("gender", np.array("male")))
-        if params["gender"] not in ("neutral", "male", "female"):
-            params["gender"] = "neutral"
-        return params, j0
+        params["gender"] = row.gender if row.gender in ("neutral", "male", "female") else "neutral"
+        return params
+
+    def _decode(self, seg: str, view: str, t: int, fid: int, modality: str):
+        """A frame file decoded: from its path (rendered folder) or its bytes (tar shard)."""
+        from trumans_vision.io import read_exr, read_png16, read_rgb
+        from trumans_vision.io.decode import decode_exr, decode_png16, decode_rgb
+
+        src = self._source.read(seg, view, t, fid, modality)
+        if isinstance(src, str):
+            return {"rgb": read_rgb, "seg": read_png16, "depth": read_exr, "normal": read_exr}[modality](src)
+        name, data = src
+        return {"rgb": decode_rgb, "seg": decode_png16, "depth": decode_exr, "normal": decode_exr}[modality](
+            data, name)
 
     def __getitem__(self, i: int) -> dict:
-
-        from trumans_vision.io import read_exr, read_png16, read_rgb
         from trumans_vision.sample import make_sample
 
         if not -len(self) <= i < len(self):
             raise IndexError(f"index {i} out of range for {len(self)} samples")
-        seg, view, t = self._index[i]
-        cam = self._cams[(seg, view)]
-        fid = int(cam["frame_ids"][t])
-        K, T = cam["K"], cam["world_to_cam"][t]
-        p = self.path(seg, view, "rgb", fid)
-        image = read_rgb(p)
+        seg, view, t, fid = self._index.locate(int(i) % len(self))
+        row = self._source.row(seg, view, t, signed=self.contact_threshold is not None)
+        K, T = row.K, row.world_to_cam
+        image = self._decode(seg, view, t, fid, "rgb")
         depth = seg_img = None
         if "depth" in self.modalities:
-            depth = torch.from_numpy(read_exr(self.path(seg, view, "depth", fid))[:, :, 0]).unsqueeze(0)
+            depth = torch.from_numpy(self._decode(seg, view, t, fid, "depth")[:, :, 0]).unsqueeze(0)
         use_seg = "seg" in self.manifest["modalities"] and self.bbox_mode in ("auto", "segmentation")
         if "seg" in self.modalities or use_seg:
-            seg_np = read_png16(self.path(seg, view, "seg", fid)).astype(np.int32)
+            seg_np = self._decode(seg, view, t, fid, "seg").astype(np.int32)
             if "seg" in self.modalities:
                 seg_img = torch.from_numpy(seg_np)
-        instances = self._instances(seg, view)
-        params, j0 = self._body(seg, t, T)
+        instances = row.instances
+        params = self._body(row, T)
         contact = None
         if self.has_contact:
-            c = self._seg_file(seg, "contact")
             if self.contact_threshold is None:
-                bits = np.asarray(c["labels"][t], np.uint8)
-                contact = np.unpackbits(bits, count=int(c["num_vertices"])).astype(np.float32)
+                contact = np.unpackbits(row.labels, count=int(row.num_vertices)).astype(np.float32)
             else:
-                contact = (np.asarray(c["signed"][t], np.float32) < self.contact_threshold).astype(np.float32)
+                contact = (np.asarray(row.signed, np.float32) < self.contact_threshold).astype(np.float32)
         # person box
         box = None
         if use_seg:
@@ -272,7 +242,7 @@ class TrumansFrames(Dataset):
                              sequence=seg, frame=fid, view=view, body_model=self.body_model, depth=depth,
                              segmentation=seg_img, instances=instances, contact=contact)
         if "normal" in self.modalities:
-            n = read_exr(self.path(seg, view, "normal", fid))
+            n = self._decode(seg, view, t, fid, "normal")
             sample["normal"] = torch.from_numpy(np.ascontiguousarray(n.transpose(2, 0, 1)))
         return self.transform(sample) if self.transform is not None else sample
 

@@ -8,12 +8,11 @@ Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on dis
     <out>/manifest.json                 format + version, source release, views, modalities, contact
                                         threshold/clamp, every, image size, intrinsics, complete segments
     <out>/manifest.d/<seg>.json         one entry per complete segment (the manifest is their merge)
-    <out>/<seg>/contact.npz             labels (T, 1310) uint8 bit-packed SMPL-X vertex labels,
-                                        signed (T, 10475) float16 clamped signed distances (m),
-                                        frames (T,) global, frame_ids (T,), threshold, clamp
-    <out>/<seg>/body.npz                world-frame SMPL-X parameters of the rendered frames (T, n) float32,
-                                        frames, frame_ids, pelvis_rest (3,), body_model, gender
-    <out>/<seg>/<view>/cameras.npz      K (3, 3), world_to_cam (T, 4, 4), frames (T,), frame_ids (T,), image_size
+    <out>/<seg>/arrays/*.npy, meta.json format version 2 (trumans_vision.io.segment_arrays): one .npy per
+                                        array, one frame's rows read alone: contact.labels (T, 1310) uint8
+                                        bit-packed, contact.signed (T, 10475) float16 m clamped, body (T, D)
+                                        float32 world frame, cam.<view>.world_to_cam (T, 4, 4), frame_ids,
+                                        frames; meta.json: K / image size per view, pelvis_rest, gender
     <out>/<seg>/<view>/instances.json   instance id -> {"name", "class"}
     <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded
     <out>/<seg>/<view>/depth/<frame_id:06d>.exr   float32 metres along camera z, 0 = none
@@ -49,7 +48,7 @@ from trumans_vision._checks import DataError, check_choice
 from trumans_vision.contact.sdf import DEFAULT_CLAMP, DEFAULT_THRESHOLD
 
 from .manifest import check_header, job_header, merge_header_views, merge_manifest, read_manifest, write_segment_entry
-from .outputs import MODALITIES, remove_stale_temporaries, render_views, write_body, write_contact, write_view_files
+from .outputs import MODALITIES, remove_stale_temporaries, render_views, write_segment, write_view_files
 
 __all__ = ["RenderSummary", "render_release", "parse_shard", "shard_from_env", "preflight"]
 
@@ -246,10 +245,9 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                         raise RuntimeError(f"TRUMANS_VISION_FAIL_AFTER={fail_after}: injected failure")
             if video is not None:
                 video.close()
-            if contact:
-                write_contact(seg_dir, signed_all, frames, fids, threshold=threshold, clamp=clamp,
-                              num_vertices=body_model.num_vertices)
-            write_body(seg_dir, params, frames, fids, pelvis_rest=pelvis, gender=header["gender"])
+            write_segment(seg_dir, views_k, params, frames, fids, signed=signed_all if contact else None,
+                          threshold=threshold, clamp=clamp, num_vertices=body_model.num_vertices,
+                          pelvis_rest=pelvis, gender=header["gender"])
             write_segment_entry(out, seg, fids, view_names)
             merge_manifest(out, header)
             rendered.append(seg.name)

@@ -14,7 +14,7 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "HEADER_KEYS", "job_header", "read_manife
            "check_header", "merge_header_views", "write_json", "write_segment_entry"]
 
 FORMAT = "trumans-vision-rendered"
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2  # 2: per-array .npy segment files (issue 11); TrumansFrames still reads 1
 HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
                "contact", "contact_threshold", "contact_clamp", "every", "scale", "body_model", "gender")
 """Keys that must match between a resumed run and the manifest already in ``out``."""

@@ -1,7 +1,8 @@
 """Writers of the rendered dataset's files (format: ``renderers/job.py``'s docstring and ARCHITECTURE.md):
-per-frame rgb / depth / seg / normal files of every view, and per-segment ``cameras.npz``,
-``instances.json``, ``contact.npz`` and ``body.npz``. Every file goes through
-:func:`trumans_vision.io.atomic_write` (temporary name, then rename)."""
+per-frame rgb / depth / seg / normal files of every view, ``<view>/instances.json``, and the segment's
+per-frame arrays in format version 2 (:mod:`trumans_vision.io.segment_arrays`: contact labels and signed
+distances, world-frame body parameters, world_to_cam per view, one ``.npy`` each). Every file goes
+through :func:`trumans_vision.io.atomic_write` (temporary name, then rename)."""
 
 from __future__ import annotations
 
@@ -17,7 +18,7 @@ from trumans_vision.contact.sdf import pack_labels
 from .manifest import write_json
 
 __all__ = ["MODALITIES", "JPEG_QUALITY", "frame_file", "save_npz", "render_views", "write_view_files",
-           "write_contact", "write_body", "remove_stale_temporaries"]
+           "write_segment", "remove_stale_temporaries"]
 
 MODALITIES = ("rgb", "depth", "seg", "normal")
 _EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
@@ -89,30 +90,25 @@ def render_views(geo, views: dict, k: int, modalities, rgb_video, out, seg, fid,
 
 
 def write_view_files(seg_dir: Path, views: dict, frames, frame_ids, instances: dict) -> None:
-    """``<seg>/<view>/cameras.npz`` (K, world_to_cam, frames, frame_ids, image_size) and ``instances.json``."""
-    for name, c in views.items():
+    """``<seg>/<view>/instances.json`` for every view (the cameras go into the segment arrays)."""
+    for name in views:
         vd = seg_dir / name
         vd.mkdir(parents=True, exist_ok=True)
-        save_npz(vd / "cameras.npz", K=np.asarray(c.K, np.float64), world_to_cam=c.world_to_cam,
-                 frames=frames, frame_ids=frame_ids, image_size=np.asarray(c.image_size, np.int64))
         write_json(vd / "instances.json", {str(k): v for k, v in instances.items()})
 
 
-def write_contact(seg_dir: Path, signed: np.ndarray, frames, frame_ids, *, threshold: float, clamp: float,
-                  num_vertices: int) -> None:
-    """``<seg>/contact.npz``: labels (signed < threshold) bit-packed, signed (T, V) float16 clamped, metadata."""
-    labels = signed.astype(np.float32) < threshold
-    save_npz(seg_dir / "contact.npz", labels=pack_labels(labels), signed=signed, frames=frames,
-             frame_ids=frame_ids, threshold=np.float32(threshold), clamp=np.float32(clamp),
-             num_vertices=np.int64(num_vertices))
+def write_segment(seg_dir: Path, views: dict, params: dict, frames, frame_ids, *, signed: np.ndarray | None,
+                  threshold: float, clamp: float, num_vertices: int, pelvis_rest: np.ndarray, gender: str) -> None:
+    """The segment's per-frame arrays, format version 2 (``<seg>/arrays/``, ``meta.json`` last): world-frame
+    SMPL-X parameters (T, n) float32, K + world_to_cam (T, 4, 4) + image size per view, and with ``signed``
+    (T, V) float16 clamped distances the contact labels (signed < threshold) bit-packed."""
+    from trumans_vision.io.segment_arrays import write_segment_arrays
 
-
-def write_body(seg_dir: Path, params: dict, frames, frame_ids, *, pelvis_rest: np.ndarray, gender: str) -> None:
-    """``<seg>/body.npz``: world-frame SMPL-X parameters (T, n) float32 of the rendered frames, frames,
-    frame ids, ``pelvis_rest`` (3,), body model and gender."""
-    save_npz(seg_dir / "body.npz", frames=frames, frame_ids=frame_ids, pelvis_rest=pelvis_rest,
-             body_model=np.array("smplx"), gender=np.array(gender),
-             **{k: v.astype(np.float32) for k, v in params.items()})
+    labels = None if signed is None else pack_labels(signed.astype(np.float32) < threshold)
+    write_segment_arrays(seg_dir, frame_ids=frame_ids, frames=frames, body=params, pelvis_rest=pelvis_rest,
+                         cameras={n: (c.K, c.world_to_cam, c.image_size) for n, c in views.items()},
+                         gender=gender, labels=labels, signed=signed, num_vertices=num_vertices,
+                         threshold=threshold, clamp=clamp)
 
 
 def remove_stale_temporaries(seg_dir: Path) -> None:

@@ -50,7 +50,7 @@ def test_index_and_schema(rendered):
 
 
 def test_pixels_equal_the_files(rendered):
-    from trumans_vision.io import read_exr, read_png16, safe_load_npz
+    from trumans_vision.io import read_exr, read_png16
     from trumans_vision.loaders.trumans_frames import TrumansFrames
 
     ds = TrumansFrames(rendered, views=("ego",))
@@ -62,26 +62,28 @@ def test_pixels_equal_the_files(rendered):
     assert torch.equal(s["depth"][0], torch.from_numpy(read_exr(base / "depth" / f"{fid:06d}.exr")[:, :, 0]))
     seg_png = read_png16(base / "seg" / f"{fid:06d}.png").astype(np.int32)
     assert torch.equal(s["segmentation"], torch.from_numpy(seg_png))
-    cams = safe_load_npz(base / "cameras.npz")
-    t = list(cams["frame_ids"]).index(fid)
-    np.testing.assert_allclose(s["world_to_cam"].numpy(), cams["world_to_cam"][t], atol=1e-6)
-    np.testing.assert_allclose(s["K"].numpy(), cams["K"], atol=1e-5)
+    arr = rendered / seg / "arrays"  # format version 2, read with plain numpy
+    t = list(np.load(arr / "frame_ids.npy")).index(fid)
+    np.testing.assert_allclose(s["world_to_cam"].numpy(), np.load(arr / "cam.ego.world_to_cam.npy")[t], atol=1e-6)
+    np.testing.assert_allclose(s["K"].numpy(), json.loads((arr / "meta.json").read_text())["K"]["ego"], atol=1e-5)
     inst = json.loads(s["meta"]["instances"])
     assert inst["1"]["class"] == "human"
 
 
 def test_camera_frame_body_reproduces_the_rendered_body(rendered, body):
-    from trumans_vision.io import safe_load_npz
     from trumans_vision.loaders.trumans_frames import TrumansFrames
 
     ds = TrumansFrames(rendered, views=("follow", "ego"))
     for i in (1, 6):
         s = ds[i]
         seg = s["meta"]["sequence"]
-        b = safe_load_npz(rendered / seg / "body.npz")
-        t = list(b["frame_ids"]).index(s["meta"]["frame"])
+        arr = rendered / seg / "arrays"
+        blocks = json.loads((arr / "meta.json").read_text())["body_blocks"]
+        rows = np.load(arr / "body.npy")
+        t = list(np.load(arr / "frame_ids.npy")).index(s["meta"]["frame"])
         with torch.no_grad():
-            vw = body({k: torch.from_numpy(b[k][t:t + 1]) for k in KEYS}).vertices[0].double()
+            world = {k: torch.from_numpy(rows[t:t + 1, blocks[k][0]:blocks[k][1]]) for k in KEYS}
+            vw = body(world).vertices[0].double()
             vc = body({k: s["body"][k][None] for k in KEYS}).vertices[0].double()
         T = s["world_to_cam"].double()
         assert (vw @ T[:3, :3].T + T[:3, 3] - vc).abs().max() < 1e-4
@@ -104,13 +106,13 @@ def test_bbox_is_the_human_segment(rendered):
 
 def test_contact_and_rethreshold(rendered):
     from trumans_vision.contact.sdf import unpack_labels
-    from trumans_vision.io import safe_load_npz
     from trumans_vision.loaders.trumans_frames import TrumansFrames
 
     ds = TrumansFrames(rendered, views=("follow",))
     s = ds[1]
-    c = safe_load_npz(rendered / s["meta"]["sequence"] / "contact.npz")
-    t = list(c["frame_ids"]).index(s["meta"]["frame"])
+    arr = rendered / s["meta"]["sequence"] / "arrays"
+    c = {"labels": np.load(arr / "contact.labels.npy"), "signed": np.load(arr / "contact.signed.npy")}
+    t = list(np.load(arr / "frame_ids.npy")).index(s["meta"]["frame"])
     np.testing.assert_array_equal(s["contact"].numpy(), unpack_labels(c["labels"], 10475)[t])
     assert s["contact"].sum() > 0
     loose = TrumansFrames(rendered, views=("follow",), contact_threshold=0.05)[1]

@@ -147,10 +147,10 @@ def test_vertex_one_cm_inside_the_chair_is_negative(trumans_synth, body):
 # ------------------------------------------------------------------------------------------ on-disk format
 def test_format_on_disk(full, trumans_synth, two_segments):
     from trumans_vision.contact.sdf import unpack_labels
-    from trumans_vision.io import read_exr, read_png16, safe_load_npz
+    from trumans_vision.io import read_exr, read_png16
 
     man = json.loads((full / "manifest.json").read_text())
-    assert man["format"] == "trumans-vision-rendered" and man["format_version"] == 1
+    assert man["format"] == "trumans-vision-rendered" and man["format_version"] == 2
     assert man["source_release"] == str(Path(trumans_synth.root).resolve())
     assert man["views"] == ["follow", "ego"] and man["modalities"] == ["rgb", "depth", "seg", "normal"]
     assert man["contact_threshold"] == 0.02 and man["contact_clamp"] == 0.1
@@ -159,10 +159,18 @@ def test_format_on_disk(full, trumans_synth, two_segments):
     np.testing.assert_allclose(K, [[414.70108 / 4, 0, 81], [0, 414.70108 / 4, 60.5], [0, 0, 1]], rtol=1e-6)
     assert man["image_size"]["ego"] == [121, 162]
     seg = two_segments[0]
-    cams = safe_load_npz(full / seg / "follow" / "cameras.npz")
-    assert cams["world_to_cam"].shape == (2, 4, 4) and list(cams["frame_ids"]) == [0, 20]
-    np.testing.assert_allclose(cams["world_to_cam"][:, 3], [[0, 0, 0, 1]] * 2)
-    c = safe_load_npz(full / seg / "contact.npz")
+    arr = full / seg / "arrays"  # format version 2: one plain .npy per array
+    w2c = np.load(arr / "cam.follow.world_to_cam.npy")
+    assert w2c.shape == (2, 4, 4) and list(np.load(arr / "frame_ids.npy")) == [0, 20]
+    np.testing.assert_allclose(w2c[:, 3], [[0, 0, 0, 1]] * 2)
+    meta = json.loads((arr / "meta.json").read_text())
+    assert meta["format_version"] == 2 and meta["num_vertices"] == 10475
+    assert meta["K"]["follow"] == man["intrinsics"]["follow"]
+    spans = sorted(meta["body_blocks"].values())
+    assert spans[0][0] == 0 and all(a[1] == b[0] for a, b in zip(spans, spans[1:]))
+    assert np.load(arr / "body.npy").shape == (2, spans[-1][1]) and meta["body_blocks"]["transl"][1] - \
+        meta["body_blocks"]["transl"][0] == 3
+    c = {"labels": np.load(arr / "contact.labels.npy"), "signed": np.load(arr / "contact.signed.npy")}
     assert c["labels"].dtype == np.uint8 and c["labels"].shape == (2, 1310)
     assert c["signed"].dtype == np.float16 and c["signed"].shape == (2, 10475)
     assert np.abs(c["signed"].astype(np.float32)).max() <= 0.1

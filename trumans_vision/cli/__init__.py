@@ -14,7 +14,7 @@ import sys
 
 from .. import __version__
 
-COMMANDS = ("demo", "synth", "render", "check", "train", "eval", "models", "info")
+COMMANDS = ("demo", "synth", "render", "pack", "export-coco", "check", "train", "eval", "models", "info")
 
 _KNOWN_ERRORS = (ValueError, TypeError, FileNotFoundError, FileExistsError, NotADirectoryError,
                  IsADirectoryError, PermissionError, KeyError, OSError)
@@ -29,7 +29,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the full traceback on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        modname = f"{__name__}.{name}"
+        modname = f"{__name__}.{name.replace('-', '_')}"
         if importlib.util.find_spec(modname) is None:
             continue
         mod = importlib.import_module(modname)
