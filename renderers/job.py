@@ -125,7 +125,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
         out: output folder of the rendered dataset (created; resumable).
         views: comma list of ``follow``, ``ego``, ``orbit:N``, ``file:PATH``.
         modalities: subset of :data:`MODALITIES`.
-        contact: also write ``contact.npz`` (labels = signed distance < ``threshold``; distances
+        contact: also write the contact arrays (labels = signed distance < ``threshold``; distances
             clamped to [-clamp, clamp] m, float16).
         every: render every K-th frame of each segment (local index 0, K, 2K, ...).
         segments: segment names to render (default all, in release order).

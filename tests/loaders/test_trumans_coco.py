@@ -136,3 +136,21 @@ def test_checker_reads_exported_keypoints(rendered, exported):
     bad["keypoints2d"] = kp
     res_bad, _, _ = check_sample(bad, "k", cache, pictures=False)
     assert abs(res_bad.raw["intrinsics_fit"] - 1.0) > 0.1
+
+
+def test_check_cli_reads_exported_keypoints(rendered, exported, tmp_path, capsys):
+    from trumans_vision.check.sources import open_samples
+    from trumans_vision.cli import main
+
+    samples, n = open_samples("trumans", rendered, views=["follow"], keypoints=exported)
+    got = list(samples)
+    assert n == 4 and all(bool(s["has_keypoints2d"]) for s in got)
+    coco = json.loads(exported.read_text())
+    img = next(im for im in coco["images"] if im["segment"] == got[0]["meta"]["sequence"] and im["view"] == "follow"
+               and im["frame"] == got[0]["meta"]["frame"])
+    kp = next(a["keypoints"] for a in coco["annotations"] if a["image_id"] == img["id"] and a["category_id"] == 1)
+    assert got[0]["keypoints2d"][0, :2].tolist() == pytest.approx(kp[:2], abs=1e-4)  # nose -> OpenPose 0
+    out = tmp_path / "chk"
+    assert main(["check", str(rendered), "--dataset", "trumans", "--views", "follow", "--limit", "1",
+                 "--keypoints", str(exported), "--no-pictures", "--out", str(out)]) == 0
+    assert "checked 1 frames" in capsys.readouterr().out

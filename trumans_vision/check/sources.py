@@ -31,10 +31,13 @@ def _indices(n: int, every: int, limit: int | None) -> list[int]:
 
 
 def open_samples(dataset: str, root: str | Path, *, split: str | None = None, every: int = 1,
-                 limit: int | None = None, model_path=None, views=None) -> tuple[Iterator[dict], int]:
+                 limit: int | None = None, model_path=None, views=None,
+                 keypoints=None) -> tuple[Iterator[dict], int]:
     """(iterator of samples, their count) for ``dataset`` under ``root``; every ``every``-th, at most ``limit``.
 
     ``views`` (rendered TRUMANS only): view names to check; default every view in the manifest.
+    ``keypoints`` (rendered TRUMANS only): a COCO export (``trumans-vision export-coco``) whose person
+    keypoints become the samples' ``keypoints2d`` (drawn and scored against the body).
     """
     check_choice("dataset", dataset, DATASETS)
     root = Path(root)
@@ -51,12 +54,13 @@ def open_samples(dataset: str, root: str | Path, *, split: str | None = None, ev
     cls = getattr(L, _LOADERS[dataset])
     kwargs = {} if split is None else {"split": split}
     if dataset == "trumans":  # every rendered view and label modality unless told otherwise
-        import json
+        from trumans_vision.loaders.trumans_store import open_source
 
-        man_path = root / "manifest.json"
-        if not man_path.is_file():
-            raise FileNotFoundError(f"{man_path}: rendered dataset manifest not found (run trumans-vision render)")
-        man = json.loads(man_path.read_text())
+        man, _ = open_source(root)  # a rendered folder or its tar shards
+        if keypoints is not None:
+            from trumans_vision.loaders.trumans_coco import CocoKeypoints
+
+            kwargs["transform"] = CocoKeypoints(keypoints)
         kwargs["views"] = tuple(views) if views else tuple(man.get("views", ("follow",)))
         kwargs["modalities"] = tuple(m for m in man.get("modalities", ("rgb",)) if m in ("rgb", "depth", "seg"))
     elif model_path is not None:

@@ -26,6 +26,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--model-path", default=None, help="folder with SMPL/SMPL-X files (mannequins otherwise)")
     parser.add_argument("--views", default=None,
                         help="rendered TRUMANS: comma list of views to check (default: every rendered view)")
+    parser.add_argument("--keypoints", default=None, metavar="COCO_JSON",
+                        help="rendered TRUMANS: person keypoints from a COCO export (trumans-vision export-coco)")
     parser.add_argument("--no-pictures", action="store_true", help="scores and tables only")
 
 
@@ -38,7 +40,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out) if args.out else Path(f"check_{args.dataset.replace('-', '_')}")
     samples, total = open_samples(args.dataset, args.root, split=args.split, every=args.every, limit=args.limit,
                                   model_path=args.model_path,
-                                  views=[v for v in args.views.split(",") if v] if args.views else None)
+                                  views=[v for v in args.views.split(",") if v] if args.views else None,
+                                  keypoints=args.keypoints)
     report = run_check(samples, out, total=total, model_path=args.model_path, pictures=not args.no_pictures,
                        title=f"trumans-vision check: {args.dataset} {Path(args.root).name}")
     flagged = report.flagged()

@@ -103,7 +103,7 @@ def run(args: argparse.Namespace) -> int:
     print(f"  release          {release}")
     print(f"  rendered dataset {rendered / 'manifest.json'}  ({summary.frames} frames rendered now, "
           f"{len(summary.skipped)} segments reused)")
-    print(f"  one segment      {rendered / seg}  (views: {', '.join(views)}; contact.npz, body.npz)")
+    print(f"  one segment      {rendered / seg}  (views: {', '.join(views)}; arrays/: contact, body, cameras)")
     print(f"  loader           {len(ds)} samples in {n_batches} batches; batch shapes {shapes}")
     if report_path is not None:
         print(f"  check report     {report_path}")

@@ -1,6 +1,6 @@
 """Regenerate views, depth, segmentation, normals and per-vertex contact from a TRUMANS release.
 
-Writes the rendered dataset format (manifest.json, <seg>/contact.npz, <seg>/<view>/...); resumable
+Writes the rendered dataset format (manifest.json, <seg>/arrays/*.npy, <seg>/<view>/...); resumable
 (re-run the same command after a kill), sharded with --shard i/N or torchrun's RANK/WORLD_SIZE.
 
 Example::
