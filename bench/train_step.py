@@ -127,7 +127,7 @@ def main(argv=None) -> int:
     opt = torch.optim.AdamW(model.parameters(), lr=1e-4)
 
     def step(batch):
-        out = model(batch["image"])
+        out = model(batch)
         if task == "mesh":
             terms = mesh_loss(out, batch, recipe["loss"], bmodel)
         else:

@@ -7,6 +7,10 @@ the recipe topology's mesh graph, or ``geodesic_matrix`` when given).
 Mesh numbers pose predicted and GT parameters with :class:`trumans_vision.body.BodyModel` (GT with its
 gender, predictions neutral, both without translation) and are root-relative; frames count when
 ``has_body`` (and, for ``3dpw-official``, ``has_keypoints2d``: nonzero poses2d) holds.
+
+Averaging: every metric is the mean over the samples that count (per sample, DECO's convention and
+the papers' "mean over frames"). Contact metrics also come as ``<metric>_batch_mean``: the mean of
+per-batch means, as BSTRO's script averages, which depends on the batch size.
 """
 
 from __future__ import annotations
@@ -29,6 +33,12 @@ _COLUMNS = {
 }
 
 
+_AVERAGING = {
+    "mesh": "(mean over the frames that count, per sample)",
+    "contact": "(mean over samples, per sample; the mean of per-batch means is in --json as <metric>_batch_mean)",
+}
+
+
 def _dataset_spec(recipe: dict, name: str, split: str) -> dict:
     if name in recipe["datasets"]:
         spec = dict(recipe["datasets"][name])
@@ -46,20 +56,21 @@ def _pose(bm, params: dict) -> tuple[torch.Tensor, torch.Tensor]:
     return out.vertices, out.joints
 
 
-def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = None, split: str = "test",
+def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | None = None, split: str = "test",
              roots=None, dataset_obj=None, batch_size: int | None = None, limit: int | None = None,
              regressor=None, geodesic_matrix=None, device: str | None = None, num_workers: int = 0,
              progress: bool = True) -> dict:
     """Run ``checkpoint`` over ``dataset`` (a name; ``dataset_obj`` overrides the loader) -> a dict with
-    ``title``, ``task``, ``protocol``, ``n`` (samples counted) and the mean of every metric."""
+    ``title``, ``task``, ``protocol``, ``n`` (samples counted) and the mean of every metric (per sample;
+    contact also ``*_batch_mean``). ``checkpoint``: a path, or a checkpoint dict as :func:`train` writes."""
     from tqdm.auto import tqdm
 
+    from trumans_vision.train.contract import build_model, check_predictions
     from trumans_vision.train.data import RecipeTransform, resolve_loader
     from trumans_vision.train.loop import load_checkpoint, make_body_model, to_device
-    from trumans_vision.train.models import build_model
     from trumans_vision.train.recipe import dataset_root
 
-    ckpt = load_checkpoint(checkpoint)
+    ckpt = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint)
     recipe = ckpt["recipe"]
     task, bmodel = recipe["task"], recipe["body_model"]
     protocol = protocol or recipe["eval"].get("protocol")
@@ -81,12 +92,15 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
     loader = torch.utils.data.DataLoader(subset, batch_size=batch_size or recipe["eval"].get("batch_size", 32),
                                          shuffle=False, num_workers=num_workers)
     margs = dict(recipe["model"].get("args") or {})
-    margs.pop("backbone_weights", None)  # the checkpoint holds every weight
-    model = build_model(task, bmodel, recipe["model"].get("name"), **margs).to(dev)
+    mname = recipe["model"].get("name")
+    if mname in (None, "", "builtin"):
+        margs.pop("backbone_weights", None)  # the checkpoint holds every weight
+    model = build_model(task, bmodel, mname, **margs).to(dev)
     model.load_state_dict(ckpt["model"])
     model.eval()
 
     per: dict[str, list] = {}
+    batch_means: dict[str, list] = {}
     bms: dict[str, object] = {}
     faces = rest = None
     if task == "contact" and geodesic_matrix is None:
@@ -98,7 +112,8 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
     for batch in tqdm(loader, disable=not progress, desc=f"eval {recipe['name']} on {dataset}", unit="batch"):
         batch = to_device(batch, dev)
         with torch.no_grad():
-            out = model(batch["image"])
+            out = model(batch)
+        check_predictions(out, task, bmodel, len(batch["has_body"]), mname)
         if task == "contact":
             from trumans_vision.metrics import contact_prf, geodesic_errors
 
@@ -114,6 +129,7 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
                 fp, fn = geodesic_errors(prob, gt, faces=faces, vertices=rest)
             for k, v in {**prf, "geo_fp_cm": fp * 100, "geo_fn_cm": fn * 100}.items():
                 per.setdefault(k, []).append(np.asarray(v))
+                batch_means.setdefault(k + "_batch_mean", []).append(float(np.mean(v)))
         else:
             from trumans_vision.metrics import evaluate_mesh
 
@@ -127,7 +143,7 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
                 bms["neutral"] = make_body_model(bmodel, dev)
                 if bms["neutral"] is None:
                     raise ValueError("mesh evaluation needs trumans_vision.body.BodyModel")
-            pred = {"global_orient": out["global_orient"], "body_pose": out["body_pose"], "betas": out["betas"]}
+            pred = {k: out["body"][k] for k in ("global_orient", "body_pose", "betas")}
             pv, pj = _pose(bms["neutral"], pred)
             gv, gj = torch.zeros_like(pv), torch.zeros_like(pj)
             genders = np.asarray(batch["body"]["gender"])
@@ -146,6 +162,7 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
     result = {"title": recipe.get("title") or recipe["name"], "recipe": recipe["name"], "task": task,
               "protocol": protocol, "dataset": dataset, "split": split, "n": n, "step": int(ckpt["step"])}
     result.update({k: float(v.mean()) for k, v in merged.items()})
+    result.update({k: float(np.mean(v)) for k, v in batch_means.items()})
     return result
 
 
@@ -179,4 +196,5 @@ def format_table(results: list[dict]) -> str:
     for r in results:
         cells = [(f"{r[k]:.{d}f}" if k in r else "-").rjust(w) for (k, _, d), w in zip(cols, widths)]
         lines.append("  ".join([r["title"].ljust(label_w)] + cells) + f"  {r['n']:>6d}")
+    lines.append(_AVERAGING[task])
     return "\n".join(lines)

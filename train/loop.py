@@ -4,8 +4,13 @@ Files under ``out_dir``:
 ``checkpoint.pt`` (latest: model, optimiser, sampler position, RNG states, recipe; written atomically),
 ``log.jsonl`` (one JSON object per logged step), ``recipe.yaml`` (the resolved recipe).
 
-Resuming (``resume=True``) restores everything, so on CPU 10 + 10 steps give bit-identical weights to
-20 uninterrupted ones. Data transforms must be deterministic per sample for that to hold with workers.
+Resuming (``resume=True``) restores everything (model, optimiser, gradient scaler, sampler position,
+RNG states; the learning rate is a function of the step, :mod:`trumans_vision.train.schedule`), so on
+CPU 10 + 10 steps give bit-identical weights and rates to 20 uninterrupted ones. Data transforms must
+be deterministic per sample for that to hold with workers.
+
+The model is any factory of the contract in :mod:`trumans_vision.train.contract`: ``model(batch)``
+-> ``{"body": ...}`` / ``{"contact": ...}``, checked every step; the recipe's task picks the loss.
 """
 
 from __future__ import annotations
@@ -121,9 +126,10 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
     """
     from tqdm.auto import tqdm
 
+    from trumans_vision.train.contract import build_model, check_predictions
     from trumans_vision.train.data import build_datasets
     from trumans_vision.train.losses import contact_loss, mesh_loss
-    from trumans_vision.train.models import build_model
+    from trumans_vision.train.schedule import build_optimizer, lr_at
 
     out = Path(out_dir)
     rank, world, dev, distributed = _dist_setup()
@@ -155,13 +161,19 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
                         multiprocessing_context="spawn" if nw > 0 and dev.type == "cuda" else None)
 
     margs = dict(recipe["model"].get("args") or {})
-    model = build_model(task, bmodel, recipe["model"].get("name"), **margs).to(dev)
-    opt = torch.optim.AdamW(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
+    mname = recipe["model"].get("name")
+    model = build_model(task, bmodel, mname, **margs).to(dev)
+    opt = build_optimizer(model.parameters(), cfg)
+    use_amp = bool(cfg.get("amp")) and dev.type == "cuda"
+    amp_dtype = torch.float16 if str(cfg.get("amp_dtype")) == "float16" else torch.bfloat16
+    scaler = torch.amp.GradScaler("cuda", enabled=use_amp and amp_dtype == torch.float16)
     bm = make_body_model(bmodel, dev) if task == "mesh" and recipe["loss"].get("joints3d", 0) else None
     step = 0
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
         opt.load_state_dict(ckpt["optimizer"])
+        if ckpt.get("scaler"):
+            scaler.load_state_dict(ckpt["scaler"])
         sampler.load_state_dict(ckpt["sampler"])
         step = int(ckpt["step"])
         gen.set_state(ckpt["loader_generator"])
@@ -171,8 +183,7 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
         from torch.nn.parallel import DistributedDataParallel
 
         net = DistributedDataParallel(model, device_ids=[dev.index] if dev.type == "cuda" else None)
-    use_amp = bool(cfg.get("amp")) and dev.type == "cuda"
-    amp = (lambda: torch.autocast("cuda", dtype=torch.bfloat16)) if use_amp else contextlib.nullcontext
+    amp = (lambda: torch.autocast("cuda", dtype=amp_dtype)) if use_amp else contextlib.nullcontext
 
     total = int(cfg["steps"])
     last = total if stop_at is None else min(total, int(stop_at))
@@ -188,7 +199,8 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
         if rank != 0:
             return
         state = {"format": CHECKPOINT_FORMAT, "recipe": recipe, "step": step, "model": model.state_dict(),
-                 "optimizer": opt.state_dict(), "sampler": sampler.state_dict(position=step),
+                 "optimizer": opt.state_dict(), "scaler": scaler.state_dict(),
+                 "sampler": sampler.state_dict(position=step),
                  "loader_generator": gen.get_state(), "rng": rng_state()}
         with atomic_write(ckpt_path) as tmp:
             torch.save(state, tmp)
@@ -206,15 +218,21 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
             for batch in loader:
                 batch = to_device(batch, dev)
                 t_model = time.perf_counter()
+                lr = lr_at(step, cfg)
+                for g in opt.param_groups:
+                    g["lr"] = lr
                 with amp():
-                    res = net(batch["image"])
+                    res = net(batch)
+                    check_predictions(res, task, bmodel, len(batch["has_body"]), mname)
                     terms = (mesh_loss(res, batch, recipe["loss"], bmodel, bm) if task == "mesh"
                              else contact_loss(res, batch, recipe["loss"]))
                 opt.zero_grad(set_to_none=True)
-                terms["total"].backward()
+                scaler.scale(terms["total"]).backward()
                 if float(cfg.get("grad_clip") or 0) > 0:
+                    scaler.unscale_(opt)
                     torch.nn.utils.clip_grad_norm_(model.parameters(), float(cfg["grad_clip"]))
-                opt.step()
+                scaler.step(opt)
+                scaler.update()
                 step += 1
                 t_end = time.perf_counter()
                 if rank == 0 and (step % log_every == 0 or step == last):

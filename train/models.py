@@ -1,24 +1,16 @@
-"""Reference estimators and the plug-in interface for your own.
+"""Reference estimators: the built-in implementations of the model contract (``train/contract.py``).
 
-Interface every model follows (built-in or plugged in by import path ``package.module:Class``)::
-
-    model = Class(task="mesh" | "contact", body_model="smpl" | "smplx", **args)   # args: recipe model.args
-    out = model(images)        # images: (B, 3, H, W) uint8 RGB (the sample's "image"), any fixed H, W
-    # task "mesh":    out["global_orient"] (B, 3), out["body_pose"] (B, 3 * (J - 1)), out["betas"] (B, 10),
-    #                 axis-angle in the camera frame (smplx argument names); optional out["cam"] (B, 3)
-    #                 weak-perspective (s, tx, ty) on the image normalised to [-1, 1]
-    # task "contact": out["contact_logits"] (B, V) on the body_model topology (V = 10475 / 6890);
-    #                 out["contact"] = sigmoid(logits), per-vertex probabilities
-
-Built-ins: :class:`MeshRegressor` (HMR-style: a torchvision ResNet, then ``num_iters`` rounds of
-iterative error feedback on 6D joint rotations, betas and a camera) and :class:`ContactEstimator`
-(ResNet features -> per-vertex logits). No weights are downloaded: backbones start random unless
-``backbone_weights`` names a torchvision-layout state dict file.
+Both take a collated batch (or, for convenience, the image tensor alone) and return the contract's
+dict: :class:`MeshRegressor` (HMR-style: a torchvision ResNet, then ``num_iters`` rounds of iterative
+error feedback on 6D joint rotations, betas and a camera) -> ``{"body": {global_orient, body_pose,
+betas}, "rotmat", "cam"}``; :class:`ContactEstimator` (ResNet features -> per-vertex logits) ->
+``{"contact", "contact_logits"}``. No weights are downloaded: backbones start random unless
+``backbone_weights`` names a torchvision-layout state dict file. These are *not* the paper's models
+(a virtual-marker mesh estimator, BSTRO, DECO); plug yours in with ``--model package.module:factory``.
 """
 
 from __future__ import annotations
 
-import importlib
 from pathlib import Path
 
 import torch
@@ -27,9 +19,10 @@ import torch.nn.functional as F
 
 from trumans_vision._checks import check_choice, check_file, check_shape
 from trumans_vision.sample import BODY_SHAPES, NUM_VERTICES
+from trumans_vision.train.contract import build_model, resolve_class
 
 __all__ = ["Backbone", "MeshRegressor", "ContactEstimator", "build_model", "resolve_class",
-           "rot6d_to_matrix", "matrix_to_rot6d", "num_pose_joints", "BACKBONES"]
+           "rot6d_to_matrix", "matrix_to_rot6d", "num_pose_joints", "BACKBONES", "BUILTIN"]
 
 BACKBONES = ("resnet18", "resnet34", "resnet50")
 _MEAN = (0.485, 0.456, 0.406)
@@ -66,6 +59,11 @@ def normalise_images(images: torch.Tensor) -> torch.Tensor:
     return (x - mean) / std
 
 
+def _images(batch) -> torch.Tensor:
+    """The (B, 3, H, W) image tensor of a batch dict (or the tensor itself)."""
+    return batch["image"] if isinstance(batch, dict) else batch
+
+
 class Backbone(nn.Module):
     """A torchvision ResNet without its classifier: (B, 3, H, W) uint8 -> (B, C) pooled features.
 
@@ -100,8 +98,9 @@ class MeshRegressor(nn.Module):
     """Image -> body parameters by iterative regression (HMR): 6D rotations, betas and a camera.
 
     Starts from the rest pose (identity rotations, zero betas, camera s=0.9) and refines it
-    ``num_iters`` times from [features, current estimate]. Output as in the module docstring, plus
-    ``rotmat`` (B, J, 3, 3) with J = :func:`num_pose_joints`.
+    ``num_iters`` times from [features, current estimate]. Output: the contract's ``body``, plus
+    ``rotmat`` (B, J, 3, 3) with J = :func:`num_pose_joints` and ``cam`` (B, 3) weak-perspective
+    (s, tx, ty) on the crop normalised to [-1, 1] (not supervised by the reference losses).
     """
 
     def __init__(self, task: str = "mesh", body_model: str = "smpl", backbone: str = "resnet18",
@@ -123,18 +122,19 @@ class MeshRegressor(nn.Module):
                           torch.tensor([0.9, 0.0, 0.0])])
         self.register_buffer("init_params", init)
 
-    def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
+    def forward(self, batch) -> dict:
         from trumans_vision.geometry import matrix_to_axis_angle
 
-        feat = self.backbone(images)
+        feat = self.backbone(_images(batch))
         params = self.init_params.expand(len(feat), -1)
         for _ in range(self.num_iters):
             params = params + self.head(torch.cat([feat, params], dim=1))
         j = self.num_joints
         rotmat = rot6d_to_matrix(params[:, : j * 6].reshape(-1, j, 6))
         aa = matrix_to_axis_angle(rotmat.reshape(-1, 3, 3).float()).reshape(-1, j, 3)
-        return {"global_orient": aa[:, 0], "body_pose": aa[:, 1:].reshape(len(feat), -1),
-                "betas": params[:, j * 6 : j * 6 + 10], "cam": params[:, j * 6 + 10 :], "rotmat": rotmat}
+        body = {"global_orient": aa[:, 0], "body_pose": aa[:, 1:].reshape(len(feat), -1),
+                "betas": params[:, j * 6 : j * 6 + 10]}
+        return {"body": body, "cam": params[:, j * 6 + 10 :], "rotmat": rotmat}
 
 
 class ContactEstimator(nn.Module):
@@ -153,33 +153,9 @@ class ContactEstimator(nn.Module):
                                   nn.Linear(hidden, self.num_vertices))
         nn.init.constant_(self.head[-1].bias, -2.0)  # contact is rare: start near p = 0.12
 
-    def forward(self, images: torch.Tensor) -> dict[str, torch.Tensor]:
-        logits = self.head(self.backbone(images))
+    def forward(self, batch) -> dict[str, torch.Tensor]:
+        logits = self.head(self.backbone(_images(batch)))
         return {"contact_logits": logits, "contact": torch.sigmoid(logits)}
 
 
-_BUILTIN = {"mesh": MeshRegressor, "contact": ContactEstimator}
-
-
-def resolve_class(path: str, what: str = "model"):
-    """``"package.module:Class"`` -> the class; a one-line error names what was not found."""
-    mod_name, sep, cls_name = str(path).partition(":")
-    if not sep or not mod_name or not cls_name:
-        raise ValueError(f"{what}: expected an import path 'package.module:Class', got {path!r}")
-    try:
-        mod = importlib.import_module(mod_name)
-    except ImportError as e:
-        raise ValueError(f"{what}: cannot import module {mod_name!r} ({e})") from None
-    obj = mod
-    for part in cls_name.split("."):
-        if not hasattr(obj, part):
-            raise ValueError(f"{what}: module {mod_name!r} has no {cls_name!r}")
-        obj = getattr(obj, part)
-    return obj
-
-
-def build_model(task: str, body_model: str, name: str | None = None, **args) -> nn.Module:
-    """The recipe's model: the built-in for ``task`` when ``name`` is None / "builtin", else an import path."""
-    check_choice("task", task, tuple(_BUILTIN))
-    cls = _BUILTIN[task] if name in (None, "", "builtin") else resolve_class(name)
-    return cls(task=task, body_model=body_model, **args)
+BUILTIN = {"mesh": MeshRegressor, "contact": ContactEstimator}

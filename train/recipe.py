@@ -1,7 +1,10 @@
 """Training recipes: YAML files plus ``--set key=value`` overrides, and dataset roots.
 
 A recipe (see ``train/recipes/*.yaml``) names the task, the topology, the datasets with their loaders,
-the mixing ratios, the model and the optimisation. Keys are dotted paths for overrides:
+the mixing ratios, the model (``model: {name: package.module:factory, args: {...}}``, or the import path
+alone; see :mod:`trumans_vision.train.contract`) and the optimisation
+(:mod:`trumans_vision.train.schedule`).
+Keys are dotted paths for overrides:
 ``--set train.steps=200 --set datasets.3dpw.root=/data/3DPW --set ratios=3dpw:1,trumans:1``.
 
 A dataset's root comes from, in order: ``--root NAME=PATH`` on the command line, the recipe (including
@@ -34,8 +37,11 @@ DEFAULTS: dict = {
     "ratios": "",
     "epoch_of": None,
     "model": {"name": "builtin", "args": {"backbone": "resnet18", "backbone_weights": None}},
-    "train": {"steps": 1000, "batch_size": 32, "lr": 1e-4, "weight_decay": 1e-4, "seed": 0,
-              "num_workers": 4, "amp": True, "log_every": 10, "ckpt_every": 500, "grad_clip": 0.0},
+    "train": {"steps": 1000, "batch_size": 32, "optimizer": "adamw", "lr": 1e-4, "weight_decay": 1e-4,
+              "momentum": 0.9, "seed": 0, "num_workers": 4, "amp": True, "amp_dtype": "bfloat16",
+              "log_every": 10, "ckpt_every": 500, "grad_clip": 0.0,
+              "schedule": {"name": "constant", "warmup_steps": 0, "min_lr_ratio": 0.0, "milestones": [],
+                           "gamma": 0.1}},
     "loss": {"rot": 1.0, "betas": 0.01, "joints3d": 5.0, "contact": 1.0, "contact_pos_weight": 1.0},
     "eval": {"dataset": None, "split": "test", "protocol": None, "batch_size": 32},
 }
@@ -85,6 +91,19 @@ def apply_overrides(recipe: dict, overrides: Sequence[str]) -> dict:
 def validate_recipe(r: dict) -> dict:
     """Check the recipe's fields; returns it. Errors are one line naming the key."""
     check_choice("recipe task", r["task"], ("mesh", "contact"))
+    if isinstance(r.get("model"), str):  # model: package.module:factory
+        r["model"] = {"name": r["model"], "args": {}}
+    if not isinstance(r.get("model"), dict):
+        raise ValueError(f"recipe model: expected 'package.module:factory' or {{name: ..., args: {{...}}}}, "
+                         f"got {r.get('model')!r}")
+    r["model"].setdefault("args", {})
+    if r["model"]["args"] is None:
+        r["model"]["args"] = {}
+    if not isinstance(r["model"]["args"], dict):
+        raise ValueError(f"recipe model.args: expected a mapping, got {r['model']['args']!r}")
+    from trumans_vision.train.schedule import validate_train
+
+    validate_train(r["train"])
     check_choice("recipe body_model", r["body_model"], ("smpl", "smplx"))
     if not isinstance(r["datasets"], dict) or not r["datasets"]:
         raise ValueError("recipe datasets: expected at least one dataset")
@@ -132,6 +151,9 @@ def load_recipe(recipe: str | Path | Mapping, overrides: Sequence[str] = ()) -> 
             raise ValueError(f"{p}: expected a YAML mapping")
         name = p.stem
     r = _merge(DEFAULTS, data)
+    m = data.get("model")
+    if isinstance(m, Mapping) and m.get("name") not in (None, "", "builtin"):  # not the built-ins' args
+        r["model"] = {"name": m["name"], "args": copy.deepcopy(dict(m.get("args") or {}))}
     r["name"] = r.get("name") or name
     r = apply_overrides(r, overrides)
     return validate_recipe(r)

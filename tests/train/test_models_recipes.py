@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from trumans_vision.geometry import axis_angle_to_matrix
+from trumans_vision.train.contract import check_predictions
 from trumans_vision.train.models import (
     Backbone,
     ContactEstimator,
@@ -29,20 +30,27 @@ def test_rot6d_roundtrip_and_orthonormal():
 
 def test_mesh_regressor_shapes_and_rest_start():
     m = MeshRegressor(body_model="smpl").eval()
-    out = m(torch.randint(0, 255, (2, 3, 64, 64), dtype=torch.uint8))
-    assert out["global_orient"].shape == (2, 3) and out["body_pose"].shape == (2, 69)
-    assert out["betas"].shape == (2, 10) and out["cam"].shape == (2, 3) and out["rotmat"].shape == (2, 24, 3, 3)
-    assert out["body_pose"].abs().max() < 0.2  # starts near the rest pose (small last-layer init)
-    assert MeshRegressor(body_model="smplx").eval()(torch.zeros(1, 3, 32, 32, dtype=torch.uint8))["body_pose"].shape \
-        == (1, 63)
-    out["body_pose"].sum().backward()  # differentiable through the 6D -> axis-angle conversion
+    out = m({"image": torch.randint(0, 255, (2, 3, 64, 64), dtype=torch.uint8)})  # a batch of the schema
+    b = out["body"]
+    assert b["global_orient"].shape == (2, 3) and b["body_pose"].shape == (2, 69)
+    assert b["betas"].shape == (2, 10) and out["cam"].shape == (2, 3) and out["rotmat"].shape == (2, 24, 3, 3)
+    assert b["body_pose"].abs().max() < 0.2  # starts near the rest pose (small last-layer init)
+    check_predictions(out, "mesh", "smpl", 2)
+    x = MeshRegressor(body_model="smplx").eval()({"image": torch.zeros(1, 3, 32, 32, dtype=torch.uint8)})
+    assert x["body"]["body_pose"].shape == (1, 63)
+    with pytest.raises(ValueError, match=r"body_pose'\] expected float \(2, 69\) \(smpl\), got .*\(1, 63\)"):
+        check_predictions({"body": {**b, "body_pose": x["body"]["body_pose"]}}, "mesh", "smpl", 2)
+    b["body_pose"].sum().backward()  # differentiable through the 6D -> axis-angle conversion
     assert m.head[-1].weight.grad is not None
 
 
 def test_contact_estimator_and_plugins():
     c = ContactEstimator(body_model="smpl").eval()
-    out = c(torch.zeros(2, 3, 32, 32, dtype=torch.uint8))
+    out = c({"image": torch.zeros(2, 3, 32, 32, dtype=torch.uint8)})
     assert out["contact"].shape == (2, 6890) and float(out["contact"].detach().max()) <= 1.0
+    check_predictions(out, "contact", "smpl", 2)
+    with pytest.raises(ValueError, match=r"out\['contact'\] expected a tensor"):
+        check_predictions({"body": {}}, "contact", "smpl", 2)
     assert isinstance(build_model("contact", "smplx", "trumans_vision.train.models:ContactEstimator"),
                       ContactEstimator)
     with pytest.raises(ValueError, match="package.module:Class"):
