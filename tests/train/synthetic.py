@@ -15,9 +15,11 @@ from trumans_vision.sample import BODY_SHAPES, NUM_VERTICES, make_sample
 
 class SchemaSamples(torch.utils.data.Dataset):
     def __init__(self, root=None, split: str = "train", *, n: int = 16, name: str = "trumans",
-                 body_model: str = "smplx", contact: bool = False, hw=(72, 88), seed: int = 0, transform=None):
+                 body_model: str = "smplx", contact: bool = False, hw=(72, 88), seed: int = 0, transform=None,
+                 keypoints: bool = False):
         self.root, self.split, self.n, self.name, self.body_model = root, split, int(n), name, body_model
         self.contact, self.hw, self.seed, self.transform = contact, tuple(hw), int(seed), transform
+        self.keypoints = keypoints
 
     def __len__(self) -> int:
         return self.n
@@ -44,5 +46,7 @@ class SchemaSamples(torch.utils.data.Dataset):
         s = make_sample(image=torch.from_numpy(img.clip(0, 255).astype(np.uint8)),
                         K=[[100.0, 0, w / 2], [0, 100.0, h / 2], [0, 0, 1]], world_to_cam=np.eye(4), body=body,
                         bbox=[w * 0.2, h * 0.1, w * 0.8, h * 0.9], dataset=self.name, sequence="synthetic",
-                        frame=i, body_model=self.body_model, contact=contact)
+                        frame=i, body_model=self.body_model, contact=contact,
+                        keypoints2d=np.c_[np.linspace(10, w - 10, 18), np.full(18, h / 2), np.ones(18)]
+                        if self.keypoints else None)
         return self.transform(s) if self.transform is not None else s
