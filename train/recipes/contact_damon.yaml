@@ -1,15 +1,14 @@
 # DAMON (DECO): the DATA side of Table 5 of "Scaling Up Dynamic Human-Scene Interaction Modeling" (CVPR 2024).
-# Mirrors the paper: datasets (DAMON: hot_dca_trainval.npz for training, hot_dca_test.npz for test
-#   no TRUMANS (the baseline row),
+# Mirrors the paper: datasets (DAMON: hot_dca_trainval.npz for training, hot_dca_test.npz for test;
+#   no TRUMANS: the baseline row),
 #   and the metrics (precision / recall / F1 at 0.5 with DECO's empty-set semantics, protocol deco;
 #   geodesic false-positive / false-negative errors in cm).
 # Does NOT mirror: the topology (SMPL-X here, TRUMANS' own; DECO and the paper use SMPL; DAMON's SMPL-X
 #   labels are the release's linear map of its SMPL labels, thresholded at 0.5),
 #   the geodesic distances (on the SMPL-X mesh by trumans_vision.contact.geodesic unless eval
-#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model (built-in: a ResNet-18 with a
-#   per-vertex linear head from random weights, not DECO), the schedule and optimiser (here AdamW 1e-4,
-#   constant, 20k steps of 32), the image size (224 here), augmentation. Which TRUMANS frames and views
-#   the paper trained on, and which of its mixes gave the target below, are not in our notes.
+#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model
+#   (built-in: a ResNet-18 with a per-vertex linear head from random weights, not DECO), the schedule and optimiser (here AdamW 1e-4,
+#   constant, 20k steps of 32), the image size (224 here), augmentation.
 # Target, the paper's Table 5: DAMON (DECO) geodesic error 25.06 cm alone -> 18.87 cm with TRUMANS mixed in
 #   (F1 rose; its values are not recorded in shared/ARCHITECTURE.md).
 #   Numbers from the built-in model are not comparable to these; plug in your estimator

@@ -7,8 +7,8 @@
 # Does NOT mirror: the topology (SMPL-X here, TRUMANS' own; DECO and the paper use SMPL; DAMON's SMPL-X
 #   labels are the release's linear map of its SMPL labels, thresholded at 0.5),
 #   the geodesic distances (on the SMPL-X mesh by trumans_vision.contact.geodesic unless eval
-#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model (built-in: a ResNet-18 with a
-#   per-vertex linear head from random weights, not DECO), the schedule and optimiser (here AdamW 1e-4,
+#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model
+#   (built-in: a ResNet-18 with a per-vertex linear head from random weights, not DECO), the schedule and optimiser (here AdamW 1e-4,
 #   constant, 20k steps of 32), the image size (224 here), augmentation. Which TRUMANS frames and views
 #   the paper trained on, and which of its mixes gave the target below, are not in our notes.
 # Target, the paper's Table 5: DAMON (DECO) geodesic error 25.06 cm alone -> 18.87 cm with TRUMANS mixed in

@@ -1,15 +1,14 @@
 # RICH (BSTRO): the DATA side of Table 5 of "Scaling Up Dynamic Human-Scene Interaction Modeling" (CVPR 2024).
-# Mirrors the paper: datasets (RICH: the official RICH train / test splits
-#   no TRUMANS (the baseline row),
+# Mirrors the paper: datasets (RICH: the official RICH train / test splits;
+#   no TRUMANS: the baseline row),
 #   and the metrics (precision / recall / F1 at 0.5 with BSTRO's empty-set semantics, protocol bstro;
 #   geodesic false-positive / false-negative errors in cm).
 # Does NOT mirror: the topology (SMPL-X here, TRUMANS' own; BSTRO and the paper use SMPL; RICH's SMPL-X
 #   labels are the release's own, the green vertices of its .obj files),
 #   the geodesic distances (on the SMPL-X mesh by trumans_vision.contact.geodesic unless eval
-#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model (built-in: a ResNet-18 with a
-#   per-vertex linear head from random weights, not BSTRO), the schedule and optimiser (here AdamW 1e-4,
-#   constant, 20k steps of 32), the image size (224 here), augmentation. Which TRUMANS frames and views
-#   the paper trained on, and which of its mixes gave the target below, are not in our notes.
+#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model
+#   (built-in: a ResNet-18 with a per-vertex linear head from random weights, not BSTRO), the schedule and optimiser (here AdamW 1e-4,
+#   constant, 20k steps of 32), the image size (224 here), augmentation.
 # Target, the paper's Table 5: RICH (BSTRO) geodesic error 10.27 cm alone -> 9.46 cm with TRUMANS mixed in
 #   (F1 rose; its values are not recorded in shared/ARCHITECTURE.md).
 #   Numbers from the built-in model are not comparable to these; plug in your estimator

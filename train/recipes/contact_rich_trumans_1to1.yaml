@@ -7,8 +7,8 @@
 # Does NOT mirror: the topology (SMPL-X here, TRUMANS' own; BSTRO and the paper use SMPL; RICH's SMPL-X
 #   labels are the release's own, the green vertices of its .obj files),
 #   the geodesic distances (on the SMPL-X mesh by trumans_vision.contact.geodesic unless eval
-#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model (built-in: a ResNet-18 with a
-#   per-vertex linear head from random weights, not BSTRO), the schedule and optimiser (here AdamW 1e-4,
+#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model
+#   (built-in: a ResNet-18 with a per-vertex linear head from random weights, not BSTRO), the schedule and optimiser (here AdamW 1e-4,
 #   constant, 20k steps of 32), the image size (224 here), augmentation. Which TRUMANS frames and views
 #   the paper trained on, and which of its mixes gave the target below, are not in our notes.
 # Target, the paper's Table 5: RICH (BSTRO) geodesic error 10.27 cm alone -> 9.46 cm with TRUMANS mixed in

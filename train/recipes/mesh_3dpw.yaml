@@ -1,6 +1,5 @@
 # 3DPW: the DATA side of Table 4 of "Scaling Up Dynamic Human-Scene Interaction Modeling" (CVPR 2024).
-# Mirrors the paper: datasets (3DPW train split),
-#   no TRUMANS (the baseline row),
+# Mirrors the paper: datasets (3DPW train split; no TRUMANS: the baseline row),
 #   the 3DPW test split and the metrics / protocol (MPVE, MPJPE, PA-MPJPE in mm under 3dpw-official:
 #   24 SMPL joints of the gendered GT, frames with a valid camera pose and a detected 2D pose).
 # Does NOT mirror: the model (built-in: a ResNet-18 HMR regressor from random weights; the paper used a
