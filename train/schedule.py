@@ -68,8 +68,13 @@ def build_optimizer(params, cfg: dict) -> torch.optim.Optimizer:
 def validate_train(cfg: dict) -> None:
     """One-line errors for the optimiser and schedule keys of a recipe's ``train`` section."""
     check_choice("recipe train.optimizer", str(cfg.get("optimizer") or "adamw").lower(), OPTIMIZERS)
-    for key in ("lr", "weight_decay", "grad_clip"):
+    for key in ("lr", "weight_decay", "grad_clip", "momentum"):
         v = cfg.get(key) or 0.0
+        if isinstance(v, str):  # YAML 1.1 reads "1e-3" (no dot) as a string
+            try:
+                v = cfg[key] = float(v)
+            except ValueError:
+                pass
         if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0 or not math.isfinite(v):
             raise ValueError(f"recipe train.{key}: expected a number >= 0, got {cfg.get(key)!r}")
     check_choice("recipe train.amp_dtype", str(cfg.get("amp_dtype") or "bfloat16"), ("bfloat16", "float16"))

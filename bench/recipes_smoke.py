@@ -1,0 +1,163 @@
+"""Smoke run of every shipped recipe on synthetic data, written to docs/RESULTS.md.
+
+What it does: synthesises a small TRUMANS release, renders one segment (follow view, rgb + contact),
+writes synthetic 3DPW, RICH and DAMON folders in their official layouts (the project's fake-data
+writers), trains each shipped recipe for ``--steps`` steps on CPU through the real CLI (small images,
+small batches), evaluates each checkpoint under the recipe's protocol with ``trumans-vision eval`` and
+writes the tables ``eval`` prints, the exact command and the wall time.
+
+The numbers are SYNTHETIC SMOKE NUMBERS: mannequin bodies, marker images, a few steps of a model
+from random weights. They show the chain runs end to end and what the tables look like; they say
+nothing about the paper's results (the paper's numbers are quoted next to them only as the target).
+
+    python bench/recipes_smoke.py --steps 30 --out /tmp/recipes_smoke --write docs/RESULTS.md
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import os
+import platform
+import sys
+import time
+import warnings
+from pathlib import Path
+
+SHORT = ["--set", "image_size=64", "--set", "train.num_workers=0", "--set", "train.log_every=1",
+         "--set", "train.ckpt_every=0", "--set", "train.lr=1e-3", "--set", "eval.batch_size=8", "--no-progress"]
+BATCH = {"mesh_3dpw": 3, "mesh_3dpw_trumans_2to1": 3, "mesh_3dpw_trumans_1to1": 4}
+EVAL = {"mesh": ("3dpw", "3dpw-official"), "contact_rich": ("rich", "bstro"), "contact_damon": ("damon", "deco")}
+PAPER = {
+    ("3dpw", "3dpw-official"): "Table 4 (virtual-marker estimator, 3DPW test): 3DPW 101.3 / 88.2 / 54.4 mm "
+    "(MPVE / MPJPE / PA-MPJPE); + TRUMANS 2:1 88.8 / 77.2 / 46.4; 1:1 MPVE 78.5, MPJPE 78.5 (PA-MPJPE not recorded "
+    "in shared/ARCHITECTURE.md).",
+    ("rich", "bstro"): "Table 5 (BSTRO on RICH): geodesic error 10.27 cm -> 9.46 cm with TRUMANS mixed in.",
+    ("damon", "deco"): "Table 5 (DECO on DAMON): geodesic error 25.06 cm -> 18.87 cm with TRUMANS mixed in.",
+}
+
+
+def _cli(args: list[str]) -> str:
+    """Run the real CLI in-process; returns its stdout (raises on a non-zero exit)."""
+    from trumans_vision.cli import main
+
+    buf = io.StringIO()
+    with contextlib.redirect_stdout(buf):
+        code = main(args)
+    if code != 0:
+        raise SystemExit(f"trumans-vision {' '.join(args)}: exit {code}")
+    return buf.getvalue()
+
+
+def build_data(out: Path) -> dict[str, Path]:
+    """Synthetic TRUMANS (rendered), 3DPW, RICH and DAMON under ``out``; returns the dataset roots."""
+    from tests.fixtures.peers import write_damon, write_pw3d, write_rich
+    from trumans_vision.renderers.synth import synth_release
+
+    roots = {"3dpw": out / "3DPW", "rich": out / "RICH", "damon": out / "DAMON", "trumans": out / "rendered"}
+    if not (roots["trumans"] / "manifest.json").is_file():
+        rel = synth_release(out / "Data_release", frames=40, seed=0, overwrite=True)
+        seg = rel.segments[0]["name"]
+        _cli(["render", str(rel.root), str(roots["trumans"]), "--views", "follow", "--modalities", "rgb", "--contact",
+              "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"])
+    if not roots["3dpw"].is_dir():
+        write_pw3d(roots["3dpw"], "train")
+        write_pw3d(roots["3dpw"], "test", seed=1)
+    if not roots["rich"].is_dir():
+        write_rich(roots["rich"], "train")
+        write_rich(roots["rich"], "test", seed=3)
+    if not roots["damon"].is_dir():
+        write_damon(roots["damon"], n=4, file="hot_dca_trainval.npz")
+        write_damon(roots["damon"], n=3, file="hot_dca_test.npz", seed=5)
+    return roots
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--steps", type=int, default=30, help="training steps per recipe (default 30)")
+    ap.add_argument("--out", default="recipes_smoke_out", help="work folder (data, runs)")
+    ap.add_argument("--write", default=None, metavar="FILE", help="write the Markdown report here")
+    ap.add_argument("--threads", type=int, default=2)
+    args = ap.parse_args(argv)
+    import torch
+
+    torch.set_num_threads(args.threads)
+    warnings.filterwarnings("ignore")
+    from trumans_vision.train.recipe import list_recipes, load_recipe
+
+    t0 = time.perf_counter()
+    load0 = os.getloadavg()[0]
+    out = Path(args.out)
+    roots = build_data(out)
+    t_data = time.perf_counter() - t0
+    root_args = [a for n, p in roots.items() for a in ("--root", f"{n}={p}")]
+    tables: dict[tuple, list] = {}
+    commands = []
+    for name in list_recipes():
+        r = load_recipe(name)
+        key = "mesh" if r["task"] == "mesh" else name.split("_trumans")[0]
+        dataset, protocol = EVAL[key]
+        run = out / "runs" / name
+        bs = BATCH.get(name, 4)
+        if not (run / "checkpoint.pt").is_file():
+            cmd = ["train", name, "--out", str(run), *root_args, "--set", f"train.steps={args.steps}",
+                   "--set", f"train.batch_size={bs}", *SHORT]
+            _cli(cmd)
+            commands.append("trumans-vision " + " ".join(cmd))
+        js = run / "eval.json"
+        ecmd = ["eval", str(run / "checkpoint.pt"), "--dataset", dataset, "--protocol", protocol, *root_args,
+                "--json", str(js), "--no-progress"]
+        _cli(ecmd)
+        commands.append("trumans-vision " + " ".join(ecmd))
+        tables.setdefault((dataset, protocol), []).extend(json.loads(js.read_text()))
+    wall = time.perf_counter() - t0
+    from trumans_vision.train.eval import format_table
+
+    text = [format_table(rows) for rows in tables.values()]
+    report = render_report(tables, text, args, wall, t_data, load0, os.getloadavg()[0])
+    print("\n\n".join(text))
+    print(f"wall time {wall:.0f} s (data {t_data:.0f} s)")
+    if args.write:
+        from trumans_vision.io import atomic_write_text
+
+        atomic_write_text(args.write, report)
+    return 0
+
+
+def render_report(tables, text, args, wall, t_data, load0, load1) -> str:
+    import torch
+
+    cmd = f"python bench/recipes_smoke.py --steps {args.steps} --out {args.out}" + (
+        f" --write {args.write}" if args.write else "")
+    lines = [
+        "# Results: synthetic smoke numbers (NOT the paper's)",
+        "",
+        "Every shipped recipe, trained for a few steps on CPU on **synthetic** data and evaluated under its",
+        "protocol: a synthetic TRUMANS release rendered by `trumans-vision render` (one segment, follow view,",
+        "5 frames), and synthetic 3DPW / RICH / DAMON folders in their official layouts (mannequin bodies,",
+        "marker images). The model is the built-in reference (ResNet-18 from random weights) at 64x64 pixels,",
+        f"{args.steps} steps of 3-4 samples. These numbers only show that the chain (loaders -> exact-ratio",
+        "mixing -> training -> evaluation -> the paper's table layout) runs; they are not comparable to the",
+        "paper's and must not be quoted as results. Real numbers need the real datasets, and an estimator",
+        "like the paper's plugged in with `--model package.module:factory` (see `train/contract.py`).",
+        "",
+        f"Command: `{cmd}`  ",
+        f"Wall time: {wall:.0f} s in all ({t_data:.0f} s to write and render the data), on {platform.machine()} "
+        f"CPU with {args.threads} torch threads, torch {torch.__version__}; load average {load0:.1f} at the start, "
+        f"{load1:.1f} at the end (a shared 2-core machine: times are indicative only).",
+        "",
+    ]
+    for (dataset, protocol), t in zip(tables, text):
+        lines += [f"## {dataset} ({protocol})", "", "```", t, "```", "",
+                  f"The paper's target for this table: {PAPER[(dataset, protocol)]}", ""]
+    lines += ["Per-sample means are what the tables show; for contact, `eval --json` also gives each metric's",
+              "mean of per-batch means (`<metric>_batch_mean`, BSTRO's averaging), which depends on the batch size.",
+              ""]
+    return "\n".join(lines)
+
+
+if __name__ == "__main__":
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+    sys.exit(main())
