@@ -1,9 +1,10 @@
 """Smoke run of every shipped recipe on synthetic data, written to docs/RESULTS.md.
 
 What it does: synthesises a small TRUMANS release, renders one segment (follow view, rgb + contact),
-writes synthetic 3DPW, RICH and DAMON folders in their official layouts (the project's fake-data
-writers), trains each shipped recipe for ``--steps`` steps on CPU through the real CLI (small images,
-small batches), evaluates each checkpoint under the recipe's protocol with ``trumans-vision eval`` and
+writes synthetic 3DPW, RICH and DAMON folders in their official layouts
+(:mod:`trumans_vision.synthetic.peers`), trains each shipped recipe for ``--steps`` steps on CPU through
+the real CLI (small images, small batches), evaluates each checkpoint under the recipe's protocol with
+``trumans-vision eval`` and
 writes the tables ``eval`` prints, the exact command and the wall time.
 
 The numbers are SYNTHETIC SMOKE NUMBERS: mannequin bodies, marker images, a few steps of a model
@@ -53,8 +54,7 @@ def _cli(args: list[str]) -> str:
 
 def build_data(out: Path) -> dict[str, Path]:
     """Synthetic TRUMANS (rendered), 3DPW, RICH and DAMON under ``out``; returns the dataset roots."""
-    from tests.fixtures.peers import write_damon, write_pw3d, write_rich
-    from trumans_vision.renderers.synth import synth_release
+    from trumans_vision.synthetic import synth_release, write_damon, write_pw3d, write_rich
 
     roots = {"3dpw": out / "3DPW", "rich": out / "RICH", "damon": out / "DAMON", "trumans": out / "rendered"}
     if not (roots["trumans"] / "manifest.json").is_file():

@@ -36,7 +36,7 @@ def rendered(trumans_synth, tmp_path_factory):
 
 
 def test_mesh_3dpw_trumans_2to1_trains_and_eval_prints_table4(rendered, tmp_path, capsys):
-    from tests.fixtures.peers import write_pw3d
+    from trumans_vision.synthetic.peers import write_pw3d
 
     root = tmp_path / "3DPW"
     write_pw3d(root, "train")
@@ -59,7 +59,7 @@ def test_mesh_3dpw_trumans_2to1_trains_and_eval_prints_table4(rendered, tmp_path
 
 
 def test_contact_damon_trumans_1to1_trains_and_eval_prints_table5(rendered, tmp_path, capsys):
-    from tests.fixtures.peers import write_damon
+    from trumans_vision.synthetic.peers import write_damon
 
     root = tmp_path / "DAMON"
     write_damon(root, n=4, file="hot_dca_trainval.npz")
@@ -78,3 +78,37 @@ def test_contact_damon_trumans_1to1_trains_and_eval_prints_table5(rendered, tmp_
     assert "DAMON + TRUMANS (1:1)" in table and "FN geo. (cm)" in table
     row = table.splitlines()[3].split()
     assert row[-1] == "3" and 0 <= float(row[-4]) <= 1  # 3 test images; F1 in [0, 1]
+
+
+def test_mesh_3dpw_trumans_2to1_with_a_user_model_and_resume(rendered, tmp_path, capsys, monkeypatch):
+    """`train mesh_3dpw_trumans_2to1 --model ...` on the real loaders; stopped at 3 and resumed to 6 steps
+    equals 6 straight steps bit for bit."""
+    from tests.train.user_model_source import write_user_module
+    from trumans_vision.synthetic.peers import write_pw3d
+    from trumans_vision.train.loop import load_checkpoint
+
+    (tmp_path / "user").mkdir()
+    write_user_module(tmp_path / "user")
+    monkeypatch.syspath_prepend(str(tmp_path / "user"))
+    root = tmp_path / "3DPW"
+    write_pw3d(root, "train")
+    write_pw3d(root, "test", seed=1)
+    roots = ["--root", f"3dpw={root}", "--root", f"trumans={rendered}"]
+    common = ["mesh_3dpw_trumans_2to1", "--model", "my_estimators:make", *roots, "--set", "train.steps=6",
+              "--set", "train.batch_size=3", "--set", "train.schedule.name=cosine",
+              "--set", "train.schedule.warmup_steps=2", "--set", "train.grad_clip=1.0", *SHORT]
+    assert main(["train", *common, "--out", str(tmp_path / "straight")]) == 0
+    assert main(["train", *common, "--out", str(tmp_path / "split"), "--stop-at", "3"]) == 0
+    assert main(["train", "mesh_3dpw_trumans_2to1", "--out", str(tmp_path / "split"), "--resume", *roots,
+                 "--no-progress"]) == 0
+    a = load_checkpoint(tmp_path / "straight" / "checkpoint.pt")
+    b = load_checkpoint(tmp_path / "split" / "checkpoint.pt")
+    assert a["step"] == b["step"] == 6
+    assert sorted(a["model"]) == ["conv.bias", "conv.weight", "head.bias", "head.weight"]
+    for k in a["model"]:
+        assert torch.equal(a["model"][k], b["model"][k]), k
+    la, lb = _log(tmp_path / "straight"), _log(tmp_path / "split")
+    assert [(x["loss"], x["lr"]) for x in la] == [(x["loss"], x["lr"]) for x in lb] and len(la) == 6
+    capsys.readouterr()
+    assert main(["eval", str(tmp_path / "split" / "checkpoint.pt"), "--dataset", "3dpw", *roots, "--no-progress"]) == 0
+    assert "Table 4 layout" in capsys.readouterr().out

@@ -4,12 +4,14 @@ Examples::
 
     trumans-vision train mesh_3dpw_trumans_2to1 --root 3dpw=/data/3DPW --root trumans=/data/rendered --out runs/m21
     trumans-vision train mesh_3dpw_trumans_2to1 --out runs/m21 --resume --set train.steps=60000
+    trumans-vision train mesh_3dpw_trumans_2to1 --model my_pkg.estimators:make_model --set model.args.width=64
     torchrun --nproc_per_node 4 -m trumans_vision train contact_damon_trumans_1to1 --set train.batch_size=16
 
 Shipped recipes: mesh_3dpw, mesh_3dpw_trumans_{2to1,1to1}, contact_rich, contact_rich_trumans_{2to1,1to1},
 contact_damon, contact_damon_trumans_{2to1,1to1}. Dataset roots: --root NAME=PATH, the recipe, or
 $TRUMANS_VISION_<NAME>_ROOT. --resume continues the run in --out with the recipe saved in its checkpoint
-(plus this command's --set overrides).
+(plus this command's --set overrides). --model swaps in your own estimator (any factory following
+trumans_vision.train.contract; its model.args start empty, add them with --set model.args.KEY=VALUE).
 """
 
 from __future__ import annotations
@@ -35,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="root folder of a recipe dataset (repeatable)")
     parser.add_argument("--out", default=None, help="output folder (default runs/<recipe name>)")
     parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
+    parser.add_argument("--model", default=None, metavar="PACKAGE.MODULE:FACTORY",
+                        help="your estimator: a factory(task=, body_model=, **model.args) -> nn.Module following "
+                             "trumans_vision.train.contract (or FILE.py:FACTORY); default: the recipe's model")
     parser.add_argument("--backbone-weights", default=None, metavar="PATH",
                         help="torchvision-layout state dict for the backbone (nothing is downloaded)")
     parser.add_argument("--stop-at", type=int, default=None, metavar="STEP",
@@ -49,7 +54,7 @@ def run(args: argparse.Namespace) -> int:
     from trumans_vision.train.loop import load_checkpoint, train
     from trumans_vision.train.recipe import load_recipe
 
-    overrides = list(args.overrides)
+    overrides = ([f"model.name={args.model}", "model.args={}"] if args.model else []) + list(args.overrides)
     if args.backbone_weights:
         overrides.append(f"model.args.backbone_weights={args.backbone_weights}")
     recipe = load_recipe(args.recipe, overrides)
