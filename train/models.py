@@ -4,7 +4,8 @@ Both take a collated batch (or, for convenience, the image tensor alone) and ret
 dict: :class:`MeshRegressor` (HMR-style: a torchvision ResNet, then ``num_iters`` rounds of iterative
 error feedback on 6D joint rotations, betas and a camera) -> ``{"body": {global_orient, body_pose,
 betas}, "rotmat", "cam"}``; :class:`ContactEstimator` (ResNet features -> per-vertex logits) ->
-``{"contact", "contact_logits"}``. No weights are downloaded: backbones start random unless
+``{"contact", "contact_logits"}``. :class:`TinyEstimator` is a small conv net for smoke runs (the demo).
+No weights are downloaded: backbones start random unless
 ``backbone_weights`` names a torchvision-layout state dict file. These are *not* the paper's models
 (a virtual-marker mesh estimator, BSTRO, DECO); plug yours in with ``--model package.module:factory``.
 """
@@ -22,7 +23,7 @@ from trumans_vision.sample import BODY_SHAPES, NUM_VERTICES
 from trumans_vision.train.contract import build_model, resolve_class
 
 __all__ = ["Backbone", "MeshRegressor", "ContactEstimator", "build_model", "resolve_class",
-           "rot6d_to_matrix", "matrix_to_rot6d", "num_pose_joints", "BACKBONES", "BUILTIN"]
+           "rot6d_to_matrix", "matrix_to_rot6d", "num_pose_joints", "BACKBONES", "BUILTIN", "TinyEstimator"]
 
 BACKBONES = ("resnet18", "resnet34", "resnet50")
 _MEAN = (0.485, 0.456, 0.406)
@@ -156,6 +157,39 @@ class ContactEstimator(nn.Module):
     def forward(self, batch) -> dict[str, torch.Tensor]:
         logits = self.head(self.backbone(_images(batch)))
         return {"contact_logits": logits, "contact": torch.sigmoid(logits)}
+
+
+class TinyEstimator(nn.Module):
+    """A deliberately small estimator for smoke runs (``make demo``, quick checks): two strided
+    convolutions, a global mean and one linear head. No BatchNorm and no dropout, so a sample's
+    prediction depends on that sample alone (DDP then matches one process with the global batch).
+    Same contract as the built-ins: mesh -> ``{"body"}`` (starting at the rest pose, upright in the
+camera), contact ->
+    ``{"contact", "contact_logits"}``. Not meant to be accurate.
+    """
+
+    def __init__(self, task: str = "mesh", body_model: str = "smpl", width: int = 16):
+        super().__init__()
+        check_choice("task", task, ("mesh", "contact"))
+        check_choice("body_model", body_model, tuple(NUM_VERTICES))
+        self.task, self.body_model = task, body_model
+        self.features = nn.Sequential(nn.Conv2d(3, width, 5, stride=4), nn.ReLU(),
+                                      nn.Conv2d(width, 2 * width, 3, stride=2), nn.ReLU())
+        self.n_pose = BODY_SHAPES[body_model]["body_pose"][0]
+        n_out = 3 + self.n_pose + 10 if task == "mesh" else NUM_VERTICES[body_model]
+        self.head = nn.Linear(2 * width, n_out)
+        nn.init.zeros_(self.head.weight)
+        nn.init.constant_(self.head.bias, 0.0 if task == "mesh" else -2.0)
+        if task == "mesh":  # start upright in an OpenCV (y-down) camera: a half turn about x
+            with torch.no_grad():
+                self.head.bias[0] = torch.pi
+
+    def forward(self, batch) -> dict:
+        y = self.head(self.features(normalise_images(_images(batch))).mean((2, 3)))
+        if self.task == "contact":
+            return {"contact_logits": y, "contact": torch.sigmoid(y)}
+        p = self.n_pose
+        return {"body": {"global_orient": y[:, :3], "body_pose": y[:, 3 : 3 + p], "betas": y[:, 3 + p :]}}
 
 
 BUILTIN = {"mesh": MeshRegressor, "contact": ContactEstimator}

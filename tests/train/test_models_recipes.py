@@ -108,3 +108,20 @@ def test_overrides_and_roots(monkeypatch, tmp_path):
         load_recipe("mesh_3dpw", ["train.steps=-1"])
     with pytest.raises(FileNotFoundError, match="mesh_3dpw_trumans_2to1"):
         load_recipe("no_such_recipe")
+
+
+def test_tiny_estimator_follows_the_contract():
+    from trumans_vision.train.models import TinyEstimator
+
+    m = TinyEstimator("mesh", "smplx", width=4)
+    out = m({"image": torch.zeros(2, 3, 40, 40, dtype=torch.uint8)})
+    check_predictions(out, "mesh", "smplx", 2)
+    assert out["body"]["global_orient"][0].tolist() == pytest.approx([torch.pi, 0.0, 0.0])  # upright, y-down camera
+    assert float(out["body"]["body_pose"].abs().max()) == 0.0
+    c = TinyEstimator("contact", "smpl")({"image": torch.zeros(1, 3, 40, 40, dtype=torch.uint8)})
+    check_predictions(c, "contact", "smpl", 1)
+    assert float(c["contact"].max()) == pytest.approx(1 / (1 + torch.e**2))
+    # a sample's prediction does not depend on the rest of the batch (no BatchNorm): what DDP needs
+    x = torch.randint(0, 255, (3, 3, 40, 40), dtype=torch.uint8)
+    torch.nn.init.normal_(m.head.weight)
+    torch.testing.assert_close(m({"image": x})["body"]["betas"][1:2], m({"image": x[1:2]})["body"]["betas"])

@@ -112,3 +112,28 @@ def test_mesh_3dpw_trumans_2to1_with_a_user_model_and_resume(rendered, tmp_path,
     capsys.readouterr()
     assert main(["eval", str(tmp_path / "split" / "checkpoint.pt"), "--dataset", "3dpw", *roots, "--no-progress"]) == 0
     assert "Table 4 layout" in capsys.readouterr().out
+
+
+def test_demo_training_step_writes_peers_trains_and_prints_tables_4_and_5(rendered, tmp_path):
+    """`make demo`'s step 4: synthetic 3DPW + DAMON in the official layouts, both recipes, both tables."""
+    from trumans_vision.cli.demo_train import train_and_evaluate
+    from trumans_vision.train.loop import load_checkpoint
+
+    n = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        tables = train_and_evaluate(tmp_path, rendered, steps=2)
+    finally:
+        torch.set_num_threads(n)
+    assert (tmp_path / "3DPW" / "sequenceFiles" / "test").is_dir()
+    assert (tmp_path / "DAMON" / "hot_dca_test.npz").is_file()
+    t4, t5 = (t.splitlines() for t in tables)
+    assert t4[0] == "Table 4 layout: mesh estimation on 3dpw (test), protocol 3dpw-official"
+    assert t4[3].startswith("3DPW + TRUMANS (2:1)") and t4[3].split()[-1] == "7"
+    assert t5[0] == "Table 5 layout: contact estimation on damon (test), protocol deco"
+    assert t5[3].startswith("DAMON + TRUMANS (1:1)") and t5[3].split()[-1] == "3"
+    ck = load_checkpoint(tmp_path / "runs" / "mesh_3dpw_trumans_2to1" / "checkpoint.pt")
+    assert ck["step"] == 2 and ck["recipe"]["model"]["name"] == "trumans_vision.train.models:TinyEstimator"
+    # re-running reuses the finished runs; asking for more steps resumes them
+    assert train_and_evaluate(tmp_path, rendered, steps=3)[0].splitlines()[3].split()[-1] == "7"
+    assert load_checkpoint(tmp_path / "runs" / "contact_damon_trumans_1to1" / "checkpoint.pt")["step"] == 3

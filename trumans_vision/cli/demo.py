@@ -1,9 +1,12 @@
-"""Run the whole pipeline on a synthetic release: synth -> render -> load (2 workers) -> check -> summary.
+"""Run the whole pipeline on a synthetic release: synth -> render -> load (2 workers) -> train + eval -> check.
 
 Steps: ``synth`` writes a small release in the official TRUMANS layout (two rooms; a mannequin that
 walks to a chair and sits, one that walks to a table and touches it); ``render`` regenerates the
 follow, ego and 4 orbit views (rgb, depth, seg) and per-vertex contact; ``TrumansFrames`` serves them
-through a DataLoader with 2 workers; the label checker writes its HTML report. Re-running reuses
+through a DataLoader with 2 workers; synthetic 3DPW and DAMON folders (official layouts) are written
+beside it and ``mesh_3dpw_trumans_2to1`` / ``contact_damon_trumans_1to1`` train a few steps and are
+evaluated, printing the Table 4 / 5 layouts (smoke numbers, not results); the label checker writes
+its HTML report. Re-running reuses
 what is already complete. Runs on mannequins (no licensed body model needed).
 """
 
@@ -25,6 +28,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="also render the augmented copy (default: the two original segments)")
     parser.add_argument("--check-limit", type=int, default=12, help="samples given to the checker (default 12)")
     parser.add_argument("--no-check", action="store_true", help="skip the label checker")
+    parser.add_argument("--train-steps", type=int, default=4,
+                        help="training steps of each of the two recipes (default 4; 0 skips training)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -44,15 +49,15 @@ def run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     release = out / "Data_release"
     if (release / "seg_name.npy").is_file() and (release / "video_render").is_dir():
-        print(f"[1/4] synthetic release: reusing {release}")
+        print(f"[1/5] synthetic release: reusing {release}")
     else:
-        print(f"[1/4] synthetic release -> {release}")
+        print(f"[1/5] synthetic release -> {release}")
         synth_release(release, frames=args.frames, seed=0, overwrite=True, progress=True)
     times["synth"] = time.perf_counter() - t0
 
     t = time.perf_counter()
     rendered = out / "rendered"
-    print(f"[2/4] render {args.views} (rgb, depth, seg, contact) every {args.every} frames -> {rendered}")
+    print(f"[2/5] render {args.views} (rgb, depth, seg, contact) every {args.every} frames -> {rendered}")
     from trumans_vision.release import TrumansRelease
 
     segs = [s.name for s in TrumansRelease(release).segments if args.all_segments or not s.is_augmented]
@@ -65,7 +70,7 @@ def run(args: argparse.Namespace) -> int:
 
     views = json.loads((rendered / "manifest.json").read_text())["views"]
     ds = TrumansFrames(rendered, views=views, modalities=("rgb", "depth", "seg"))
-    print(f"[3/4] {ds!r} through a DataLoader with {args.workers} workers")
+    print(f"[3/5] {ds!r} through a DataLoader with {args.workers} workers")
     loader = torch.utils.data.DataLoader(ds, batch_size=4, num_workers=args.workers)
     n_batches, first = 0, None
     for batch in loader:
@@ -74,6 +79,20 @@ def run(args: argparse.Namespace) -> int:
     times["load"] = time.perf_counter() - t
     shapes = {k: tuple(first[k].shape) for k in ("image", "depth", "segmentation", "contact", "bbox")}
 
+    tables = []
+    if args.train_steps > 0:
+        t = time.perf_counter()
+        from trumans_vision.cli.demo_train import train_and_evaluate
+
+        print(f"[4/5] synthetic 3DPW + DAMON; train mesh_3dpw_trumans_2to1 and contact_damon_trumans_1to1 "
+              f"{args.train_steps} steps each (TinyEstimator, 64 px: a smoke run), then eval")
+        tables = train_and_evaluate(out, rendered, steps=args.train_steps)
+        for table in tables:
+            print("\n".join("      " + line for line in table.splitlines()))
+        times["train+eval"] = time.perf_counter() - t
+    else:
+        print("[4/5] training skipped (--train-steps 0)")
+
     report_path = None
     if not args.no_check:
         t = time.perf_counter()
@@ -81,11 +100,11 @@ def run(args: argparse.Namespace) -> int:
             from trumans_vision.check import run_check
         except ImportError:
             run_check = None
-            print("[4/4] label checker not available (trumans_vision.check): skipped")
+            print("[5/5] label checker not available (trumans_vision.check): skipped")
         if run_check is not None:
             n = min(len(ds), max(1, args.check_limit))
             pick = [round(i * (len(ds) - 1) / max(1, n - 1)) for i in range(n)] if n > 1 else [0]
-            print(f"[4/4] label checker over {n} of {len(ds)} samples")
+            print(f"[5/5] label checker over {n} of {len(ds)} samples")
             subset = torch.utils.data.Subset(ds, pick)
             samples = torch.utils.data.DataLoader(subset, batch_size=None, num_workers=args.workers)
             report = run_check(samples, out / "check", total=n,
@@ -95,7 +114,7 @@ def run(args: argparse.Namespace) -> int:
             print(f"      {len(report.frames)} frames checked, {flagged} flagged")
         times["check"] = time.perf_counter() - t
     else:
-        print("[4/4] label checker skipped (--no-check)")
+        print("[5/5] label checker skipped (--no-check)")
     total = time.perf_counter() - t0
 
     seg = sorted(json.loads((rendered / "manifest.json").read_text())["segments"])[0]
