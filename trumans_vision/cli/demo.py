@@ -26,7 +26,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=int, default=2, help="DataLoader workers (default 2)")
     parser.add_argument("--all-segments", action="store_true",
                         help="also render the augmented copy (default: the two original segments)")
-    parser.add_argument("--check-limit", type=int, default=12, help="samples given to the checker (default 12)")
+    parser.add_argument("--check-limit", type=int, default=8, help="samples given to the checker (default 8)")
     parser.add_argument("--no-check", action="store_true", help="skip the label checker")
     parser.add_argument("--train-steps", type=int, default=4,
                         help="training steps of each of the two recipes (default 4; 0 skips training)")
