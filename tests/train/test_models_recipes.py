@@ -125,3 +125,14 @@ def test_tiny_estimator_follows_the_contract():
     x = torch.randint(0, 255, (3, 3, 40, 40), dtype=torch.uint8)
     torch.nn.init.normal_(m.head.weight)
     torch.testing.assert_close(m({"image": x})["body"]["betas"][1:2], m({"image": x[1:2]})["body"]["betas"])
+
+
+def test_recipe_model_key_forms():
+    base = {"task": "mesh", "datasets": {"a": {"loader": "PW3D"}}}
+    assert load_recipe({**base, "model": "pkg.mod:make"})["model"] == {"name": "pkg.mod:make", "args": {}}
+    # a plug-in named without args does not inherit the built-in's backbone arguments
+    assert load_recipe({**base, "model": {"name": "pkg.mod:make"}})["model"] == {"name": "pkg.mod:make", "args": {}}
+    assert load_recipe({**base, "model": {"name": "pkg.mod:make", "args": {"w": 3}}})["model"]["args"] == {"w": 3}
+    assert load_recipe(base)["model"]["args"]["backbone"] == "resnet18"  # the built-in keeps its defaults
+    with pytest.raises(ValueError, match="recipe model"):
+        load_recipe({**base, "model": 3})
