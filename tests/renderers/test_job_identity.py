@@ -2,8 +2,9 @@
 synthetic release, except for the deliberate changes listed in CHANGES.
 
 ``golden/job_digests.json``: digests written by ``tests/renderers/golden/job_digests.py`` with main at
-c24409c (the issue-10 layout, issue-12 kernels not yet merged; at e8f4b05 the same except the float64
-rounding of some ``cameras.npz`` poses, which the issue-10 camera move changed). ``golden/job_digests_changed.json``:
+7088156 (issue-10 layout, issue-11 format v2, none of the issue-12 work; earlier bases: e8f4b05 and
+c24409c gave the same frame files, only the per-segment arrays' format and the float64 rounding of some
+camera poses moved). ``golden/job_digests_changed.json``:
 the new digests of the files a deliberate change touched, nothing else."""
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Digests of a regeneration job's outputs on the synthetic release, to prove later commits byte-identical.
 
 ``job_digests.json`` beside this file was written by ``python tests/renderers/golden/job_digests.py`` with
-main at c24409c (before the issue-12 work); ``tests/renderers/test_job_identity.py`` re-renders the
+main at 7088156 (before the issue-12 work); ``tests/renderers/test_job_identity.py`` re-renders the
 same runs with the current code and compares. Digest = sha256 of the file's bytes, except EXR (decoded
 pixels: OpenImageIO stamps a DateTime into every header) and manifest.json (without the absolute
 ``source_release`` path). Deliberate changes since then are listed in ``CHANGES`` of the test.
