@@ -430,3 +430,14 @@ def test_augmented_copy_renders_its_base_objects_where_the_reader_puts_them(trum
         posed = {p.name: p for p in rel.posed_objects(int(fr))}
         assert sorted(posed) == sorted(o.name for o in sc.objects if o.present[k])
         np.testing.assert_allclose(posed["vase_01"].transform, vase.poses[k], atol=1e-12)
+
+
+@pytest.mark.skipif(torch.cuda.is_available(), reason="checks the message when CUDA is absent")
+def test_device_cuda_without_cuda_is_one_line(trumans_synth, two_segments, tmp_path, capsys):
+    from trumans_vision.cli import main
+
+    code = main(["render", str(trumans_synth.root), str(tmp_path / "out"), "--quiet", "--device", "cuda",
+                 "--segments", two_segments[0]])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1 and "CUDA" in err, err
+    assert not (tmp_path / "out").exists()
