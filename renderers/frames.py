@@ -43,12 +43,16 @@ class SegmentRenderer:
     """Renders the frames of one segment (a :class:`SegmentScene`) in ``views`` on ``device``.
 
     ``views``: name -> cameras (``K`` (3, 3), ``world_to_cam`` (T, 4, 4) float64, ``image_size`` (H, W)) of
-    the segment's rendered frames; ``out``: the rendered dataset's folder; ``pool``: where file writes go.
+    the segment's rendered frames; ``out``: the rendered dataset's folder; ``pool``: where file writes go;
+    ``torch_contact``: signed distances through :mod:`~trumans_vision.contact.torch_sdf` (default: on any
+    device but the CPU, where the numpy path is faster).
     """
 
-    def __init__(self, sc: SegmentScene, views: dict, modalities, out: Path, *, device="cpu", pool=None):
+    def __init__(self, sc: SegmentScene, views: dict, modalities, out: Path, *, device="cpu", pool=None,
+                 torch_contact: bool | None = None):
         self.sc, self.views, self.modalities, self.out = sc, views, tuple(modalities), Path(out)
         self.device = torch.device(device)
+        self.torch_contact = self.device.type != "cpu" if torch_contact is None else bool(torch_contact)
         self.pool = pool
         self._scene_v = sc.scene_vertices.astype(np.float32)
         self._soups: dict = {}
@@ -140,9 +144,9 @@ class SegmentRenderer:
 
     # ------------------------------------------------------------------------------------- contact
     def signed_distances(self, k: int, body_vertices: torch.Tensor, *, clamp: float) -> np.ndarray:
-        """Clamped signed distances (V,) float32 m of the body vertices of frame ``k`` (numpy path on the
-        CPU, :mod:`~trumans_vision.contact.torch_sdf` on other devices)."""
-        if self.device.type == "cpu":
+        """Clamped signed distances (V,) float32 m of the body vertices of frame ``k`` (the numpy path, or
+        :mod:`~trumans_vision.contact.torch_sdf` with ``torch_contact``)."""
+        if not self.torch_contact:
             return self.sc.signed_distances(k, body_vertices.cpu().numpy(), clamp=clamp)
         from trumans_vision.contact.torch_sdf import device_piece, signed_distances_torch
 
