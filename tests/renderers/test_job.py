@@ -236,7 +236,7 @@ def test_failing_write_stops_the_job_with_one_line_and_no_partial_file(trumans_s
                      "--segments", seg])
         err = capsys.readouterr().err.strip()
         assert code == 2
-        assert len(err.splitlines()) == 1 and str(ro) in err, err
+        assert len(err.splitlines()) == 1 and f"{ro}/000000.exr'" in err, err       # names the target file
         assert list(ro.iterdir()) == []
     files = [p for p in out.rglob("*") if p.is_file()]
     assert not [p for p in files if ".tmp" in p.name]
