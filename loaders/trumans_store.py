@@ -170,8 +170,8 @@ class FileSource:
             self._cache[key] = json.loads(p.read_text())
         return self._cache[key]
 
-    def _lru(self, key, load, size: int = _LRU):
-        lru = self._cache.setdefault("lru", OrderedDict())
+    def _lru(self, key, load, size: int = _LRU, name: str = "lru"):
+        lru = self._cache.setdefault(name, OrderedDict())
         if key in lru:
             lru.move_to_end(key)
             return lru[key]
@@ -189,7 +189,7 @@ class FileSource:
     def _row_v2(self, seg: str, view: str, t: int, signed: bool) -> Row:
         from trumans_vision.io.segment_arrays import SegmentArrays
 
-        a = self._lru(("arrays", seg), lambda: SegmentArrays(self.root / seg), size=4096)
+        a = self._lru(seg, lambda: SegmentArrays(self.root / seg), size=4096, name="arrays")  # headers only
         m = a.meta
         labels = sd = None
         if self.has_contact:
@@ -205,7 +205,8 @@ class FileSource:
         def npz(name):
             return self._lru((seg, name), lambda: safe_load_npz(self.root / seg / f"{name}.npz"))
 
-        cam = self._lru((seg, view, "cameras"), lambda: safe_load_npz(self.root / seg / view / "cameras.npz"))
+        cam = self._lru((seg, view), lambda: safe_load_npz(self.root / seg / view / "cameras.npz"), size=64 * _LRU,
+                        name="cameras")
         b = npz("body")
         labels = sd = None
         nv = 0

@@ -21,7 +21,8 @@ def rendered(trumans_synth, tmp_path_factory):
     torch.set_num_threads(1)
     out = tmp_path_factory.mktemp("shards") / "rendered"
     segs = [s["name"] for s in trumans_synth.segments[:2]]
-    render_release(trumans_synth.root, out, views="follow,ego", modalities=("rgb", "depth", "seg"), every=10,
+    render_release(trumans_synth.root, out, views="follow,ego", modalities=("rgb", "depth", "seg", "normal"),
+                   every=10,
                    scale=0.25, segments=segs, body_model=BodyModel("smplx", gender="male"), progress=False)
     return out
 
@@ -31,7 +32,7 @@ def packed(rendered, tmp_path_factory):
     from trumans_vision.loaders.trumans_shards import pack_rendered
 
     out = tmp_path_factory.mktemp("packed") / "shards"
-    s = pack_rendered(rendered, out, shard_size="100KB", progress=False)
+    s = pack_rendered(rendered, out, shard_size="300KB", progress=False)
     assert s.samples == 16 and s.written >= 3
     return out
 
@@ -43,7 +44,8 @@ def _files(d):
 def test_shards_serve_identical_samples(rendered, packed):
     from trumans_vision.loaders import TrumansFrames
 
-    for kw in ({"views": ("follow", "ego")}, {"views": ("ego",), "contact_threshold": 0.05},
+    for kw in ({"views": ("follow", "ego"), "modalities": ("rgb", "depth", "seg", "normal")},
+               {"views": ("ego",), "contact_threshold": 0.05},
                {"views": ("follow",), "split": "train"}):
         a, b = TrumansFrames(rendered, **kw), TrumansFrames(packed, **kw)
         assert len(a) == len(b) > 0
@@ -61,14 +63,15 @@ def test_shards_are_webdataset_tars(rendered, packed):
     for smp in wds.WebDataset(urls, shardshuffle=False):
         meta = json.loads(smp["json"])
         assert smp["__key__"] == f"{meta['segment']}/{meta['view']}/{meta['frame']:06d}"
-        for ext, m, e in (("jpg", "rgb", "jpg"), ("depth.exr", "depth", "exr"), ("seg.png", "seg", "png")):
+        for ext, m, e in (("jpg", "rgb", "jpg"), ("depth.exr", "depth", "exr"), ("seg.png", "seg", "png"),
+                          ("normal.exr", "normal", "exr")):
             assert smp[ext] == (rendered / meta["segment"] / meta["view"] / m / f"{meta['frame']:06d}.{e}").read_bytes()
         z = np.load(__import__("io").BytesIO(smp["npz"]))
         assert z["K"].shape == (3, 3) and z["contact.signed"].shape == (10475,)
         n += 1
     assert n == info["num_samples"] == 16
     sizes = [s["size"] for s in info["shards"]]
-    assert all(s <= 100_000 + 10240 for s in sizes) and len(sizes) >= 4  # the asked size + tar record padding
+    assert all(s <= 300_000 + 10240 for s in sizes) and len(sizes) >= 4  # the asked size + tar record padding
 
 
 def test_interrupted_pack_resumes_to_identical_shards(rendered, packed, tmp_path, monkeypatch):
@@ -88,10 +91,10 @@ def test_interrupted_pack_resumes_to_identical_shards(rendered, packed, tmp_path
     out = tmp_path / "shards"
     monkeypatch.setattr(ts, "_write_shard", dying)
     with pytest.raises(KeyboardInterrupt):
-        ts.pack_rendered(rendered, out, shard_size="100KB", progress=False)
+        ts.pack_rendered(rendered, out, shard_size="300KB", progress=False)
     assert not (out / "shards.json").exists() and (out / "shard-000001.tar").exists()
     monkeypatch.setattr(ts, "_write_shard", real)
-    s = ts.pack_rendered(rendered, out, shard_size="100KB", progress=False)
+    s = ts.pack_rendered(rendered, out, shard_size="300KB", progress=False)
     assert s.resumed == 2 and s.written >= 1
     assert _files(out) == _files(packed)
 
@@ -131,7 +134,7 @@ def test_cli_pack_and_damaged_shard_one_line(rendered, packed, tmp_path, capsys)
     from trumans_vision.loaders import TrumansFrames
 
     out = tmp_path / "cli_shards"
-    assert main(["pack", str(rendered), str(out), "--shard-size", "100KB", "--quiet"]) == 0
+    assert main(["pack", str(rendered), str(out), "--shard-size", "300KB", "--quiet"]) == 0
     assert "16 samples" in capsys.readouterr().out
     assert _files(out) == _files(packed)
     bad = tmp_path / "bad"
