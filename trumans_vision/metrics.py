@@ -330,41 +330,64 @@ def contact_prf(pred_prob, gt, semantics: str = "deco", threshold: float = 0.5) 
     return {"precision": back(prec), "recall": back(rec), "f1": back(f1)}
 
 
-def geodesic_errors(pred_prob, gt, *, faces=None, vertices=None, matrix=None, threshold: float = 0.5):
+def geodesic_errors(pred_prob, gt, *, faces=None, vertices=None, matrix=None, method: str | None = None,
+                    threshold: float = 0.5):
     """Geodesic false-positive and false-negative errors (DECO's definition), each (N,) in metres.
 
     FP = mean over predicted vertices of the distance to the nearest GT vertex; FN = mean over GT
     vertices of the distance to the nearest predicted vertex. An empty GT set means all vertices are
     GT columns (FP = 0); an empty prediction means all vertices are prediction rows (FN = 0).
 
-    Distances come from ``matrix`` ((V, V) array, or a ``.npy`` / ``.npz`` file in the DECO / BSTRO
-    layout, memory-mapped) or, when ``faces`` (F, 3) int and rest ``vertices`` (V, 3) metres are given,
-    from multi-source shortest paths on the mesh's edge graph (works for SMPL-X; no matrix needed).
+    ``method`` (see :mod:`trumans_vision.contact.geodesic`): ``"matrix"`` reads ``matrix`` ((V, V)
+    array, or a ``.npy`` / ``.npz`` file in the DECO / BSTRO layout, memory-mapped) and equals DECO's
+    ``det_error_metric`` on the same matrix; ``"edges"`` (mesh-edge shortest paths) and ``"exact"``
+    (exact polyhedral geodesics) need ``faces`` (F, 3) int and rest ``vertices`` (V, 3) metres and
+    work for any topology (SMPL-X included). Default: ``"matrix"`` when ``matrix`` is given, else
+    ``"edges"``.
     """
-    from trumans_vision.contact.geodesic import load_distance_matrix, mesh_graph, nearest_source_distance
+    from trumans_vision.contact.geodesic import (
+        METHODS,
+        exact_geodesic,
+        load_distance_matrix,
+        mesh_graph,
+        nearest_source_distance,
+    )
 
     p, g, back = _contact_pair(pred_prob, gt, threshold)
     n, nv = p.shape
-    if (matrix is None) == (faces is None or vertices is None):
-        raise ValueError("geodesic_errors: give either matrix=... or both faces=... and vertices=...")
-    if matrix is not None:
+    if method is None:
+        method = "matrix" if matrix is not None else "edges"
+    check_choice("method", method, METHODS)
+    if method == "matrix":
+        if matrix is None or faces is not None or vertices is not None:
+            raise ValueError("geodesic_errors: method 'matrix' takes matrix=... (and no faces / vertices)")
         d = load_distance_matrix(matrix) if isinstance(matrix, (str, Path)) else matrix
         check_shape("matrix", d, (nv, nv))
-        graph = None
+        field = None
     else:
-        graph = mesh_graph(faces, vertices)
-        if graph.shape[0] != nv:
-            raise ValueError(f"vertices: expected {nv} vertices to match pred_prob, got {graph.shape[0]}")
+        if matrix is not None or faces is None or vertices is None:
+            raise ValueError(f"geodesic_errors: give either matrix=... or both faces=... and vertices=... "
+                             f"(method {method!r} takes faces and vertices)")
+        check_shape("vertices", vertices, (None, 3))
+        if vertices.shape[0] != nv:
+            raise ValueError(f"vertices: expected {nv} vertices to match pred_prob, got {vertices.shape[0]}")
+        if method == "edges":
+            graph = mesh_graph(faces, vertices)
+
+            def field(src):
+                return nearest_source_distance(graph, src)
+        else:
+            field = exact_geodesic(faces, vertices).nearest_source_distance
     pn, gn = p.cpu().numpy(), g.cpu().numpy()
     fp, fn = np.zeros(n), np.zeros(n)
     every = np.ones(nv, dtype=bool)
     for i in range(n):
         rows = pn[i] if pn[i].any() else every
         cols = gn[i] if gn[i].any() else every
-        if graph is None:
+        if field is None:
             sub = np.asarray(d[np.flatnonzero(rows)][:, np.flatnonzero(cols)], dtype=np.float64)
             fp[i], fn[i] = sub.min(1).mean(), sub.min(0).mean()
         else:
-            fp[i] = 0.0 if cols is every else nearest_source_distance(graph, cols)[rows].mean()
-            fn[i] = 0.0 if rows is every else nearest_source_distance(graph, rows)[cols].mean()
+            fp[i] = 0.0 if cols is every else field(cols)[rows].mean()
+            fn[i] = 0.0 if rows is every else field(rows)[cols].mean()
     return back(torch.from_numpy(fp)), back(torch.from_numpy(fn))

@@ -91,3 +91,175 @@ def test_errors_bad_input(tmp_path):
         geodesic_errors(np.zeros((1, 10)), np.zeros((1, 10)), faces=faces, vertices=verts)
     with pytest.raises(FileNotFoundError, match="nope.npy"):
         geodesic_errors(np.zeros((1, 16)), np.zeros((1, 16)), matrix=tmp_path / "nope.npy")
+
+
+# ----------------------------------------------------------------------------------------------- sphere
+# geodesic_errors(..., faces, vertices) on icosphere(3) with sphere_labels(642), computed by main at e8f4b05
+EDGES_FP = (1.0184051139145232, 0.4882322262216939, 0.3773938217474958)
+EDGES_FN = (0.6999617130619114, 0.4219411060917564, 0.3749846475549836)
+
+
+def icosphere(subdiv: int):
+    """Unit icosphere: 12 * 4**subdiv ... vertices (162 at 2, 642 at 3), faces outward."""
+    t = (1 + 5**0.5) / 2
+    v = [[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
+         [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]]
+    f = [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
+         [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11],
+         [6, 2, 10], [8, 6, 7], [9, 8, 1]]
+    v = [np.array(x, float) / np.linalg.norm(x) for x in v]
+    for _ in range(subdiv):
+        mids, nf = {}, []
+
+        def mid(a, b, mids=mids):
+            k = (min(a, b), max(a, b))
+            if k not in mids:
+                m = v[a] + v[b]
+                v.append(m / np.linalg.norm(m))
+                mids[k] = len(v) - 1
+            return mids[k]
+
+        for a, b, c in f:
+            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
+            nf += [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
+        f = nf
+    return np.array(f), np.array(v)
+
+
+def great_circle(verts):
+    return np.arccos(np.clip(verts @ verts.T, -1.0, 1.0))
+
+
+def sphere_labels(n_vert, seed=1):
+    rng = np.random.default_rng(seed)
+    gt = np.zeros((3, n_vert), np.float32)
+    pred = np.zeros((3, n_vert), np.float32)
+    for i in range(3):
+        gt[i, rng.choice(n_vert, 5 + 10 * i, replace=False)] = 1
+        pred[i, rng.choice(n_vert, 8 + 7 * i, replace=False)] = 0.9
+    return pred, gt
+
+
+def test_exact_geodesics_within_one_percent_of_great_circle():
+    from trumans_vision.contact.geodesic import exact_geodesic
+
+    faces, verts = icosphere(3)
+    assert len(verts) == 642
+    gc = great_circle(verts)
+    ex = exact_geodesic(faces, verts)
+    for src in (0, 100, 641):
+        d = ex.nearest_source_distance(np.array([src]))
+        far = gc[src] > 1e-9
+        ratio = d[far] / gc[src][far]
+        assert 0.99 < ratio.min() and ratio.max() < 1.01, (ratio.min(), ratio.max())
+        assert d[src] == 0.0
+    # a source set: distance to the nearest source (brute force over great circles)
+    srcs = np.array([3, 77, 300, 500])
+    want = gc[:, srcs].min(1)
+    got = ex.nearest_source_distance(srcs)
+    np.testing.assert_allclose(got, want, rtol=0.01, atol=1e-6)
+    # the edge graph is 5-10% longer than the surface at this resolution (why "exact" exists)
+    edges = all_pairs_geodesic(faces, verts)[0]
+    far = gc[0] > 1e-9
+    assert 1.05 < np.mean(edges[far] / gc[0][far]) < 1.10
+
+
+def test_exact_errors_match_great_circle_brute_force():
+    faces, verts = icosphere(3)
+    pred, gt = sphere_labels(len(verts))
+    want_fp, want_fn = brute_errors(great_circle(verts), pred, gt)
+    fp, fn = geodesic_errors(pred, gt, faces=faces, vertices=verts, method="exact")
+    np.testing.assert_allclose(fp, want_fp, rtol=0.01)
+    np.testing.assert_allclose(fn, want_fn, rtol=0.01)
+    assert (fp > 0).all() and (fn > 0).all()
+
+
+def test_exact_on_grid_is_euclidean_and_separate_components_are_inf():
+    """On a flat grid the exact geodesic is the straight line (the edge graph's 0.6 becomes 0.3 sqrt 2)."""
+    from trumans_vision.contact.geodesic import ExactGeodesic
+
+    faces, verts = grid()
+    d = ExactGeodesic(faces, verts).nearest_source_distance(np.array([3]))
+    np.testing.assert_allclose(d, np.linalg.norm(verts - verts[3], axis=1), atol=1e-9)
+    # a second, separate triangle and an unused vertex: unreachable from the grid
+    more = np.vstack([verts, [[5, 5, 5], [6, 5, 5], [5, 6, 5], [9, 9, 9]]])
+    f2 = np.vstack([faces, [[16, 17, 18]]])
+    d2 = ExactGeodesic(f2, more).nearest_source_distance(np.array([0]))
+    assert np.isinf(d2[16:]).all() and np.isfinite(d2[:16]).all()
+    d3 = ExactGeodesic(f2, more).nearest_source_distance(np.array([16, 19]))
+    np.testing.assert_allclose(d3[16:], [0, 1, 1, 0])  # a source on no face is at 0 from itself only
+    assert np.isinf(d3[:16]).all()
+
+
+def test_edges_keep_their_values_on_the_sphere():
+    """Pinned from the code before "exact" existed (main at e8f4b05): the edge path is unchanged."""
+    faces, verts = icosphere(3)
+    pred, gt = sphere_labels(len(verts))
+    fp, fn = geodesic_errors(pred, gt, faces=faces, vertices=verts)
+    fp2, fn2 = geodesic_errors(pred, gt, faces=faces, vertices=verts, method="edges")
+    np.testing.assert_array_equal(fp, fp2)
+    np.testing.assert_array_equal(fn, fn2)
+    np.testing.assert_allclose(fp, EDGES_FP, rtol=1e-12)
+    np.testing.assert_allclose(fn, EDGES_FN, rtol=1e-12)
+
+
+def test_method_argument_checks(tmp_path):
+    faces, verts = grid()
+    z = np.zeros((1, 16))
+    with pytest.raises(ValueError, match="method"):
+        geodesic_errors(z, z, faces=faces, vertices=verts, method="heat")
+    with pytest.raises(ValueError, match="matrix"):
+        geodesic_errors(z, z, faces=faces, vertices=verts, method="matrix")
+    with pytest.raises(ValueError, match="faces"):
+        geodesic_errors(z, z, matrix=np.zeros((16, 16)), method="exact")
+
+
+# ----------------------------------------------------------------------------------------------- DECO
+def _deco_det_error_metric():
+    """DECO's own ``det_error_metric`` (utils/metrics.py of sha2nkt/deco), read from a local checkout
+    named by $DECO_REPO (a work tree or a git directory); the test skips without one. The function is
+    executed as published, with its module-level ``DIST_MATRIX`` supplied by the test."""
+    import ast
+    import os
+    import subprocess
+    from pathlib import Path
+
+    root = os.environ.get("DECO_REPO")
+    if not root:
+        pytest.skip("no DECO checkout ($DECO_REPO)")
+    p = Path(root)
+    if (p / "utils" / "metrics.py").is_file():
+        src = (p / "utils" / "metrics.py").read_text()
+    elif p.is_dir():
+        r = subprocess.run(["git", "--git-dir", str(p), "show", "HEAD:utils/metrics.py"], capture_output=True,
+                           text=True)
+        if r.returncode:
+            pytest.skip(f"no DECO checkout at {root}")
+        src = r.stdout
+    else:
+        pytest.skip("no DECO checkout ($DECO_REPO)")
+    tree = ast.parse(src)
+    fn = next(n for n in tree.body if isinstance(n, ast.FunctionDef) and n.name == "det_error_metric")
+    return ast.get_source_segment(src, fn)
+
+
+def test_matrix_path_equals_deco_det_error_metric():
+    import torch
+
+    code = _deco_det_error_metric()
+    rng = np.random.default_rng(3)
+    nv = 40
+    pts = rng.normal(size=(nv, 3))
+    dmat = np.linalg.norm(pts[:, None] - pts[None], axis=-1).astype(np.float32)  # any symmetric matrix
+    gt = (rng.random((8, nv)) < 0.2).astype(np.float32)
+    pred = rng.random((8, nv)).astype(np.float32)
+    gt[2] = 0
+    pred[3] = 0.2
+    gt[4] = 1
+    ns = {"torch": torch, "np": np, "DIST_MATRIX": dmat}
+    exec(code, ns)  # noqa: S102 - the peer's published function, run as is
+    want_fp, want_fn = ns["det_error_metric"](torch.from_numpy(pred), torch.from_numpy(gt))
+    fp, fn = geodesic_errors(pred, gt, matrix=dmat)
+    np.testing.assert_allclose(fp, want_fp.numpy(), rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(fn, want_fn.numpy(), rtol=1e-6, atol=1e-7)
+    assert (want_fp.numpy()[[0, 1, 5]] > 0).all()

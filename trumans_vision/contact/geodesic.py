@@ -1,9 +1,18 @@
-"""Geodesic distances on body meshes: a distance-matrix file (DECO / BSTRO layout) or the mesh graph.
+"""Geodesic distances on body meshes, three ways (the ``method`` names used everywhere):
 
-The on-the-fly path measures shortest paths along mesh edges (edge length = Euclidean length of the
-rest-pose edge, metres) with scipy's multi-source Dijkstra, so any topology works (SMPL-X included)
-without the dense 6890 x 6890 matrix (about 190 MB) the peers ship. Edge paths over-estimate the true
-surface geodesic slightly (by at most the detour inside a triangle fan).
+``"edges"``
+    shortest paths along mesh edges (edge length = Euclidean length of the rest-pose edge, metres)
+    with scipy's multi-source Dijkstra. Any topology, no matrix, fast; but edge paths zig-zag: on
+    icospheres they are 1.06-1.07x the true geodesic at every resolution (it does not shrink with
+    finer meshes).
+``"exact"``
+    exact polyhedral geodesics (Mitchell-Mount-Papadimitriou, via the ``pygeodesic`` package),
+    computed per needed source set (a (V,) distance field to the nearest source; no V x V matrix).
+    Within 1% of great-circle distances on a 162-vertex icosphere, 0.2% at 642 vertices.
+``"matrix"``
+    a precomputed (V, V) matrix file: the SMPL geodesic matrix that came with RICH and that DECO /
+    BSTRO read (``smpl_neutral_geodesic_dist.npy``, 6890 x 6890, how it was computed is not
+    stated). Comparing with those papers' numbers needs this matrix; SMPL-X users get ``"exact"``.
 
 Example::
 
@@ -24,7 +33,10 @@ from scipy.sparse import csgraph
 
 from trumans_vision._checks import check_file, check_shape
 
-__all__ = ["mesh_graph", "nearest_source_distance", "all_pairs_geodesic", "load_distance_matrix"]
+__all__ = ["METHODS", "mesh_graph", "nearest_source_distance", "all_pairs_geodesic", "load_distance_matrix",
+           "ExactGeodesic", "exact_geodesic"]
+
+METHODS = ("edges", "exact", "matrix")
 
 
 def _np(x) -> np.ndarray:
@@ -85,3 +97,89 @@ def load_distance_matrix(path: str | Path) -> np.ndarray:
     if d.ndim != 2 or d.shape[0] != d.shape[1]:
         raise ValueError(f"{p}: expected a square (V, V) distance matrix, got shape {d.shape}")
     return d
+
+
+class ExactGeodesic:
+    """Exact polyhedral geodesics on one mesh: nearest-source distance fields, cached per source set.
+
+    faces: (F, 3) integer vertex ids; vertices: (V, 3) float, rest pose, metres. Vertices used by no
+    face, and vertices on another connected component than every source, are at ``inf`` (as with
+    ``"edges"``). Each connected component gets its own solver (pygeodesic reports garbage for
+    vertices a source cannot reach). ``cache`` source sets are kept (least recently used dropped first).
+    """
+
+    def __init__(self, faces, vertices, cache: int = 64):
+        graph = mesh_graph(faces, vertices)  # checks shapes and ids
+        f = _np(faces).astype(np.int64)
+        self._v = _np(vertices).astype(np.float64)
+        self.num_vertices = len(self._v)
+        _, label = csgraph.connected_components(graph, directed=False)
+        used = np.zeros(self.num_vertices, bool)
+        used[f.reshape(-1)] = True
+        self._label = np.where(used, label, -1)  # -1: on no face
+        self._faces_of = {int(c): f[self._label[f[:, 0]] == c] for c in np.unique(self._label[f[:, 0]])}
+        self._solvers: dict[int, tuple[np.ndarray, object]] = {}
+        self._cache: dict[bytes, np.ndarray] = {}
+        self._cache_size = int(cache)
+
+    def _solver(self, comp: int):
+        if comp not in self._solvers:
+            try:
+                from pygeodesic.geodesic import PyGeodesicAlgorithmExact
+            except ImportError:  # pragma: no cover - a declared dependency
+                raise ImportError("geodesic method 'exact' needs the pygeodesic package") from None
+            ids = np.flatnonzero(self._label == comp)
+            local = np.full(self.num_vertices, -1, np.int64)
+            local[ids] = np.arange(len(ids))
+            alg = PyGeodesicAlgorithmExact(np.ascontiguousarray(self._v[ids]),
+                                           np.ascontiguousarray(local[self._faces_of[comp]], dtype=np.int32))
+            self._solvers[comp] = (ids, local, alg)
+        return self._solvers[comp]
+
+    def nearest_source_distance(self, sources) -> np.ndarray:
+        """(V,) float64 metres, read-only: exact surface distance of every vertex to the nearest source.
+
+        sources: (V,) bool mask or an integer array of vertex ids (at least one).
+        """
+        src = _np(sources)
+        ids = np.flatnonzero(src) if src.dtype == bool else np.unique(src.astype(np.int64).reshape(-1))
+        if ids.size == 0:
+            raise ValueError("sources: expected at least one source vertex, got none")
+        if ids.min() < 0 or ids.max() >= self.num_vertices:
+            raise ValueError(f"sources: expected vertex ids in [0, {self.num_vertices}), got "
+                             f"[{ids.min()}, {ids.max()}]")
+        key = ids.tobytes()
+        if key in self._cache:
+            self._cache[key] = self._cache.pop(key)  # most recently used last
+            return self._cache[key]
+        out = np.full(self.num_vertices, np.inf)
+        out[ids] = 0.0
+        for comp in np.unique(self._label[ids]):
+            if comp < 0:
+                continue
+            verts, local, alg = self._solver(int(comp))
+            cs = local[ids[self._label[ids] == comp]].astype(np.int32)
+            d, _ = alg.geodesicDistances(cs, None)
+            out[verts] = np.asarray(d, np.float64)
+        if len(self._cache) >= self._cache_size:
+            self._cache.pop(next(iter(self._cache)))
+        out.setflags(write=False)
+        self._cache[key] = out
+        return out
+
+
+_EXACT: dict[bytes, ExactGeodesic] = {}
+
+
+def exact_geodesic(faces, vertices) -> ExactGeodesic:
+    """A process-wide :class:`ExactGeodesic` per mesh (keyed by the bytes of faces and vertices)."""
+    f = np.ascontiguousarray(_np(faces), dtype=np.int64)
+    v = np.ascontiguousarray(_np(vertices), dtype=np.float64)
+    import hashlib
+
+    key = hashlib.sha1(f.tobytes() + v.tobytes() + str((f.shape, v.shape)).encode()).digest()
+    if key not in _EXACT:
+        if len(_EXACT) >= 4:
+            _EXACT.pop(next(iter(_EXACT)))
+        _EXACT[key] = ExactGeodesic(f, v)
+    return _EXACT[key]
