@@ -16,6 +16,10 @@ project onto the flipped image), the body's joints swap left/right (``joint_flip
 axis-angle is mirrored ``(x, y, z) -> (x, -y, -z)``, ``transl -> M (J0 + transl) - J0`` (J0 = rest pelvis,
 so the posed pelvis is mirrored exactly), contact is permuted with the vertex ``flip_map``,
 COCO-18 keypoints swap left/right, depth and segmentation are flipped.
+
+Samples without a person box (``has_bbox`` False, e.g. the person is not visible in that view) keep
+an all-zero ``bbox`` through every transform, and :class:`CropAroundBox` does not crop them: it
+resizes the whole image (centred, padded to the output's aspect ratio) instead.
 """
 
 from __future__ import annotations
@@ -74,6 +78,14 @@ def _extra_masks(sample: dict) -> list[str]:
     if not isinstance(extra, dict):
         return []
     return [k for k, v in extra.items() if k.endswith("_mask") and isinstance(v, torch.Tensor) and v.ndim == 3]
+
+
+def _has_bbox(sample: dict) -> torch.Tensor:
+    """(B,) bool: which samples have a person box (``has_bbox``; older dicts: a box of positive area)."""
+    if "has_bbox" in sample:
+        return torch.as_tensor(sample["has_bbox"], dtype=torch.bool, device=sample["bbox"].device).reshape(-1)
+    bb = sample["bbox"].reshape(-1, 4)
+    return (bb[:, 2] > bb[:, 0]) & (bb[:, 3] > bb[:, 1])
 
 
 def _one(values, what: str) -> str:
@@ -198,7 +210,8 @@ def hflip(sample: dict, which: torch.Tensor | None = None, *, model_path=None) -
     kp[..., 0] = torch.where(seen, w - kp[..., 0], kp[..., 0])
     out["keypoints2d"] = kp[:, list(COCO18_FLIP)]
     bb = sample["bbox"]
-    out["bbox"] = torch.stack([w - bb[:, 2], bb[:, 1], w - bb[:, 0], bb[:, 3]], -1)
+    flipped = torch.stack([w - bb[:, 2], bb[:, 1], w - bb[:, 0], bb[:, 3]], -1)
+    out["bbox"] = torch.where(_has_bbox(sample)[:, None], flipped, torch.zeros_like(flipped))
     kind = _one(sample["body"]["body_model"], "body.body_model")
     vmap, _ = _maps(kind, str(dev))
     out["contact"] = sample["contact"][:, vmap]
@@ -237,6 +250,14 @@ def crop_box(bbox: torch.Tensor, size: tuple[int, int], scale: float = 1.2, scal
     else:
         half = torch.stack([side, side * out_h / out_w], -1) / 2
     return torch.cat([c - half, c + half], -1)
+
+
+def _whole_image_box(hw, size) -> torch.Tensor:
+    """(4,) xyxy: the smallest box with the aspect of ``size`` (H, W) holding the whole image, centred."""
+    h, w = float(hw[0]), float(hw[1])
+    k = max(w / size[1], h / size[0])
+    half_w, half_h = size[1] * k / 2, size[0] * k / 2
+    return torch.tensor([w / 2 - half_w, h / 2 - half_h, w / 2 + half_w, h / 2 + half_h])
 
 
 @_batched
@@ -292,7 +313,11 @@ def crop_resize(sample: dict, box: torch.Tensor, size: tuple[int, int], *, antia
     nb = torch.stack([(bb[:, 0] - box[:, 0]) * sx, (bb[:, 1] - box[:, 1]) * sy,
                       (bb[:, 2] - box[:, 0]) * sx, (bb[:, 3] - box[:, 1]) * sy], -1)
     lim = torch.tensor([out_w, out_h, out_w, out_h], dtype=nb.dtype, device=dev)
-    out["bbox"] = torch.minimum(nb.clamp_min(0), lim)
+    nb = torch.minimum(nb.clamp_min(0), lim)
+    has = _has_bbox(sample) & (nb[:, 2] > nb[:, 0]) & (nb[:, 3] > nb[:, 1])  # a box cropped away is no box
+    out["bbox"] = torch.where(has[:, None], nb, torch.zeros_like(nb))
+    if "has_bbox" in sample:
+        out["has_bbox"] = has
     return out
 
 
@@ -335,7 +360,11 @@ class RandomHorizontalFlip:
 
 
 class CropAroundBox:
-    """Crop around the sample's ``bbox`` with scale/shift jitter, resized to ``size`` = (H, W)."""
+    """Crop around the sample's ``bbox`` with scale/shift jitter, resized to ``size`` = (H, W).
+
+    A sample without a box (``has_bbox`` False) is not cropped: the whole image is resized, centred
+    and padded to the aspect ratio of ``size``.
+    """
 
     def __init__(self, size: tuple[int, int], scale: float = 1.2, scale_jitter: float = 0.0,
                  shift_jitter: float = 0.0):
@@ -344,6 +373,10 @@ class CropAroundBox:
 
     def __call__(self, sample: dict) -> dict:
         box = crop_box(sample["bbox"], self.size, self.scale, self.scale_jitter, self.shift_jitter)
+        has = _has_bbox(sample)
+        if not bool(has.all()):
+            whole = _whole_image_box(sample["image"].shape[-2:], self.size).to(box.device)
+            box = torch.where(has.reshape(*box.shape[:-1], 1), box, whole.expand_as(box))
         return crop_resize(sample, box, self.size)
 
     def __repr__(self) -> str:

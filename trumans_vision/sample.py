@@ -1,8 +1,15 @@
 """The one sample schema every loader emits, and its validator.
 
 A sample is a plain ``dict`` that the default ``torch.utils.data.default_collate`` batches. Every key
-is always present so datasets that lack a label still batch with ones that have it: a missing label
-is zeros of the right shape and its ``has_*`` flag is ``False``.
+below is always present so datasets that lack a label still batch with ones that have it: a missing
+label is zeros of the right shape and its ``has_*`` flag is ``False``. Arrays must come in their exact
+shape (a (3, 18) keypoint array or a (9,) ``K`` is refused, never reshaped).
+
+Optional keys (:data:`OPTIONAL`: ``normal`` (3, H, W) float32 camera-frame unit normals from
+TrumansFrames when asked for, ``extra`` (dict) from DAMON with ``extras=True``) are too large or too
+dataset-specific to carry everywhere. Batch datasets that mix them with :func:`collate`: a key missing
+from some samples is filled with zeros of the shape found in the others (empty strings for strings),
+and the batch gets ``has_<key>`` (B,) bool saying which samples really had it.
 
 =================  =========================================================================
 key                value
@@ -18,11 +25,12 @@ body               dict: smplx argument names (axis-angle, camera frame of the s
 contact            (V,) float32 0/1 per vertex of ``body["body_model"]`` (V = 10475 or 6890)
 contact_valid      () bool: ``contact`` is a real label
 keypoints2d        (18, 3) float32 OpenPose COCO-18 (x, y, confidence) in pixels
-bbox               (4,) float32 person box, xyxy pixels
+bbox               (4,) float32 person box, xyxy pixels; zeros when there is none (``has_bbox``)
 meta               dict: dataset (str), sequence (str), frame (int), view (str), instances (str,
                    JSON object id -> {"name", "class"}; "{}" when there is no segmentation)
-has_depth, has_segmentation, has_contact, has_keypoints2d, has_body
-                   () bool flags
+has_depth, has_segmentation, has_contact, has_keypoints2d, has_body, has_bbox
+                   () bool flags; ``has_bbox`` is False for ``bbox=None`` and for a box of zero
+                   area (e.g. the person is not visible in the view)
 =================  =========================================================================
 """
 
@@ -33,7 +41,8 @@ from collections.abc import Mapping
 
 import torch
 
-__all__ = ["BODY_SHAPES", "NUM_VERTICES", "FLAGS", "make_sample", "validate_sample", "zero_body"]
+__all__ = ["BODY_SHAPES", "NUM_VERTICES", "FLAGS", "OPTIONAL", "make_sample", "validate_sample", "zero_body",
+           "collate"]
 
 NUM_VERTICES = {"smplx": 10475, "smpl": 6890}
 
@@ -51,7 +60,8 @@ BODY_SHAPES: dict[str, dict[str, tuple[int, ...]]] = {
     "smpl": {"global_orient": (3,), "body_pose": (69,), "betas": (10,), "transl": (3,)},
 }
 
-FLAGS = ("has_depth", "has_segmentation", "has_contact", "has_keypoints2d", "has_body")
+FLAGS = ("has_depth", "has_segmentation", "has_contact", "has_keypoints2d", "has_body", "has_bbox")
+OPTIONAL = ("normal", "extra")
 GENDERS = ("neutral", "male", "female")
 _META = {"dataset": str, "sequence": str, "frame": int, "view": str, "instances": str}
 
@@ -67,12 +77,11 @@ def zero_body(body_model: str = "smplx", gender: str = "neutral") -> dict:
 
 
 def _f32(x, shape=None, name: str = "value") -> torch.Tensor:
+    """float32 tensor of ``x``, which must have exactly ``shape`` (no reshaping)."""
     t = torch.as_tensor(x, dtype=torch.float32)
-    if shape is None:
-        return t
-    if t.numel() != int(torch.tensor(shape).prod()):
+    if shape is not None and tuple(t.shape) != tuple(shape):
         raise ValueError(f"sample[{name!r}]: expected shape {tuple(shape)}, got {tuple(t.shape)}")
-    return t.reshape(shape)
+    return t
 
 
 def make_sample(
@@ -81,7 +90,7 @@ def make_sample(
     K,
     world_to_cam,
     body: Mapping | None,
-    bbox,
+    bbox=None,
     dataset: str,
     sequence: str,
     frame: int,
@@ -96,7 +105,8 @@ def make_sample(
     """Build a complete sample, filling absent labels with zeros and setting the ``has_*`` flags.
 
     ``image`` is (3, H, W) uint8 (tensor or array); ``body`` maps smplx argument names to arrays (a
-    missing block is zero), plus optional ``gender``. ``body=None`` means no body label.
+    missing block is zero), plus optional ``gender``. ``body=None`` means no body label;
+    ``bbox=None`` (or a zero-area box) means no person box (zeros, ``has_bbox`` False).
     """
     image = torch.as_tensor(image)
     h, w = int(image.shape[-2]), int(image.shape[-1])
@@ -107,6 +117,8 @@ def make_sample(
         for k, shape in BODY_SHAPES[body_model].items():
             if k in body and body[k] is not None:
                 full_body[k] = _f32(body[k], shape, f"body.{k}")
+    box = torch.zeros(4) if bbox is None else _f32(bbox, (4,), "bbox")
+    has_box = bool(box[2] > box[0]) and bool(box[3] > box[1])
     sample = {
         "image": image,
         "depth": torch.zeros(1, h, w) if depth is None else _f32(depth, (1, h, w), "depth"),
@@ -119,7 +131,7 @@ def make_sample(
         "contact": torch.zeros(nv) if contact is None else _f32(contact, (nv,), "contact"),
         "contact_valid": torch.tensor(contact is not None),
         "keypoints2d": torch.zeros(18, 3) if keypoints2d is None else _f32(keypoints2d, (18, 3), "keypoints2d"),
-        "bbox": _f32(bbox, (4,), "bbox"),
+        "bbox": box if has_box else torch.zeros(4),
         "meta": {
             "dataset": dataset,
             "sequence": sequence,
@@ -132,6 +144,7 @@ def make_sample(
         "has_contact": torch.tensor(contact is not None),
         "has_keypoints2d": torch.tensor(keypoints2d is not None),
         "has_body": torch.tensor(body is not None),
+        "has_bbox": torch.tensor(has_box),
     }
     validate_sample(sample)
     return sample
@@ -185,3 +198,46 @@ def validate_sample(sample: Mapping) -> None:
     _expect(isinstance(meta, Mapping), "meta", "a dict", type(meta).__name__)
     for k, typ in _META.items():
         _expect(isinstance(meta.get(k), typ), f"meta.{k}", typ.__name__, type(meta.get(k)).__name__)
+
+
+def _fill_like(x):
+    """Zeros (False, 0, "") with the structure of ``x``: the stand-in for a missing optional key."""
+    if isinstance(x, torch.Tensor):
+        return torch.zeros_like(x)
+    if isinstance(x, Mapping):
+        return {k: _fill_like(v) for k, v in x.items()}
+    if isinstance(x, str):
+        return ""
+    if isinstance(x, (bool, int, float)):
+        return type(x)(0)
+    raise TypeError(f"collate: cannot fill a missing value like a {type(x).__name__}")
+
+
+def collate(samples: list) -> dict:
+    """``default_collate`` for samples from datasets with different optional keys (see the module docstring).
+
+    Keys every sample has collate as usual. A key only some samples have is filled in the others with
+    zeros of its shape in the first sample that has it (strings empty, nested dicts likewise), and
+    ``has_<key>`` (B,) bool marks the samples that had it (unless the samples carry that flag
+    themselves). Use it as ``DataLoader(..., collate_fn=collate)``.
+    """
+    from torch.utils.data import default_collate
+
+    if not samples:
+        raise ValueError("collate: expected at least one sample, got none")
+    keys = list(dict.fromkeys(k for s in samples for k in s))
+    partial = [k for k in keys if any(k not in s for s in samples)]
+    if not partial:
+        return default_collate(samples)
+    filled = []
+    for s in samples:
+        s = dict(s)
+        for k in partial:
+            if k not in s:
+                s[k] = _fill_like(next(x[k] for x in samples if k in x))
+        filled.append(s)
+    batch = default_collate(filled)
+    for k in partial:
+        if f"has_{k}" not in keys:
+            batch[f"has_{k}"] = torch.tensor([k in s for s in samples])
+    return batch

@@ -33,3 +33,57 @@ def test_bad_input_is_one_line_and_nonzero(tmp_path):
 
 def test_unknown_command_exits_nonzero():
     assert _run("frobnicate").returncode != 0
+
+
+def _failing(monkeypatch, fn):
+    import trumans_vision.cli.info as info
+
+    monkeypatch.setattr(info, "run", fn)
+
+
+def test_bugs_show_a_traceback_not_a_one_line_error(monkeypatch, capsys):
+    """TypeError / KeyError (and a ValueError from inside numpy) are our bugs, not bad input: they
+    propagate (Python prints the traceback) instead of being reported as one-line input errors."""
+    import numpy as np
+
+    def type_error(args):
+        return len(5)
+
+    def key_error(args):
+        return {}["frames"]
+
+    def numpy_value_error(args):
+        return np.stack([])
+
+    for fn, exc in ((type_error, TypeError), (key_error, KeyError), (numpy_value_error, ValueError)):
+        _failing(monkeypatch, fn)
+        try:
+            main(["info"])
+        except exc:
+            pass
+        else:
+            raise AssertionError(f"{exc.__name__} was turned into a one-line error: {capsys.readouterr().err}")
+
+
+def test_our_input_errors_stay_one_line(monkeypatch, capsys, tmp_path):
+    import numpy as np
+
+    from trumans_vision._checks import DataError
+    from trumans_vision.sample import make_sample
+
+    def data_error(args):
+        raise DataError(f"{tmp_path}/x.npz: key 'pose': expected (N, 72)\nsecond line")
+
+    def our_value_error(args):  # a check in the library raising ValueError
+        return make_sample(image=np.zeros((3, 4, 4), np.uint8), K=np.eye(4), world_to_cam=np.eye(4), body=None,
+                           dataset="d", sequence="s", frame=0)
+
+    def missing(args):
+        return open(tmp_path / "nope.json")
+
+    for fn, want in ((data_error, "x.npz: key 'pose'"), (our_value_error, "sample['K']: expected shape (3, 3)"),
+                     (missing, "nope.json")):
+        _failing(monkeypatch, fn)
+        assert main(["info"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and want in err and err.startswith("trumans-vision info: error: "), err

@@ -247,3 +247,35 @@ def test_damon_extras_follow_crops_and_flips(tmp_path):
     c = crop_resize(s, torch.tensor([0.0, 0.0, 50.0, 60.0]), (120, 100))  # scale 2, nearest
     m = s["extra"]["polygon_mask"][:60, :50].repeat_interleave(2, 0).repeat_interleave(2, 1)
     assert torch.equal(c["extra"]["polygon_mask"], m) and c["extra"]["polygon_mask"].dtype == torch.uint8
+
+
+def test_crop_around_box_without_a_box_resizes_the_whole_image():
+    """A sample without a person (has_bbox False) is not cropped to a 1-pixel box: the whole image is
+    resized into the output, padded to its aspect ratio; the box stays zeros and has_bbox False."""
+    s = _synthetic()
+    none = make_sample(**{**_args(s), "bbox": None})
+    assert not none["has_bbox"] and none["bbox"].eq(0).all()
+    zero_area = make_sample(**{**_args(s), "bbox": torch.zeros(4)})  # what TRUMANS gave for an unseen person
+    assert not zero_area["has_bbox"]
+    out = CropAroundBox((40, 60), scale=1.2, scale_jitter=0.3, shift_jitter=0.2)(none)
+    validate_sample(out)
+    assert torch.equal(out["image"], s["image"])  # 40 x 60 -> 40 x 60: the image itself
+    assert torch.equal(out["K"], s["K"]) and not out["has_bbox"] and out["bbox"].eq(0).all()
+    # 40 x 60 into 60 x 60: padded by 10 rows above and below, nothing cropped
+    sq = CropAroundBox((60, 60))(none)
+    assert torch.equal(sq["image"][:, 10:50], s["image"]) and sq["image"][:, :10].eq(0).all()
+    assert torch.equal(sq["segmentation"][10:50], s["segmentation"])
+    # a batch mixing a sample with a box and one without: each handled on its own
+    batch = default_collate([s, none])
+    bout = CropAroundBox((40, 60))(batch)
+    assert torch.equal(bout["image"][1], s["image"]) and bout["has_bbox"].tolist() == [True, False]
+    assert torch.equal(bout["image"][0], CropAroundBox((40, 60))(s)["image"])
+    assert bout["bbox"][1].eq(0).all() and (bout["bbox"][0] > 0).any()
+    flipped = hflip(none)
+    assert flipped["bbox"].eq(0).all() and not flipped["has_bbox"]
+
+
+def _args(s):
+    return dict(image=s["image"], K=s["K"], world_to_cam=s["world_to_cam"], body=None, bbox=s["bbox"],
+                dataset="synthetic", sequence="s", frame=0, body_model="smpl", depth=s["depth"],
+                segmentation=s["segmentation"], keypoints2d=s["keypoints2d"], contact=s["contact"])

@@ -1,8 +1,13 @@
 """The ``trumans-vision`` command line: a thin layer of typed commands over library calls.
 
 Each command lives in ``trumans_vision/cli/<name>.py`` and defines ``add_arguments(parser)`` and
-``run(args) -> int``; the module docstring's first line is its help. Known errors (bad input, missing
-or corrupt files) print one line and exit 2; ``--debug`` shows the traceback.
+``run(args) -> int``; the module docstring's first line is its help. Bad input prints one line and
+exits 2 (``--debug`` shows the traceback): a :class:`~trumans_vision._checks.DataError` (a file holds
+a wrong value), a ``FileNotFoundError`` or one of its file-system siblings (``FileExistsError``,
+``NotADirectoryError``, ``IsADirectoryError``, ``PermissionError``: the path the user gave is unusable),
+or a ``ValueError`` raised by a ``raise`` statement in this package (our argument checks). Anything
+else (``TypeError``, ``KeyError``, a ``ValueError`` from inside numpy or torch, ...) is a bug: it is
+not caught, so Python shows the traceback (exit 1).
 """
 
 from __future__ import annotations
@@ -16,8 +21,27 @@ from .. import __version__
 
 COMMANDS = ("demo", "synth", "render", "check", "train", "eval", "models", "info")
 
-_KNOWN_ERRORS = (ValueError, TypeError, FileNotFoundError, FileExistsError, NotADirectoryError,
-                 IsADirectoryError, PermissionError, KeyError, OSError)
+_PATH_ERRORS = (FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError)
+
+
+def _is_bad_input(e: BaseException) -> bool:
+    """True for the errors that mean bad input (see the module docstring); False for bugs."""
+    from .._checks import DataError
+
+    if isinstance(e, (DataError, *_PATH_ERRORS)):
+        return True
+    if type(e) is not ValueError:
+        return False
+    tb = e.__traceback__
+    while tb is not None and tb.tb_next is not None:
+        tb = tb.tb_next
+    if tb is None:
+        return False
+    import linecache
+
+    module = str(tb.tb_frame.f_globals.get("__name__", ""))
+    line = linecache.getline(tb.tb_frame.f_code.co_filename, tb.tb_lineno).strip()
+    return (module == "trumans_vision" or module.startswith("trumans_vision.")) and line.startswith("raise")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -53,12 +77,10 @@ def main(argv: list[str] | None = None) -> int:
     except KeyboardInterrupt:
         print("trumans-vision: interrupted", file=sys.stderr)
         return 130
-    except _KNOWN_ERRORS as e:
-        if args.debug:
+    except Exception as e:
+        if args.debug or not _is_bad_input(e):
             raise
         msg = str(e).strip().splitlines()[0] if str(e).strip() else type(e).__name__
-        if isinstance(e, KeyError):
-            msg = f"missing key {msg}"
         print(f"trumans-vision {args.command}: error: {msg}", file=sys.stderr)
         return 2
 
