@@ -21,6 +21,18 @@ through :func:`trumans_vision.body.convert_body` (``global_orient`` and the 21 s
 SMPL's hand joints 22, 23 set to 0, betas copied (zero in TRUMANS), ``transl`` shifted so SMPL's rest
 pelvis lands where SMPL-X's was). Shapes of the two models differ, so vertices agree only roughly.
 
+Body model: the dataset is posed with the hand convention it was rendered with (manifest
+``flat_hand_mean``, True for manifests written before it was recorded). Contact labels are vertex ids
+of the body model the job used (manifest ``body_model_sha256``; mannequin vertex ``i`` is not licensed
+SMPL-X vertex ``i``): when ``model_path`` resolves to another file, the dataset refuses (one line)
+unless ``transfer_contact=True``, which moves the labels from the recorded mannequin onto this model
+through the nearest-surface correspondence of the two rest templates
+(:meth:`~trumans_vision.contact.transfer.VertexTransfer.from_templates`, approximate).
+
+``keypoints2d``: the 18 OpenPose COCO-18 points (:mod:`trumans_vision.keypoints`) of the posed
+SMPL-X body projected into the view, confidence 0 for points behind the camera, outside the image or
+hidden in the rendered depth map (read when depth was rendered); ``keypoints=False`` skips the posing.
+
 ``__init__`` reads the manifest and the small ``cameras.npz`` files only; images, depth, contact and
 body files open lazily in the worker that needs them (safe with ``num_workers > 0``).
 
@@ -76,16 +88,18 @@ class TrumansFrames(Dataset):
         contact_threshold: re-threshold the stored signed distances (m, below the stored clamp);
             None uses the stored labels.
         bbox: ``"auto"`` / ``"segmentation"``: box of the visible human pixels when segmentation was
-            rendered (zeros when the person is not visible, e.g. in most ego frames), else of the
-            projected vertices; ``"vertices"``: always the projected posed vertices (poses the body
-            model per sample, slower).
+            rendered (no box, ``has_bbox`` False, when the person is not visible, e.g. in most ego
+            frames), else of the projected vertices; ``"vertices"``: always the projected posed vertices.
+        keypoints: give ``keypoints2d`` (poses the body model per sample).
+        transfer_contact: allow contact labels rendered on the mannequin to be moved onto the body
+            model of ``model_path`` (else a different model is refused).
     """
 
     def __init__(self, root: str | Path, split: str | None = "all", *, transform: Callable | None = None,
                  body_model: str = "smplx", model_path: str | Path | None = None,
                  views: Sequence[str] = ("follow",), modalities: Sequence[str] = ("rgb", "depth", "seg"),
                  segments: Sequence[str] | None = None, contact_threshold: float | None = None,
-                 bbox: str = "auto"):
+                 bbox: str = "auto", keypoints: bool = True, transfer_contact: bool = False):
         self.root = Path(root)
         self.model_path = None if model_path is None else str(model_path)
         self._root_str = str(self.root)
@@ -122,6 +136,9 @@ class TrumansFrames(Dataset):
                                  f"{contact_threshold}")
         self.contact_threshold = contact_threshold
         self.bbox_mode = bbox
+        self.keypoints = bool(keypoints)
+        self.flat_hand_mean = bool(man.get("flat_hand_mean", True))
+        self._contact_source = self._check_model(man_path, transfer_contact)
         segs = sorted(man.get("segments", {}))
         if segments is not None:
             for s in segments:
@@ -182,11 +199,50 @@ class TrumansFrames(Dataset):
             self._cache[key] = json.loads(p.read_text())
         return self._cache[key]
 
+    def _check_model(self, man_path: Path, transfer: bool) -> str | None:
+        """None when the contact labels belong to this loader's SMPL-X file; the recorded mannequin file
+        to transfer them from when ``transfer``; else DataError (one line)."""
+        from trumans_vision.body import resolve_model_file
+        from trumans_vision.body.provenance import describe_model, file_sha256
+
+        man = self.manifest
+        recorded = man.get("body_model_sha256")
+        if not self.has_contact or recorded is None:
+            return None
+        gender = man.get("gender", "male")
+        path, source = resolve_model_file("smplx", gender, self.model_path)
+        if file_sha256(path) == recorded:
+            return None
+        here = f"{'mannequin' if source == 'mannequin' else 'the model file'} {path}"
+        if not transfer:
+            raise DataError(f"{man_path}: contact labels are vertex ids of the {describe_model(man)} body model, "
+                            f"not of {here}; pass the same model_path, or transfer_contact=True to move them")
+        from trumans_vision.body.mannequin import mannequin_dir, model_filename
+
+        src = mannequin_dir() / "smplx" / model_filename("smplx", gender)
+        if not man.get("mannequin") or not src.is_file() or file_sha256(src) != recorded:
+            raise DataError(f"{man_path}: transfer_contact needs the model the labels were computed on "
+                            f"({describe_model(man)}); only labels rendered on this version's mannequin can be moved")
+        return str(src)
+
+    def _contact_transfer(self):
+        """VertexTransfer from the recorded mannequin onto this loader's SMPL-X (``transfer_contact``)."""
+        if "contact_transfer" not in self._cache:
+            from trumans_vision.body import BodyModel
+            from trumans_vision.contact.transfer import VertexTransfer
+
+            src = BodyModel("smplx", gender=self.manifest.get("gender", "male"), model_path=self._contact_source)
+            dst = self._body_model_x()
+            self._cache["contact_transfer"] = VertexTransfer.from_templates(
+                src.smplx.v_template.cpu().numpy(), src.faces.cpu().numpy(), dst.smplx.v_template.cpu().numpy(),
+                source="recorded smplx", target="smplx")
+        return self._cache["contact_transfer"]
+
     def _smpl_transfer(self):
         if "smpl_transfer" not in self._cache:
             from trumans_vision.contact.transfer import VertexTransfer
 
-            self._cache["smpl_transfer"] = VertexTransfer.between("smplx", "smpl")
+            self._cache["smpl_transfer"] = VertexTransfer.between("smplx", "smpl", model_path=self.model_path)
         return self._cache["smpl_transfer"]
 
     def _body_model_x(self):
@@ -194,8 +250,22 @@ class TrumansFrames(Dataset):
             from trumans_vision.body import BodyModel
 
             self._cache["smplx_model"] = BodyModel("smplx", gender=self.manifest.get("gender", "male"),
-                                                   model_path=self.model_path)
+                                                   model_path=self.model_path, flat_hand_mean=self.flat_hand_mean)
         return self._cache["smplx_model"]
+
+    def _pose(self, params: dict):
+        """Posed SMPL-X (vertices (V, 3), joints (J, 3), float64, camera frame) of camera-frame ``params``."""
+        bm = self._body_model_x()
+        with torch.no_grad():
+            out = bm({k: torch.from_numpy(np.asarray(v, np.float32))[None] for k, v in params.items()
+                      if k != "gender"})
+        return out.vertices[0].numpy().astype(np.float64), out.joints[0].numpy().astype(np.float64)
+
+    def posed_vertices(self, i: int) -> np.ndarray:
+        """(V, 3) float64 metres: sample ``i``'s SMPL-X vertices in its camera frame, posed as rendered."""
+        seg, view, t = self._index[i]
+        params, _ = self._body(seg, t, self._cams[(seg, view)]["world_to_cam"][t])
+        return self._pose(params)[0]
 
     def path(self, seg: str, view: str, modality: str, frame_id: int) -> str:
         """Path (str) of one rendered file."""
@@ -249,6 +319,19 @@ class TrumansFrames(Dataset):
                 contact = np.unpackbits(bits, count=int(c["num_vertices"])).astype(np.float32)
             else:
                 contact = (np.asarray(c["signed"][t], np.float32) < self.contact_threshold).astype(np.float32)
+            if self._contact_source is not None:
+                contact = self._contact_transfer().labels(torch.from_numpy(contact)).numpy().astype(np.float32)
+        posed = self._pose(params) if (self.keypoints or self.bbox_mode == "vertices" or
+                                       not use_seg) else None
+        kp = None
+        if self.keypoints:
+            from trumans_vision.keypoints import coco18_points, project_keypoints
+
+            d = depth
+            if d is None and "depth" in self.manifest["modalities"]:
+                d = read_exr(self.path(seg, view, "depth", fid))[:, :, 0]
+            pts = coco18_points(posed[0][None], posed[1][None], "smplx")[0]
+            kp = project_keypoints(pts, K, image.shape[-2:], depth=d)
         # person box
         box = None
         if use_seg:
@@ -258,10 +341,8 @@ class TrumansFrames(Dataset):
             ys, xs = (rows, cols) if len(rows) else (np.zeros(0, int), np.zeros(0, int))
             if len(xs):
                 box = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], np.float32)
-            else:  # the person is not visible in this view (e.g. ego): no box
-                box = np.zeros(4, np.float32)
-        if box is None:
-            box = self._vertex_box(params, K, image.shape[-2:])
+        else:
+            box = self._vertex_box(posed[0], K, image.shape[-2:])
         if self.body_model == "smpl":
             from trumans_vision.body import convert_body
 
@@ -270,22 +351,17 @@ class TrumansFrames(Dataset):
             params = convert_body(params, "smplx", "smpl", gender=params["gender"], model_path=self.model_path)
         sample = make_sample(image=image, K=K, world_to_cam=T, body=params, bbox=box, dataset="trumans",
                              sequence=seg, frame=fid, view=view, body_model=self.body_model, depth=depth,
-                             segmentation=seg_img, instances=instances, contact=contact)
+                             segmentation=seg_img, instances=instances, contact=contact, keypoints2d=kp)
         if "normal" in self.modalities:
             n = read_exr(self.path(seg, view, "normal", fid))
             sample["normal"] = torch.from_numpy(np.ascontiguousarray(n.transpose(2, 0, 1)))
         return self.transform(sample) if self.transform is not None else sample
 
-    def _vertex_box(self, params: dict, K: np.ndarray, hw) -> np.ndarray:
-        """xyxy box of the posed SMPL-X vertices projected with K (camera-frame parameters), clipped."""
-        bm = self._body_model_x()
-        with torch.no_grad():
-            out = bm({k: torch.from_numpy(np.asarray(v, np.float32))[None] for k, v in params.items()
-                      if k != "gender"})
-        v = out.vertices[0].numpy().astype(np.float64)
-        v = v[v[:, 2] > 1e-3]
+    def _vertex_box(self, verts: np.ndarray, K: np.ndarray, hw) -> np.ndarray | None:
+        """xyxy box of posed camera-frame vertices (V, 3) projected with K, clipped (None: none in front)."""
+        v = verts[verts[:, 2] > 1e-3]
         if not len(v):
-            return np.zeros(4, np.float32)
+            return None
         uv = v @ np.asarray(K, np.float64).T
         uv = uv[:, :2] / uv[:, 2:3]
         h, w = int(hw[0]), int(hw[1])

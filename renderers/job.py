@@ -117,8 +117,8 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                    modalities: Sequence[str] = ("rgb", "depth", "seg"), contact: bool = True,
                    threshold: float = DEFAULT_THRESHOLD, clamp: float = DEFAULT_CLAMP, every: int = 1,
                    segments: Sequence[str] | None = None, shard: tuple[int, int] | None = None,
-                   rotation: str = "official", scale: float = 1.0, body_model=None,
-                   progress: bool = True) -> RenderSummary:
+                   rotation: str = "official", scale: float = 1.0, body_model=None, model_path=None,
+                   flat_hand_mean: bool = True, progress: bool = True) -> RenderSummary:
     """Render ``views`` x ``modalities`` (+ contact) of a TRUMANS release into ``out``.
 
     Args:
@@ -134,7 +134,13 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
         rotation: chair-matrix reading passed to TrumansRelease.
         scale: image scale for every view (K scaled, image size rounded; the follow video frame is
             resized with area averaging), e.g. 0.25 for quick previews and tests.
-        body_model: a ``trumans_vision.body.BodyModel`` (default MALE SMPL-X, as the official code).
+        body_model: a ``trumans_vision.body.BodyModel`` (default MALE SMPL-X, as the official code,
+            from ``model_path`` and with ``flat_hand_mean``); it poses the body, gives the follow and
+            ego cameras their rest joints, and is recorded in the manifest.
+        model_path: SMPL-X model file or folder for the default body model (else
+            ``$TRUMANS_VISION_BODY_MODELS``, else the mannequins).
+        flat_hand_mean: read the released hand poses relative to the flat hand (True, the official
+            Blender add-on and the data; see docs/DESIGN.md) or to the model's mean hand (False).
     """
     import time
 
@@ -178,7 +184,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
     if body_model is None:
         from trumans_vision.body import BodyModel
 
-        body_model = BodyModel("smplx", gender="male")
+        body_model = BodyModel("smplx", gender="male", model_path=model_path, flat_hand_mean=flat_hand_mean)
     pelvis = body_model.rest_joints()[0, 0].detach().cpu().numpy().astype(np.float64)
     header = job_header(release_root, rotation=rotation, view_names=view_names, view_spec=views,
                         modalities=modalities, contact=contact, threshold=threshold, clamp=clamp, every=every,

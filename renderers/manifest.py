@@ -16,20 +16,27 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "HEADER_KEYS", "job_header", "read_manife
 FORMAT = "trumans-vision-rendered"
 FORMAT_VERSION = 1
 HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
-               "contact", "contact_threshold", "contact_clamp", "every", "scale", "body_model", "gender")
-"""Keys that must match between a resumed run and the manifest already in ``out``."""
+               "contact", "contact_threshold", "contact_clamp", "every", "scale")
+"""Keys that must match between a resumed run and the manifest already in ``out`` (and the body-model
+record's keys, :data:`trumans_vision.body.provenance.MODEL_KEYS`, compared apart for a clearer message)."""
 
 
 def job_header(release_root, *, rotation: str, view_names: list[str], view_spec: str, modalities, contact: bool,
                threshold: float, clamp: float, every: int, scale: float, body_model) -> dict:
-    """The manifest header of one job (everything but the per-view intrinsics and image sizes)."""
+    """The manifest header of one job (everything but the per-view intrinsics and image sizes).
+
+    The body model is recorded by :func:`trumans_vision.body.provenance.model_record`: ``body_model``
+    (type), ``gender``, ``num_vertices``, ``mannequin``, ``body_model_file`` (name),
+    ``body_model_sha256`` and ``flat_hand_mean`` (how the hand poses were read).
+    """
+    from trumans_vision.body.provenance import model_record
+
     return {
         "format": FORMAT, "format_version": FORMAT_VERSION, "source_release": str(Path(release_root).resolve()),
         "rotation": rotation, "views": view_names, "view_spec": str(view_spec),
         "modalities": list(modalities), "contact": bool(contact), "contact_threshold": float(threshold),
-        "contact_clamp": float(clamp), "every": int(every), "scale": float(scale), "body_model": "smplx",
-        "gender": getattr(body_model, "gender", "male"), "num_vertices": int(body_model.num_vertices),
-        "mannequin": bool(getattr(body_model, "is_mannequin", False)),
+        "contact_clamp": float(clamp), "every": int(every), "scale": float(scale),
+        **model_record(body_model),
     }
 
 
@@ -80,10 +87,18 @@ def merge_manifest(out: str | Path, header: dict) -> dict:
 
 
 def check_header(out: Path, header: dict) -> None:
-    """Stop (ValueError, one line) when ``out`` holds a rendered dataset with other settings."""
+    """Stop (ValueError, one line) when ``out`` holds a rendered dataset with other settings or made with
+    another body model (a licensed model resumed onto mannequin frames would mix the two)."""
+    from trumans_vision.body.provenance import describe_model, model_mismatch
+
     old = read_manifest(out)
     if old is None:
         return
+    why = model_mismatch(old, header)
+    if why is not None:
+        raise ValueError(f"{out / 'manifest.json'}: output was rendered with the {describe_model(old)} body "
+                         f"model, this run uses the {describe_model(header)} ({why}); choose another OUT "
+                         "or the same --model-path / --flat-hand-mean")
     diff = [k for k in HEADER_KEYS if old.get(k) != header.get(k)]
     if diff:
         k = diff[0]

@@ -479,13 +479,18 @@ def parse_views(spec: str) -> list[ViewSpec]:
 
 
 def cameras_for_views(release, segment, views, *, body_model=None, K=None) -> dict[str, Cameras]:
-    """All cameras of ``views`` (a spec string or ViewSpecs) for one segment: view name -> Cameras."""
+    """All cameras of ``views`` (a spec string or ViewSpecs) for one segment: view name -> Cameras.
+
+    ``body_model`` (the job's) gives the rest pelvis the follow camera is recovered about and the
+    rest joints of the ego view (default: MALE SMPL-X as resolved by ``BodyModel``).
+    """
     if isinstance(views, str):
         views = parse_views(views)
     out: dict[str, Cameras] = {}
     for v in views:
         if v.kind == "follow":
-            out["follow"] = follow_cameras(release, segment, K=K)
+            j0 = None if body_model is None else body_model.rest_joints()[0, 0].detach().cpu().numpy()
+            out["follow"] = follow_cameras(release, segment, K=K, pelvis_rest=j0)
         elif v.kind == "ego":
             out["ego"] = ego_cameras(release, segment, body_model=body_model, K=K)
         elif v.kind == "orbit":

@@ -134,6 +134,7 @@ class BodyModel(torch.nn.Module):
         path, source = resolve_model_file(model_type, gender, model_path)
         self.model_type = model_type
         self.gender = gender
+        self.flat_hand_mean = bool(flat_hand_mean) if model_type == "smplx" else True
         self.model_file = path
         self.source = source
         self.is_mannequin = source == "mannequin" or _is_mannequin_file(path)

@@ -38,9 +38,7 @@ def file_sha256(path: str | Path) -> str:
 
 def model_record(body_model, flat_hand_mean: bool | None = None) -> dict:
     """The record of a :class:`~trumans_vision.body.BodyModel` (``flat_hand_mean`` as it was built)."""
-    fhm = flat_hand_mean
-    if fhm is None:
-        fhm = bool(getattr(body_model.smplx, "flat_hand_mean", True)) if body_model.model_type == "smplx" else True
+    fhm = getattr(body_model, "flat_hand_mean", True) if flat_hand_mean is None else flat_hand_mean
     path = Path(body_model.model_file)
     return {
         "body_model": body_model.model_type,

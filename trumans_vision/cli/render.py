@@ -35,8 +35,22 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="reading of the chair matrices in object_mat.npy (default official: row vectors)")
     parser.add_argument("--scale", type=float, default=1.0,
                         help="image scale of every view (default 1: 648x484 for the default cameras)")
+    parser.add_argument("--model-path", default=None,
+                        help="SMPL-X model file or folder (default $TRUMANS_VISION_BODY_MODELS, else the mannequins)")
+    parser.add_argument("--flat-hand-mean", type=_bool, default=True, metavar="true|false",
+                        help="hand poses relative to the flat hand (true, default: the official Blender add-on "
+                             "and the released data) or to the model's mean hand (false); recorded in the manifest")
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: up to 2)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
+
+
+def _bool(text: str) -> bool:
+    t = str(text).strip().lower()
+    if t in ("true", "1", "yes", "on"):
+        return True
+    if t in ("false", "0", "no", "off"):
+        return False
+    raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -49,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     summary = render_release(args.release, args.out, views=args.views, modalities=mods, contact=args.contact,
                              threshold=args.threshold, clamp=args.clamp, every=args.every,
                              segments=args.segments, shard=parse_shard(args.shard) if args.shard else None,
-                             rotation=args.rotation, scale=args.scale, progress=not args.quiet)
+                             rotation=args.rotation, scale=args.scale, model_path=args.model_path,
+                             flat_hand_mean=args.flat_hand_mean, progress=not args.quiet)
     fps = summary.frames / summary.seconds if summary.seconds > 0 else 0.0
     print(f"rendered dataset: {summary.out}  ({len(summary.rendered)} segments rendered, "
           f"{len(summary.skipped)} already complete, {summary.frames} frames in {summary.seconds:.1f} s, "
