@@ -27,7 +27,7 @@ from ._repr import dataset_repr
 
 __all__ = ["DAMON"]
 
-FILES = {"train": "hot_dca_trainval.npz", "val": "hot_dca_test.npz", "test": "hot_dca_test.npz"}
+FILES = {"train": "hot_dca_trainval.npz", "val": "hot_dca_val.npz", "test": "hot_dca_test.npz"}
 REQUIRED = {"imgname": None, "pose": (72,), "transl": (3,), "shape": (10,), "cam_k": (3, 3),
             "contact_label": (6890,)}
 OPTIONAL = {"contact_label_smplx": (10475,), "contact_label_objectwise": None,
@@ -43,13 +43,18 @@ class DAMON(Dataset):
     Expected tree::
 
         root/
-          hot_dca_trainval.npz | hot_dca_test.npz     (train | val and test); object arrays
+          hot_dca_trainval.npz | hot_dca_test.npz     (train | test); object arrays
+          hot_dca_val.npz                             (val: not in the release, see below)
           <imgname>, <polygon_2d_contact>, ...        paths from the npz, relative to root (a leading
                                                       "datasets/" is tried with and without)
 
     The npz is read without ``allow_pickle``: its object arrays go through the restricted unpickler
     (str, dict, ndarray only). Every path from the file must stay inside ``root`` (``..`` escapes and
     absolute paths are refused when the dataset is opened).
+
+    The release has no validation file (DECO's code validates on the test file); ``split="val"``
+    reads ``hot_dca_val.npz`` (a set you split off trainval yourself, in the same layout) and refuses,
+    naming the file, when there is none: it never hands out the test set as "val".
 
     Per sample: ``image``; ``K`` = ``cam_k`` (+ 0.5 px pixel-centre shift); ``world_to_cam`` = identity
     (the body is already in the camera frame); ``body`` = SMPL ``pose``/``shape``/``transl``
@@ -72,6 +77,10 @@ class DAMON(Dataset):
         self.split, self.transform, self.body_model, self.extras = split, transform, body_model, extras
         self.model_path = None if model_path is None else str(model_path)
         self.npz = Path(npz) if npz is not None else self.root / FILES[split]
+        if not self.npz.is_file() and split == "val" and npz is None:
+            raise FileNotFoundError(f"{self.npz}: DAMON has no validation split (the release ships "
+                                    f"{FILES['train']} and {FILES['test']}; DECO validates on test): split one "
+                                    f"off {FILES['train']} into this file, or use split='test' / npz=...")
         if not self.npz.is_file():
             raise FileNotFoundError(f"{self.npz}: DAMON annotation file not found")
         raw = safe_load_npz(self.npz, encoding="latin1")

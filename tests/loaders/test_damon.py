@@ -83,14 +83,20 @@ def test_extras_objectwise_polygon_and_seg_paths(damon):
     assert ox["cup"].dtype == np.int64 and len(ox["cup"]) > 0
 
 
-def test_val_and_test_read_the_test_file(damon):
+def test_val_is_its_own_split_or_refused(tmp_path):
+    """The release has trainval + test only: "val" must never silently be the test set."""
     from trumans_vision.loaders.damon import DAMON
 
-    root, _ = damon
-    with pytest.raises(FileNotFoundError, match=r"hot_dca_test\.npz: DAMON annotation file not found"):
-        DAMON(root, "val")
+    write_damon(tmp_path, n=2, seed=2, file="hot_dca_trainval.npz")
+    write_damon(tmp_path, n=3, seed=5, file="hot_dca_test.npz")
+    with pytest.raises(FileNotFoundError, match=r"hot_dca_val\.npz: DAMON has no validation split"):
+        DAMON(tmp_path, "val")
+    assert len(DAMON(tmp_path, "test")) == 3
+    write_damon(tmp_path, n=4, seed=7, file="hot_dca_val.npz")
+    val = DAMON(tmp_path, "val")
+    assert len(val) == 4 and val.npz.name == "hot_dca_val.npz"
     with pytest.raises(ValueError, match="split: expected one of train, val, test"):
-        DAMON(root, "trainval")
+        DAMON(tmp_path, "trainval")
 
 
 @pytest.mark.parametrize("bad", ["../../etc/passwd", "/etc/passwd", "datasets/../../x.jpg"])
