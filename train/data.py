@@ -88,11 +88,12 @@ def resolve_loader(name: str):
 
 
 def build_datasets(recipe: dict, *, split: str | None = None, names=None,
-                   roots: Mapping[str, str] | None = None) -> dict:
+                   roots: Mapping[str, str] | None = None, model_path=None) -> dict:
     """name -> dataset for the recipe's datasets (or ``names``), each with :class:`RecipeTransform`.
 
     Each entry: ``loader`` (name or import path), optional ``root``, ``split`` (passed as ``split=``
-    when not null; ``split`` here overrides it) and ``args`` (extra keyword arguments).
+    when not null; ``split`` here overrides it) and ``args`` (extra keyword arguments). ``model_path``
+    (body-model file or folder) is passed to every loader whose ``args`` do not name one.
     """
     from trumans_vision.train.recipe import dataset_root
 
@@ -107,6 +108,8 @@ def build_datasets(recipe: dict, *, split: str | None = None, names=None,
         sp = split if split is not None else spec.get("split")
         if sp is not None:
             kwargs["split"] = sp
+        if model_path is not None:
+            kwargs.setdefault("model_path", str(model_path))
         out[name] = cls(dataset_root(recipe, name, roots), transform=tf, **kwargs)
         if len(out[name]) == 0:
             raise ValueError(f"dataset {name}: no samples under {dataset_root(recipe, name, roots)}")

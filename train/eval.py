@@ -1,8 +1,12 @@
 """Evaluate training checkpoints under a named protocol and print rows like the paper's Tables 4 / 5.
 
 Protocols: mesh ``3dpw-official`` / ``h36m-14`` (see :mod:`trumans_vision.metrics`); contact ``deco`` /
-``bstro`` (the empty-set semantics of :func:`~trumans_vision.metrics.contact_prf`; geodesic errors on
-the recipe topology's mesh graph, or ``geodesic_matrix`` when given).
+``bstro`` (the empty-set semantics of :func:`~trumans_vision.metrics.contact_prf`). Geodesic errors use
+one of :data:`trumans_vision.contact.geodesic.METHODS`, printed in the table's column headers:
+``geodesic`` (argument), else ``"matrix"`` when ``geodesic_matrix`` is given, else the recipe's
+``eval.geodesic``, else ``"edges"``. The paper's Table 5 numbers (BSTRO on RICH, DECO on DAMON) come
+from the SMPL geodesic matrix that came with RICH (``"matrix"``, SMPL topology only); on SMPL-X,
+``"exact"`` (exact surface geodesics) is the like-for-like measure, ``"edges"`` reads 6-8% longer.
 
 Mesh numbers pose predicted and GT parameters with :class:`trumans_vision.body.BodyModel` (GT with its
 gender, predictions neutral, both without translation) and are root-relative; frames count when
@@ -25,7 +29,12 @@ DEFAULT_LOADERS = {"3dpw": "PW3D", "rich": "RICH", "damon": "DAMON", "trumans": 
 _COLUMNS = {
     "mesh": [("mpve", "MPVE (mm) ↓", 1), ("mpjpe", "MPJPE (mm) ↓", 1), ("pa_mpjpe", "PA-MPJPE (mm) ↓", 1)],
     "contact": [("precision", "Precision ↑", 3), ("recall", "Recall ↑", 3), ("f1", "F1 ↑", 3),
-                ("geo_fp_cm", "FP geo. (cm) ↓", 2), ("geo_fn_cm", "FN geo. (cm) ↓", 2)],
+                ("geo_fp_cm", "FP geo. {g} (cm) ↓", 2), ("geo_fn_cm", "FN geo. {g} (cm) ↓", 2)],
+}
+GEODESIC_NOTES = {
+    "edges": "geodesic = shortest paths along mesh edges (reads 6-8% longer than the surface; not the paper's)",
+    "exact": "geodesic = exact surface geodesics on the model mesh (the paper used the RICH SMPL matrix)",
+    "matrix": "geodesic = the given (V, V) matrix (the RICH / DECO SMPL matrix: the paper's numbers)",
 }
 
 
@@ -48,10 +57,11 @@ def _pose(bm, params: dict) -> tuple[torch.Tensor, torch.Tensor]:
 
 def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = None, split: str = "test",
              roots=None, dataset_obj=None, batch_size: int | None = None, limit: int | None = None,
-             regressor=None, geodesic_matrix=None, device: str | None = None, num_workers: int = 0,
-             progress: bool = True) -> dict:
+             regressor=None, geodesic_matrix=None, geodesic: str | None = None, model_path=None,
+             device: str | None = None, num_workers: int = 0, progress: bool = True) -> dict:
     """Run ``checkpoint`` over ``dataset`` (a name; ``dataset_obj`` overrides the loader) -> a dict with
-    ``title``, ``task``, ``protocol``, ``n`` (samples counted) and the mean of every metric."""
+    ``title``, ``task``, ``protocol``, ``n`` (samples counted), ``geodesic`` (contact: the method used)
+    and the mean of every metric. ``model_path``: body-model file or folder for the loader and posing."""
     from tqdm.auto import tqdm
 
     from trumans_vision.train.data import RecipeTransform, resolve_loader
@@ -75,6 +85,8 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
         if spec.get("split") is not None:
             kwargs["split"] = spec["split"]
         tf = RecipeTransform(recipe["image_size"], bmodel, task)
+        if model_path is not None:
+            kwargs.setdefault("model_path", str(model_path))
         dataset_obj = resolve_loader(spec["loader"])(dataset_root(recipe, dataset, roots), transform=tf, **kwargs)
     n_total = len(dataset_obj) if limit is None else min(limit, len(dataset_obj))
     subset = torch.utils.data.Subset(dataset_obj, range(n_total))
@@ -88,13 +100,30 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
 
     per: dict[str, list] = {}
     bms: dict[str, object] = {}
-    faces = rest = None
-    if task == "contact" and geodesic_matrix is None:
-        bm = make_body_model(bmodel, "cpu")
-        if bm is None:
-            raise ValueError("contact evaluation needs trumans_vision.body for the mesh graph (or --geodesic-matrix)")
-        faces = bm.faces.cpu().numpy()
-        rest = _rest_vertices(bm, bmodel)
+    faces = rest = method = None
+    if task == "contact":
+        from trumans_vision.contact.geodesic import METHODS, load_distance_matrix
+        from trumans_vision.sample import NUM_VERTICES
+
+        method = geodesic or ("matrix" if geodesic_matrix is not None else recipe["eval"].get("geodesic", "edges"))
+        check_choice("geodesic", method, METHODS)
+        if method == "matrix":
+            if geodesic_matrix is None:
+                raise ValueError("geodesic 'matrix' needs a (V, V) matrix file (--geodesic-matrix, e.g. the RICH / "
+                                 "DECO smpl_neutral_geodesic_dist.npy); or use --geodesic exact")
+            if isinstance(geodesic_matrix, (str, Path)):
+                geodesic_matrix = load_distance_matrix(geodesic_matrix)
+            if geodesic_matrix.shape[0] != NUM_VERTICES[bmodel]:
+                raise ValueError(f"geodesic matrix: {geodesic_matrix.shape[0]} vertices, but {checkpoint} predicts "
+                                 f"{bmodel} ({NUM_VERTICES[bmodel]} vertices); use --geodesic exact")
+        else:
+            if geodesic_matrix is not None:
+                raise ValueError(f"geodesic {method!r} takes no geodesic matrix (that is method 'matrix')")
+            bm = make_body_model(bmodel, "cpu", model_path=model_path)
+            if bm is None:
+                raise ValueError("contact evaluation needs trumans_vision.body for the mesh (or --geodesic-matrix)")
+            faces = bm.faces.cpu().numpy()
+            rest = _rest_vertices(bm, bmodel)
     for batch in tqdm(loader, disable=not progress, desc=f"eval {recipe['name']} on {dataset}", unit="batch"):
         batch = to_device(batch, dev)
         with torch.no_grad():
@@ -108,10 +137,10 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
             prob = out["contact"].float().cpu().numpy()[keep]
             gt = batch["contact"].float().cpu().numpy()[keep]
             prf = contact_prf(prob, gt, semantics=protocol)
-            if geodesic_matrix is not None:
+            if method == "matrix":
                 fp, fn = geodesic_errors(prob, gt, matrix=geodesic_matrix)
             else:
-                fp, fn = geodesic_errors(prob, gt, faces=faces, vertices=rest)
+                fp, fn = geodesic_errors(prob, gt, faces=faces, vertices=rest, method=method)
             for k, v in {**prf, "geo_fp_cm": fp * 100, "geo_fn_cm": fn * 100}.items():
                 per.setdefault(k, []).append(np.asarray(v))
         else:
@@ -124,7 +153,7 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
             if not valid.any():
                 continue
             if "neutral" not in bms:
-                bms["neutral"] = make_body_model(bmodel, dev)
+                bms["neutral"] = make_body_model(bmodel, dev, model_path=model_path)
                 if bms["neutral"] is None:
                     raise ValueError("mesh evaluation needs trumans_vision.body.BodyModel")
             pred = {"global_orient": out["global_orient"], "body_pose": out["body_pose"], "betas": out["betas"]}
@@ -133,7 +162,7 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
             genders = np.asarray(batch["body"]["gender"])
             for g in np.unique(genders):
                 if g not in bms:
-                    bms[g] = make_body_model(bmodel, dev, gender=str(g))
+                    bms[g] = make_body_model(bmodel, dev, gender=str(g), model_path=model_path)
                 idx = torch.as_tensor(np.flatnonzero(genders == g), device=dev)
                 sel = {k: batch["body"][k][idx] for k in ("global_orient", "body_pose", "betas")}
                 gv[idx], gj[idx] = _pose(bms[g], sel)
@@ -145,6 +174,8 @@ def evaluate(checkpoint: str | Path, *, dataset: str, protocol: str | None = Non
     n = len(next(iter(merged.values()))) if merged else 0
     result = {"title": recipe.get("title") or recipe["name"], "recipe": recipe["name"], "task": task,
               "protocol": protocol, "dataset": dataset, "split": split, "n": n, "step": int(ckpt["step"])}
+    if method is not None:
+        result["geodesic"] = method
     result.update({k: float(v.mean()) for k, v in merged.items()})
     return result
 
@@ -165,7 +196,11 @@ def format_table(results: list[dict]) -> str:
     if len(tasks) != 1:
         raise ValueError(f"format_table: one task, protocol and dataset per table, got {sorted(tasks)}")
     task, protocol, dataset, split = tasks.pop()
-    cols = _COLUMNS[task]
+    methods = {r.get("geodesic", "edges") for r in results} if task == "contact" else set()
+    if len(methods) > 1:
+        raise ValueError(f"format_table: one geodesic method per table, got {sorted(methods)}")
+    geo = methods.pop() if methods else ""
+    cols = [(k, h.replace("{g}", geo), d) for k, h, d in _COLUMNS[task]]
     titles = [r["title"] for r in results]
     results = [dict(r, title=f"{r['title']} @ step {r['step']}") if titles.count(r["title"]) > 1 and "step" in r
                else r for r in results]
@@ -179,4 +214,6 @@ def format_table(results: list[dict]) -> str:
     for r in results:
         cells = [(f"{r[k]:.{d}f}" if k in r else "-").rjust(w) for (k, _, d), w in zip(cols, widths)]
         lines.append("  ".join([r["title"].ljust(label_w)] + cells) + f"  {r['n']:>6d}")
+    if geo:
+        lines.append(GEODESIC_NOTES[geo])
     return "\n".join(lines)

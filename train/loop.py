@@ -74,7 +74,7 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
     return ckpt
 
 
-def make_body_model(body_model: str, device, gender: str = "neutral"):
+def make_body_model(body_model: str, device, gender: str = "neutral", model_path=None):
     """``trumans_vision.body.BodyModel`` or None (with a warning) when the body package is missing."""
     try:
         from trumans_vision.body import BodyModel
@@ -82,7 +82,7 @@ def make_body_model(body_model: str, device, gender: str = "neutral"):
         warnings.warn(f"trumans_vision.body unavailable ({e}); training without the joints3d loss",
                       stacklevel=2)
         return None
-    return BodyModel(body_model, gender=gender, device=str(device))
+    return BodyModel(body_model, gender=gender, device=str(device), model_path=model_path)
 
 
 def _dist_setup():
@@ -112,12 +112,15 @@ def _write_log_upto(path: Path, step: int) -> None:
 
 
 def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None, datasets=None,
-          stop_at: int | None = None, progress: bool = True, device: str | None = None) -> dict:
+          stop_at: int | None = None, progress: bool = True, device: str | None = None, model_path=None) -> dict:
     """Train ``recipe`` (see :func:`trumans_vision.train.recipe.load_recipe`) into ``out_dir``.
 
     datasets: name -> Dataset to use instead of building the recipe's loaders (same names and order as
     ``recipe["datasets"]``); stop_at: stop (with a checkpoint) after this global step without changing
-    the schedule, as an interrupted job would. Returns a summary dict (step, last losses, paths).
+    the schedule, as an interrupted job would; model_path: body-model file or folder for the loaders
+    and the loss (default ``$TRUMANS_VISION_BODY_MODELS``, else the mannequins). Batches are put together
+    by :func:`trumans_vision.sample.collate` (optional keys of some datasets filled, ``has_<key>``).
+    Returns a summary dict (step, last losses, paths).
     """
     from tqdm.auto import tqdm
 
@@ -143,21 +146,24 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
     np.random.seed(seed % 2**32)
     random.seed(seed)
 
-    dsets = datasets if datasets is not None else build_datasets(recipe, roots=roots)
+    dsets = datasets if datasets is not None else build_datasets(recipe, roots=roots, model_path=model_path)
     if list(dsets) != list(recipe["datasets"]):
         raise ValueError(f"datasets: expected {list(recipe['datasets'])}, got {list(dsets)}")
     sampler = RatioBatchSampler({n: len(d) for n, d in dsets.items()}, recipe["ratios"], cfg["batch_size"],
                                 seed=seed, rank=rank, world_size=world, epoch_of=recipe.get("epoch_of"))
     gen = torch.Generator().manual_seed(seed)
     nw = int(cfg["num_workers"])
+    from trumans_vision.sample import collate
+
     loader = DataLoader(ConcatDataset(list(dsets.values())), batch_sampler=sampler, num_workers=nw,
-                        generator=gen, pin_memory=dev.type == "cuda", persistent_workers=False,
+                        collate_fn=collate, generator=gen, pin_memory=dev.type == "cuda", persistent_workers=False,
                         multiprocessing_context="spawn" if nw > 0 and dev.type == "cuda" else None)
 
     margs = dict(recipe["model"].get("args") or {})
     model = build_model(task, bmodel, recipe["model"].get("name"), **margs).to(dev)
     opt = torch.optim.AdamW(model.parameters(), lr=float(cfg["lr"]), weight_decay=float(cfg["weight_decay"]))
-    bm = make_body_model(bmodel, dev) if task == "mesh" and recipe["loss"].get("joints3d", 0) else None
+    use_joints = task == "mesh" and recipe["loss"].get("joints3d", 0)
+    bm = make_body_model(bmodel, dev, model_path=model_path) if use_joints else None
     step = 0
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])

@@ -37,7 +37,7 @@ DEFAULTS: dict = {
     "train": {"steps": 1000, "batch_size": 32, "lr": 1e-4, "weight_decay": 1e-4, "seed": 0,
               "num_workers": 4, "amp": True, "log_every": 10, "ckpt_every": 500, "grad_clip": 0.0},
     "loss": {"rot": 1.0, "betas": 0.01, "joints3d": 5.0, "contact": 1.0, "contact_pos_weight": 1.0},
-    "eval": {"dataset": None, "split": "test", "protocol": None, "batch_size": 32},
+    "eval": {"dataset": None, "split": "test", "protocol": None, "batch_size": 32, "geodesic": "edges"},
 }
 
 
@@ -101,6 +101,7 @@ def validate_recipe(r: dict) -> dict:
         raise ValueError(f"ratios: no weight for dataset {missing[0]!r} (recipe datasets: {', '.join(r['datasets'])})")
     if r.get("epoch_of") is not None and r["epoch_of"] not in r["datasets"]:
         raise ValueError(f"recipe epoch_of: unknown dataset {r['epoch_of']!r}; known: {', '.join(r['datasets'])}")
+    check_choice("recipe eval.geodesic", r["eval"].get("geodesic", "edges"), ("edges", "exact", "matrix"))
     for key in ("steps", "batch_size"):
         v = r["train"][key]
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:

@@ -75,10 +75,21 @@ def test_eval_contact_prints_table5_layout(tmp_path, capsys):
                  "--json", str(tmp_path / "res.json"), "--no-progress"]) == 0
     table = capsys.readouterr().out
     assert "Table 5 layout" in table and "SYN-DAMON + SYN-TRUMANS (1:1)" in table
-    for col in ("Precision", "Recall", "F1", "FP geo. (cm)", "FN geo. (cm)"):
+    for col in ("Precision", "Recall", "F1", "FP geo. edges (cm)", "FN geo. edges (cm)"):
         assert col in table
+    assert "geodesic = shortest paths along mesh edges" in table  # which geodesic the columns used
     res = json.loads((tmp_path / "res.json").read_text())[0]
-    assert res["n"] == 8 and 0 <= res["f1"] <= 1 and res["geo_fp_cm"] >= 0
+    assert res["n"] == 8 and 0 <= res["f1"] <= 1 and res["geo_fp_cm"] >= 0 and res["geodesic"] == "edges"
+    assert main(["eval", str(out / "checkpoint.pt"), "--dataset", "damon", "--protocol", "deco", *roots,
+                 "--geodesic", "exact", "--json", str(tmp_path / "exact.json"), "--no-progress"]) == 0
+    table = capsys.readouterr().out
+    assert "FP geo. exact (cm)" in table and "geodesic = exact surface geodesics" in table
+    exact = json.loads((tmp_path / "exact.json").read_text())[0]
+    assert exact["geodesic"] == "exact" and exact["precision"] == res["precision"]
+    assert main(["eval", str(out / "checkpoint.pt"), "--dataset", "damon", "--protocol", "deco", *roots,
+                 "--geodesic", "matrix", "--no-progress"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--geodesic-matrix" in err
     assert main(["eval", str(out / "checkpoint.pt"), "--dataset", "damon", "--protocol", "3dpw-official",
                  *roots]) == 2
     assert "for mesh models" in capsys.readouterr().err

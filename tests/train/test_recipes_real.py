@@ -75,6 +75,7 @@ def test_contact_damon_trumans_1to1_trains_and_eval_prints_table5(rendered, tmp_
                  "--no-progress"]) == 0
     table = capsys.readouterr().out
     assert "Table 5 layout: contact estimation on damon (test), protocol deco" in table
-    assert "DAMON + TRUMANS (1:1)" in table and "FN geo. (cm)" in table
+    assert "DAMON + TRUMANS (1:1)" in table and "FN geo. exact (cm)" in table  # the recipe says exact
+    assert "geodesic = exact surface geodesics" in table
     row = table.splitlines()[3].split()
     assert row[-1] == "3" and 0 <= float(row[-4]) <= 1  # 3 test images; F1 in [0, 1]

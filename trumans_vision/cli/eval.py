@@ -20,8 +20,13 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--split", default="test", help="dataset split (default test)")
     parser.add_argument("--root", action="append", default=[], metavar="NAME=PATH", help="dataset root")
     parser.add_argument("--regressor", default=None, metavar="FILE", help="H36M regressor for h36m-14 (.npy/.npz)")
+    parser.add_argument("--geodesic", default=None, choices=("edges", "exact", "matrix"),
+                        help="geodesic errors: mesh-edge paths, exact surface geodesics, or --geodesic-matrix "
+                             "(default: matrix when given, else the recipe's eval.geodesic, else edges)")
     parser.add_argument("--geodesic-matrix", default=None, metavar="FILE",
-                        help="a (V, V) geodesic matrix (DECO/BSTRO .npy) instead of mesh-graph geodesics")
+                        help="a (V, V) geodesic matrix (the RICH / DECO SMPL .npy: the paper's Table 5 numbers)")
+    parser.add_argument("--model-path", default=None,
+                        help="SMPL/SMPL-X model file or folder (default $TRUMANS_VISION_BODY_MODELS, else mannequins)")
     parser.add_argument("--limit", type=int, default=None, help="evaluate at most this many samples")
     parser.add_argument("--batch-size", type=int, default=None)
     parser.add_argument("--json", default=None, metavar="FILE", help="also write the results as JSON")
@@ -37,7 +42,8 @@ def run(args: argparse.Namespace) -> int:
 
     results = [evaluate(c, dataset=args.dataset, protocol=args.protocol, split=args.split, roots=_roots(args.root),
                         batch_size=args.batch_size, limit=args.limit, regressor=args.regressor,
-                        geodesic_matrix=args.geodesic_matrix, progress=not args.no_progress)
+                        geodesic_matrix=args.geodesic_matrix, geodesic=args.geodesic, model_path=args.model_path,
+                        progress=not args.no_progress)
                for c in args.checkpoints]
     print(format_table(results))
     if args.json:

@@ -37,6 +37,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--resume", action="store_true", help="continue from OUT/checkpoint.pt")
     parser.add_argument("--backbone-weights", default=None, metavar="PATH",
                         help="torchvision-layout state dict for the backbone (nothing is downloaded)")
+    parser.add_argument("--model-path", default=None,
+                        help="SMPL/SMPL-X model file or folder for the loaders and the loss (default "
+                             "$TRUMANS_VISION_BODY_MODELS, else the mannequins)")
     parser.add_argument("--stop-at", type=int, default=None, metavar="STEP",
                         help="stop with a checkpoint after this step, keeping the schedule")
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -58,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         # the run's own recipe, plus this command's --set (e.g. train.steps=... to extend it)
         recipe = load_recipe(load_checkpoint(out / "checkpoint.pt")["recipe"], overrides)
     summary = train(recipe, out, resume=args.resume, roots=_roots(args.root), stop_at=args.stop_at,
-                    progress=not args.no_progress)
+                    progress=not args.no_progress, model_path=args.model_path)
     if summary["rank"] == 0:
         print(json.dumps(summary))
     return 0
