@@ -26,7 +26,7 @@ Body model: the dataset is posed with the hand convention it was rendered with (
 of the body model the job used (manifest ``body_model_sha256``; mannequin vertex ``i`` is not licensed
 SMPL-X vertex ``i``): when ``model_path`` resolves to another file, the dataset refuses (one line)
 unless ``transfer_contact=True``, which moves the labels from the recorded mannequin onto this model
-through the nearest-surface correspondence of the two rest templates
+through the nearest-surface correspondence of the two rest templates (aligned at the rest pelvis)
 (:meth:`~trumans_vision.contact.transfer.VertexTransfer.from_templates`, approximate).
 
 ``keypoints2d``: the 18 OpenPose COCO-18 points (:mod:`trumans_vision.keypoints`) of the posed
@@ -233,9 +233,9 @@ class TrumansFrames(Dataset):
 
             src = BodyModel("smplx", gender=self.manifest.get("gender", "male"), model_path=self._contact_source)
             dst = self._body_model_x()
-            self._cache["contact_transfer"] = VertexTransfer.from_templates(
-                src.smplx.v_template.cpu().numpy(), src.faces.cpu().numpy(), dst.smplx.v_template.cpu().numpy(),
-                source="recorded smplx", target="smplx")
+            sv, dv = (m.smplx.v_template.cpu().numpy() - m.rest_joints()[0, :1].cpu().numpy() for m in (src, dst))
+            self._cache["contact_transfer"] = VertexTransfer.from_templates(  # templates aligned at the pelvis
+                sv, src.faces.cpu().numpy(), dv, source="recorded smplx", target="smplx")
         return self._cache["contact_transfer"]
 
     def _smpl_transfer(self):

@@ -59,7 +59,7 @@ def open_samples(dataset: str, root: str | Path, *, split: str | None = None, ev
         man = json.loads(man_path.read_text())
         kwargs["views"] = tuple(views) if views else tuple(man.get("views", ("follow",)))
         kwargs["modalities"] = tuple(m for m in man.get("modalities", ("rgb",)) if m in ("rgb", "depth", "seg"))
-    elif model_path is not None:
+    if model_path is not None:
         kwargs["model_path"] = model_path
     ds = cls(root, **kwargs)
     idx = _indices(len(ds), every, limit)
