@@ -69,18 +69,23 @@ def test_follow_camera_uses_the_jobs_body_model(runs, other):
     """The follow camera is recovered about the rest pelvis of the job's model, not the default one."""
     from trumans_vision.body import rest_pelvis
     from trumans_vision.cameras import follow_cameras
-    from trumans_vision.io import safe_load_npz
+    from trumans_vision.loaders import TrumansFrames
     from trumans_vision.release import TrumansRelease
 
     rel = TrumansRelease(runs["root"])
-    ca = safe_load_npz(runs["a"] / runs["seg"] / "follow" / "cameras.npz")
-    cb = safe_load_npz(runs["b"] / runs["seg"] / "follow" / "cameras.npz")
+    seg = rel.segment(runs["seg"])
+    fids = list(np.asarray(rel.array("frame_id")[seg.start:seg.stop]))
     j0 = rest_pelvis("smplx", "male", model_path=str(other))
     assert abs(j0[1] - rest_pelvis("smplx", "male")[1]) > 0.02  # the other model's pelvis is 3 cm higher
     want = follow_cameras(rel, runs["seg"], pelvis_rest=j0).world_to_cam
-    local = np.asarray(cb["frames"]) - rel.segment(runs["seg"]).start
-    np.testing.assert_allclose(cb["world_to_cam"], want[local], atol=1e-6)
-    assert np.abs(np.asarray(cb["world_to_cam"]) - np.asarray(ca["world_to_cam"])).max() > 1e-3
+    a = TrumansFrames(runs["a"], keypoints=False)
+    b = TrumansFrames(runs["b"], model_path=other, keypoints=False)
+    assert len(a) == len(b) == 2
+    for i in range(len(b)):
+        sa, sb = a[i], b[i]
+        local = fids.index(int(sb["meta"]["frame"]))
+        np.testing.assert_allclose(sb["world_to_cam"].numpy(), want[local], atol=1e-5)
+        assert np.abs(sb["world_to_cam"].numpy() - sa["world_to_cam"].numpy()).max() > 1e-3
 
 
 def test_loader_refuses_contact_of_another_model_unless_transferred(runs, other, capsys):

@@ -4,6 +4,7 @@ import pytest
 import torch
 
 from trumans_vision.geometry import axis_angle_to_matrix
+from trumans_vision.train.contract import check_predictions
 from trumans_vision.train.models import (
     Backbone,
     ContactEstimator,
@@ -29,20 +30,27 @@ def test_rot6d_roundtrip_and_orthonormal():
 
 def test_mesh_regressor_shapes_and_rest_start():
     m = MeshRegressor(body_model="smpl").eval()
-    out = m(torch.randint(0, 255, (2, 3, 64, 64), dtype=torch.uint8))
-    assert out["global_orient"].shape == (2, 3) and out["body_pose"].shape == (2, 69)
-    assert out["betas"].shape == (2, 10) and out["cam"].shape == (2, 3) and out["rotmat"].shape == (2, 24, 3, 3)
-    assert out["body_pose"].abs().max() < 0.2  # starts near the rest pose (small last-layer init)
-    assert MeshRegressor(body_model="smplx").eval()(torch.zeros(1, 3, 32, 32, dtype=torch.uint8))["body_pose"].shape \
-        == (1, 63)
-    out["body_pose"].sum().backward()  # differentiable through the 6D -> axis-angle conversion
+    out = m({"image": torch.randint(0, 255, (2, 3, 64, 64), dtype=torch.uint8)})  # a batch of the schema
+    b = out["body"]
+    assert b["global_orient"].shape == (2, 3) and b["body_pose"].shape == (2, 69)
+    assert b["betas"].shape == (2, 10) and out["cam"].shape == (2, 3) and out["rotmat"].shape == (2, 24, 3, 3)
+    assert b["body_pose"].abs().max() < 0.2  # starts near the rest pose (small last-layer init)
+    check_predictions(out, "mesh", "smpl", 2)
+    x = MeshRegressor(body_model="smplx").eval()({"image": torch.zeros(1, 3, 32, 32, dtype=torch.uint8)})
+    assert x["body"]["body_pose"].shape == (1, 63)
+    with pytest.raises(ValueError, match=r"body_pose'\] expected float \(2, 69\) \(smpl\), got .*\(1, 63\)"):
+        check_predictions({"body": {**b, "body_pose": x["body"]["body_pose"]}}, "mesh", "smpl", 2)
+    b["body_pose"].sum().backward()  # differentiable through the 6D -> axis-angle conversion
     assert m.head[-1].weight.grad is not None
 
 
 def test_contact_estimator_and_plugins():
     c = ContactEstimator(body_model="smpl").eval()
-    out = c(torch.zeros(2, 3, 32, 32, dtype=torch.uint8))
+    out = c({"image": torch.zeros(2, 3, 32, 32, dtype=torch.uint8)})
     assert out["contact"].shape == (2, 6890) and float(out["contact"].detach().max()) <= 1.0
+    check_predictions(out, "contact", "smpl", 2)
+    with pytest.raises(ValueError, match=r"out\['contact'\] expected a tensor"):
+        check_predictions({"body": {}}, "contact", "smpl", 2)
     assert isinstance(build_model("contact", "smplx", "trumans_vision.train.models:ContactEstimator"),
                       ContactEstimator)
     with pytest.raises(ValueError, match="package.module:Class"):
@@ -100,3 +108,31 @@ def test_overrides_and_roots(monkeypatch, tmp_path):
         load_recipe("mesh_3dpw", ["train.steps=-1"])
     with pytest.raises(FileNotFoundError, match="mesh_3dpw_trumans_2to1"):
         load_recipe("no_such_recipe")
+
+
+def test_tiny_estimator_follows_the_contract():
+    from trumans_vision.train.models import TinyEstimator
+
+    m = TinyEstimator("mesh", "smplx", width=4)
+    out = m({"image": torch.zeros(2, 3, 40, 40, dtype=torch.uint8)})
+    check_predictions(out, "mesh", "smplx", 2)
+    assert out["body"]["global_orient"][0].tolist() == pytest.approx([torch.pi, 0.0, 0.0])  # upright, y-down camera
+    assert float(out["body"]["body_pose"].abs().max()) == 0.0
+    c = TinyEstimator("contact", "smpl")({"image": torch.zeros(1, 3, 40, 40, dtype=torch.uint8)})
+    check_predictions(c, "contact", "smpl", 1)
+    assert float(c["contact"].max()) == pytest.approx(1 / (1 + torch.e**2))
+    # a sample's prediction does not depend on the rest of the batch (no BatchNorm): what DDP needs
+    x = torch.randint(0, 255, (3, 3, 40, 40), dtype=torch.uint8)
+    torch.nn.init.normal_(m.head.weight)
+    torch.testing.assert_close(m({"image": x})["body"]["betas"][1:2], m({"image": x[1:2]})["body"]["betas"])
+
+
+def test_recipe_model_key_forms():
+    base = {"task": "mesh", "datasets": {"a": {"loader": "PW3D"}}}
+    assert load_recipe({**base, "model": "pkg.mod:make"})["model"] == {"name": "pkg.mod:make", "args": {}}
+    # a plug-in named without args does not inherit the built-in's backbone arguments
+    assert load_recipe({**base, "model": {"name": "pkg.mod:make"}})["model"] == {"name": "pkg.mod:make", "args": {}}
+    assert load_recipe({**base, "model": {"name": "pkg.mod:make", "args": {"w": 3}}})["model"]["args"] == {"w": 3}
+    assert load_recipe(base)["model"]["args"]["backbone"] == "resnet18"  # the built-in keeps its defaults
+    with pytest.raises(ValueError, match="recipe model"):
+        load_recipe({**base, "model": 3})

@@ -19,7 +19,7 @@ import sys
 
 from .. import __version__
 
-COMMANDS = ("demo", "synth", "render", "check", "train", "eval", "models", "info")
+COMMANDS = ("demo", "synth", "render", "pack", "export-coco", "check", "train", "eval", "models", "info")
 
 _PATH_ERRORS = (FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError)
 
@@ -53,7 +53,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--debug", action="store_true", help="show the full traceback on errors")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     for name in COMMANDS:
-        modname = f"{__name__}.{name}"
+        modname = f"{__name__}.{name.replace('-', '_')}"
         if importlib.util.find_spec(modname) is None:
             continue
         mod = importlib.import_module(modname)
