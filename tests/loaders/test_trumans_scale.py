@@ -110,8 +110,8 @@ def test_cold_getitem_reads_only_its_rows(both, tmp_path):
         for i in (warm, cold):
             seg, view, t = ds.locate(i)
             link_frame(src, root, seg, view, t, ("rgb", "depth", "seg"))
-        ds[warm]  # imports, body model caches: not what is measured
         fresh = pickle.loads(pickle.dumps(ds))  # as a DataLoader worker gets it
+        fresh[warm]  # once per worker (imports, body model, its file check): not what is measured
         r0 = _rchar()
         s = fresh[cold]
         got[version] = _rchar() - r0
