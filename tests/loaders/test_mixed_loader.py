@@ -53,8 +53,8 @@ def test_dataloader_with_two_workers_mixes_datasets(rendered, tmp_path):
         assert batch["body"]["body_model"] == ["smplx"] * 3
         assert batch["meta"]["dataset"][0] == "3dpw" and batch["meta"]["dataset"][2] == "rich"
         # flags say which labels are real: 3DPW has keypoints but no contact/depth; TRUMANS has
-        # depth/segmentation/contact; RICH has contact but no keypoints
-        assert batch["has_keypoints2d"].tolist() == [True, False, False]
+        # depth/segmentation/contact and keypoints projected from its posed joints; RICH has contact but no keypoints
+        assert batch["has_keypoints2d"].tolist() == [True, True, False]
         assert batch["has_depth"].tolist() == [False, True, False]
         assert batch["has_segmentation"].tolist() == [False, True, False]
         assert batch["has_contact"].tolist() == [False, True, True]
