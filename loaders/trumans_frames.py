@@ -225,6 +225,23 @@ class TrumansFrames(Dataset):
                       if k != "gender"})
         return out.vertices[0].numpy().astype(np.float64), out.joints[0].numpy().astype(np.float64)
 
+    def _keypoints(self, params: dict, posed, K, hw, depth, where) -> np.ndarray:
+        """(18, 3) COCO-18 of the posed body in this view (see the module docstring)."""
+        from trumans_vision.keypoints import coco18_from_parts, coco18_points, coco18_vertex_ids, project_keypoints
+
+        if posed is not None:
+            pts = coco18_points(posed[0][None], posed[1][None], "smplx")[0]
+        else:  # joints and 5 face vertices only: a fraction of a full pose
+            with torch.no_grad():
+                j, v = self._body_model_x().joints_and_vertices(
+                    {k: torch.from_numpy(np.asarray(x, np.float32))[None] for k, x in params.items() if k != "gender"},
+                    coco18_vertex_ids("smplx"))
+            pts = coco18_from_parts(j.double().numpy(), v.double().numpy())[0]
+        d = depth
+        if d is None and "depth" in self.manifest["modalities"]:
+            d = self._decode(*where, "depth")[:, :, 0]
+        return project_keypoints(pts, K, hw, depth=d)
+
     def posed_vertices(self, i: int) -> np.ndarray:
         """(V, 3) float64 metres: sample ``i``'s SMPL-X vertices in its camera frame, posed as rendered."""
         seg, view, t, _ = self._index.locate(int(i) % len(self))
@@ -291,17 +308,10 @@ class TrumansFrames(Dataset):
                 contact = (np.asarray(row.signed, np.float32) < self.contact_threshold).astype(np.float32)
             if self._contact_source is not None:
                 contact = self._contact_transfer().labels(torch.from_numpy(contact)).numpy().astype(np.float32)
-        posed = self._pose(params) if (self.keypoints or self.bbox_mode == "vertices" or
-                                       not use_seg) else None
+        posed = self._pose(params) if (self.bbox_mode == "vertices" or not use_seg) else None
         kp = None
         if self.keypoints:
-            from trumans_vision.keypoints import coco18_points, project_keypoints
-
-            d = depth
-            if d is None and "depth" in self.manifest["modalities"]:
-                d = self._decode(seg, view, t, fid, "depth")[:, :, 0]
-            pts = coco18_points(posed[0][None], posed[1][None], "smplx")[0]
-            kp = project_keypoints(pts, K, image.shape[-2:], depth=d)
+            kp = self._keypoints(params, posed, K, image.shape[-2:], depth, (seg, view, t, fid))
         # person box
         box = None
         if use_seg:

@@ -23,7 +23,8 @@ import torch
 
 from ._checks import check_choice, check_shape
 
-__all__ = ["COCO18_JOINTS", "COCO18_VERTICES", "coco18_points", "project_keypoints", "OCCLUSION_MARGIN"]
+__all__ = ["COCO18_JOINTS", "COCO18_VERTICES", "coco18_vertex_ids", "coco18_points", "coco18_from_parts",
+           "project_keypoints", "OCCLUSION_MARGIN"]
 
 # COCO-18 slot -> kinematic joint id (SMPL and SMPL-X share ids 0-21), -1 = a surface vertex below
 COCO18_JOINTS = (-1, 12, 17, 19, 21, 16, 18, 20, 2, 5, 8, 1, 4, 7, -1, -1, -1, -1)
@@ -33,6 +34,28 @@ COCO18_VERTICES = {"smplx": {0: 9120, 14: 9929, 15: 9448, 16: 616, 17: 6},
 # joints lie inside the body, up to about this far (m) under the skin seen from any side (the hip
 # joints from behind or from the side); a depth-map surface nearer than that hides the joint
 OCCLUSION_MARGIN = 0.15
+
+
+def coco18_vertex_ids(model_type: str) -> list[int]:
+    """The surface vertices of the COCO-18 slots that are not joints, in slot order (nose, eyes, ears)."""
+    check_choice("model_type", model_type, tuple(COCO18_VERTICES))
+    return [COCO18_VERTICES[model_type][slot] for slot, j in enumerate(COCO18_JOINTS) if j < 0]
+
+
+def coco18_from_parts(joints, face_vertices):
+    """COCO-18 (B, 18, 3) from kinematic ``joints`` (B, J, 3) and the (B, 5, 3) vertices of
+    :func:`coco18_vertex_ids` (e.g. from ``BodyModel.joints_and_vertices``). Same kind as the input."""
+    check_shape("joints", joints, ("B", None, 3))
+    check_shape("face_vertices", face_vertices, (joints.shape[0], 5, 3))
+    lib = torch if isinstance(joints, torch.Tensor) else np
+    cols, k = [], 0
+    for j in COCO18_JOINTS:
+        if j >= 0:
+            cols.append(joints[:, j])
+        else:
+            cols.append(face_vertices[:, k])
+            k += 1
+    return lib.stack(cols, 1)
 
 
 def coco18_points(vertices, joints, model_type: str):

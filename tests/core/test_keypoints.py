@@ -65,3 +65,26 @@ def test_hidden_by_a_nearer_surface_in_the_depth_map():
     assert kp[0, 2] == 0 and kp[1, 2] == 1 and kp[2, 2] == 1 and kp[3, 2] == 1
     tight = project_keypoints(pts, K, (480, 640), depth=depth, margin=0.05)
     assert tight[1, 2] == 0 and tight[2, 2] == 1
+
+
+@pytest.mark.parametrize("kind", ["smplx", "smpl"])
+def test_joints_and_vertices_equal_the_full_pose(kind):
+    """BodyModel.joints_and_vertices (skinning only the asked vertices) == forward's joints / vertices."""
+    from trumans_vision.keypoints import coco18_from_parts, coco18_vertex_ids
+
+    g = torch.Generator().manual_seed(0)
+    bm = BodyModel(kind, flat_hand_mean=False) if kind == "smplx" else BodyModel(kind)
+    widths = {"global_orient": 3, "body_pose": 63 if kind == "smplx" else 69, "betas": 10, "transl": 3}
+    if kind == "smplx":
+        widths.update(left_hand_pose=45, right_hand_pose=45, jaw_pose=3, expression=10)
+    params = {k: torch.randn(2, n, generator=g) * (0.3 if k != "transl" else 1.0) for k, n in widths.items()}
+    # mannequins have no pose correctives; give this instance some so that path is compared too
+    bm.smplx.posedirs.copy_(torch.randn(bm.smplx.posedirs.shape, generator=g) * 1e-3)
+    ids = coco18_vertex_ids(kind) + [0, 100, bm.num_vertices - 1]
+    with torch.no_grad():
+        full = bm(params)
+        j, v = bm.joints_and_vertices(params, ids)
+    torch.testing.assert_close(j, full.joints, atol=1e-5, rtol=0)
+    torch.testing.assert_close(v, full.vertices[:, ids], atol=1e-5, rtol=0)
+    pts = coco18_from_parts(j, v[:, :5])
+    torch.testing.assert_close(pts, coco18_points(full.vertices, full.joints, kind), atol=1e-5, rtol=0)

@@ -212,6 +212,34 @@ class BodyModel(torch.nn.Module):
         out = self.smplx(**p, return_verts=True)
         return BodyOutput(vertices=out.vertices, joints=out.joints[:, : self.num_joints])
 
+    def joints_and_vertices(self, params: dict | None, vertex_ids) -> tuple[torch.Tensor, torch.Tensor]:
+        """Posed kinematic joints (B, J, 3) and only the vertices ``vertex_ids`` (B, K, 3), metres: the
+        numbers :meth:`forward` gives (smplx's blend shapes and skinning, restricted to those vertices),
+        without posing all V vertices (a few 2D keypoints per sample cost a fraction of a full pose)."""
+        from smplx.lbs import batch_rigid_transform, batch_rodrigues, blend_shapes, vertices2joints
+
+        p, batch = self._prepare(params or {})
+        m = self.smplx
+        ids = torch.as_tensor(np.asarray(vertex_ids, np.int64), device=self.device)
+        if self.model_type == "smplx":
+            full = torch.cat([p["global_orient"], p["body_pose"], p["jaw_pose"], p["leye_pose"], p["reye_pose"],
+                              p["left_hand_pose"], p["right_hand_pose"]], 1) + m.pose_mean
+            shape, dirs = torch.cat([p["betas"], p["expression"]], -1), torch.cat([m.shapedirs, m.expr_dirs], -1)
+        else:
+            full = torch.cat([p["global_orient"], p["body_pose"]], 1)
+            shape, dirs = p["betas"], m.shapedirs
+        v_shaped = m.v_template + blend_shapes(shape, dirs)
+        joints = vertices2joints(m.J_regressor, v_shaped)
+        rot = batch_rodrigues(full.reshape(-1, 3)).reshape(batch, -1, 3, 3)
+        feature = (rot[:, 1:] - torch.eye(3, dtype=rot.dtype, device=rot.device)).reshape(batch, -1)
+        cols = (ids[:, None] * 3 + torch.arange(3, device=self.device)).reshape(-1)
+        v_posed = v_shaped[:, ids] + (feature @ m.posedirs[:, cols]).reshape(batch, -1, 3)
+        posed_joints, A = batch_rigid_transform(rot, joints, m.parents, dtype=rot.dtype)
+        T = (m.lbs_weights[ids] @ A.reshape(batch, -1, 16)).reshape(batch, -1, 4, 4)
+        verts = (T[..., :3, :3] @ v_posed[..., None])[..., 0] + T[..., :3, 3]
+        t = p["transl"][:, None]
+        return posed_joints[:, : self.num_joints] + t, verts + t
+
     def rest_joints(self, betas: torch.Tensor | None = None) -> torch.Tensor:
         """Rest-pose joints (B, J, 3) float32 metres for ``betas`` (B, num_betas) (None: one zero-shape body)."""
         p, batch = self._prepare({} if betas is None else {"betas": betas})
