@@ -51,6 +51,7 @@ Example::
 
 from __future__ import annotations
 
+import functools
 import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -67,6 +68,14 @@ __all__ = ["TrumansFrames"]
 
 SPLITS = ("all", "train", "val")
 _SMPLX_BLOCKS = SMPLX_BLOCKS
+
+
+@functools.lru_cache(maxsize=4)
+def _smplx_model(gender: str, model_path: str | None, flat_hand_mean: bool):
+    """The SMPL-X posing model, once per process (DataLoader workers load it on first use)."""
+    from trumans_vision.body import BodyModel
+
+    return BodyModel("smplx", gender=gender, model_path=model_path, flat_hand_mean=flat_hand_mean)
 
 
 def _split_of(segment: str) -> str:
@@ -210,12 +219,7 @@ class TrumansFrames(Dataset):
         return self._cache["smpl_transfer"]
 
     def _body_model_x(self):
-        if "smplx_model" not in self._cache:
-            from trumans_vision.body import BodyModel
-
-            self._cache["smplx_model"] = BodyModel("smplx", gender=self.manifest.get("gender", "male"),
-                                                   model_path=self.model_path, flat_hand_mean=self.flat_hand_mean)
-        return self._cache["smplx_model"]
+        return _smplx_model(self.manifest.get("gender", "male"), self.model_path, self.flat_hand_mean)
 
     def _pose(self, params: dict):
         """Posed SMPL-X (vertices (V, 3), joints (J, 3), float64, camera frame) of camera-frame ``params``."""
