@@ -51,6 +51,7 @@ Example::
 
 from __future__ import annotations
 
+import functools
 import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -67,6 +68,14 @@ __all__ = ["TrumansFrames"]
 
 SPLITS = ("all", "train", "val")
 _SMPLX_BLOCKS = SMPLX_BLOCKS
+
+
+@functools.lru_cache(maxsize=4)
+def _smplx_model(gender: str, model_path: str | None, flat_hand_mean: bool):
+    """The SMPL-X posing model, once per process (DataLoader workers load it on first use)."""
+    from trumans_vision.body import BodyModel
+
+    return BodyModel("smplx", gender=gender, model_path=model_path, flat_hand_mean=flat_hand_mean)
 
 
 def _split_of(segment: str) -> str:
@@ -210,12 +219,7 @@ class TrumansFrames(Dataset):
         return self._cache["smpl_transfer"]
 
     def _body_model_x(self):
-        if "smplx_model" not in self._cache:
-            from trumans_vision.body import BodyModel
-
-            self._cache["smplx_model"] = BodyModel("smplx", gender=self.manifest.get("gender", "male"),
-                                                   model_path=self.model_path, flat_hand_mean=self.flat_hand_mean)
-        return self._cache["smplx_model"]
+        return _smplx_model(self.manifest.get("gender", "male"), self.model_path, self.flat_hand_mean)
 
     def _pose(self, params: dict):
         """Posed SMPL-X (vertices (V, 3), joints (J, 3), float64, camera frame) of camera-frame ``params``."""
@@ -224,6 +228,23 @@ class TrumansFrames(Dataset):
             out = bm({k: torch.from_numpy(np.asarray(v, np.float32))[None] for k, v in params.items()
                       if k != "gender"})
         return out.vertices[0].numpy().astype(np.float64), out.joints[0].numpy().astype(np.float64)
+
+    def _keypoints(self, params: dict, posed, K, hw, depth, where) -> np.ndarray:
+        """(18, 3) COCO-18 of the posed body in this view (see the module docstring)."""
+        from trumans_vision.keypoints import coco18_from_parts, coco18_points, coco18_vertex_ids, project_keypoints
+
+        if posed is not None:
+            pts = coco18_points(posed[0][None], posed[1][None], "smplx")[0]
+        else:  # joints and 5 face vertices only: a fraction of a full pose
+            with torch.no_grad():
+                j, v = self._body_model_x().joints_and_vertices(
+                    {k: torch.from_numpy(np.asarray(x, np.float32))[None] for k, x in params.items() if k != "gender"},
+                    coco18_vertex_ids("smplx"))
+            pts = coco18_from_parts(j.double().numpy(), v.double().numpy())[0]
+        d = depth
+        if d is None and "depth" in self.manifest["modalities"]:
+            d = self._decode(*where, "depth")[:, :, 0]
+        return project_keypoints(pts, K, hw, depth=d)
 
     def posed_vertices(self, i: int) -> np.ndarray:
         """(V, 3) float64 metres: sample ``i``'s SMPL-X vertices in its camera frame, posed as rendered."""
@@ -291,17 +312,10 @@ class TrumansFrames(Dataset):
                 contact = (np.asarray(row.signed, np.float32) < self.contact_threshold).astype(np.float32)
             if self._contact_source is not None:
                 contact = self._contact_transfer().labels(torch.from_numpy(contact)).numpy().astype(np.float32)
-        posed = self._pose(params) if (self.keypoints or self.bbox_mode == "vertices" or
-                                       not use_seg) else None
+        posed = self._pose(params) if (self.bbox_mode == "vertices" or not use_seg) else None
         kp = None
         if self.keypoints:
-            from trumans_vision.keypoints import coco18_points, project_keypoints
-
-            d = depth
-            if d is None and "depth" in self.manifest["modalities"]:
-                d = self._decode(seg, view, t, fid, "depth")[:, :, 0]
-            pts = coco18_points(posed[0][None], posed[1][None], "smplx")[0]
-            kp = project_keypoints(pts, K, image.shape[-2:], depth=d)
+            kp = self._keypoints(params, posed, K, image.shape[-2:], depth, (seg, view, t, fid))
         # person box
         box = None
         if use_seg:
