@@ -148,6 +148,13 @@ def render_report(tables, text, args, wall, t_data, load0, load1) -> str:
         f"CPU with {args.threads} torch threads, torch {torch.__version__}; load average {load0:.1f} at the start, "
         f"{load1:.1f} at the end (a shared 2-core machine: times are indicative only).",
         "",
+        "How to read them: the synthetic DAMON and RICH folders label the same vertices in every image (DAMON:",
+        "feet soles and a hand; RICH: feet soles), so a per-vertex head learns that constant set within a few steps and scores",
+        "P = R = F1 = 1 with zero geodesic error: the contact rows test the plumbing, not contact estimation.",
+        "The mesh rows are hundreds of millimetres: 30 steps from random weights on 10-30 marker images.",
+        "Geodesic errors on SMPL-X are infinite when a prediction or an empty-set convention reaches the",
+        "vertices no body path connects to (eyeballs; on the mannequin also 15 vertices used by no face).",
+        "",
     ]
     for (dataset, protocol), t in zip(tables, text):
         lines += [f"## {dataset} ({protocol})", "", "```", t, "```", "",
