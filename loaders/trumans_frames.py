@@ -1,18 +1,22 @@
 """``TrumansFrames``: the rendered TRUMANS dataset (written by ``trumans-vision render``) as a map-style
 PyTorch dataset emitting the shared sample schema (:mod:`trumans_vision.sample`).
 
-Expected folder tree (ARCHITECTURE.md, "Rendered dataset on disk")::
+Expected folder tree (ARCHITECTURE.md, "Rendered dataset on disk"), format version 2::
 
     <root>/manifest.json                      views, modalities, contact threshold, complete segments
-    <root>/<seg>/contact.npz                  labels (T, 1310) bit-packed, signed (T, 10475) float16 m
-    <root>/<seg>/body.npz                     world-frame SMPL-X parameters (T, n), pelvis_rest (3,)
-    <root>/<seg>/<view>/cameras.npz           K (3, 3), world_to_cam (T, 4, 4), frame_ids (T,)
+    <root>/<seg>/arrays/*.npy, meta.json      per-frame arrays, one .npy each (trumans_vision.io.segment_arrays):
+                                              contact labels bit-packed, signed distances float16 m,
+                                              world-frame SMPL-X parameters, world_to_cam per view
     <root>/<seg>/<view>/instances.json        id -> {"name", "class"}
     <root>/<seg>/<view>/rgb/<frame:06d>.jpg   depth/<frame:06d>.exr   seg/<frame:06d>.png   normal/...
 
+Format version 1 (``contact.npz``, ``body.npz``, ``<view>/cameras.npz``) is still read, at its cost: a
+segment's archives load whole. ``root`` may also be a folder of tar shards written by
+``trumans-vision pack`` (it holds ``shards.json``): the samples are identical.
+
 One item = one (segment, view, frame). Body parameters are moved from the TRUMANS world into the
 view's camera with the rest-pelvis formula (``global_orient -> R global_orient``,
-``transl -> R (J0 + transl) + t - J0``, J0 = the rest pelvis stored in body.npz), so posing them with
+``transl -> R (J0 + transl) + t - J0``, J0 = the rest pelvis stored with the segment), so posing them with
 the same body model in camera coordinates reproduces the rendered body.
 
 ``body_model="smpl"`` is an approximation (documented, use with care): contact labels move to SMPL
@@ -21,8 +25,22 @@ through :func:`trumans_vision.body.convert_body` (``global_orient`` and the 21 s
 SMPL's hand joints 22, 23 set to 0, betas copied (zero in TRUMANS), ``transl`` shifted so SMPL's rest
 pelvis lands where SMPL-X's was). Shapes of the two models differ, so vertices agree only roughly.
 
-``__init__`` reads the manifest and the small ``cameras.npz`` files only; images, depth, contact and
-body files open lazily in the worker that needs them (safe with ``num_workers > 0``).
+Body model: the dataset is posed with the hand convention it was rendered with (manifest
+``flat_hand_mean``, True for manifests written before it was recorded). Contact labels are vertex ids
+of the body model the job used (manifest ``body_model_sha256``; mannequin vertex ``i`` is not licensed
+SMPL-X vertex ``i``): when ``model_path`` resolves to another file, the dataset refuses (one line)
+unless ``transfer_contact=True``, which moves the labels from the recorded mannequin onto this model
+through the nearest-surface correspondence of the two rest templates (aligned at the rest pelvis)
+(:meth:`~trumans_vision.contact.transfer.VertexTransfer.from_templates`, approximate).
+
+``keypoints2d``: the 18 OpenPose COCO-18 points (:mod:`trumans_vision.keypoints`) of the posed
+SMPL-X body projected into the view, confidence 0 for points behind the camera, outside the image or
+hidden in the rendered depth map (read when depth was rendered); ``keypoints=False`` skips the posing.
+
+``__init__`` reads the manifest only and keeps the sample index in numpy arrays
+(:class:`~trumans_vision.loaders.trumans_store.FrameIndex`, ~4 bytes per frame); every file opens
+lazily in the worker that needs it, and a sample reads only its own rows (safe with ``num_workers > 0``;
+per-sample cost independent of segment length and count).
 
 Example::
 
@@ -33,9 +51,7 @@ Example::
 
 from __future__ import annotations
 
-import json
 import zlib
-from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -45,13 +61,12 @@ from torch.utils.data import Dataset
 
 from trumans_vision._checks import DataError, check_choice
 
+from .trumans_store import SMPLX_BLOCKS, FileSource, FrameIndex, Row, open_source, slim_manifest
+
 __all__ = ["TrumansFrames"]
 
 SPLITS = ("all", "train", "val")
-_SEGMENT_CACHE = 8  # per-process cache of segment files (body.npz, contact.npz)
-_EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
-_SMPLX_BLOCKS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression",
-                 "betas", "transl")
+_SMPLX_BLOCKS = SMPLX_BLOCKS
 
 
 def _split_of(segment: str) -> str:
@@ -65,7 +80,7 @@ class TrumansFrames(Dataset):
     """Rendered TRUMANS frames (see the module docstring for the folder tree).
 
     Args:
-        root: output folder of ``trumans-vision render``.
+        root: output folder of ``trumans-vision render``, or of ``trumans-vision pack`` (tar shards).
         split: ``"all"`` (default), ``"train"`` or ``"val"`` (segment-level, deterministic).
         transform: callable applied to each sample dict.
         body_model: ``"smplx"`` (native) or ``"smpl"`` (approximate, see the module docstring).
@@ -76,30 +91,21 @@ class TrumansFrames(Dataset):
         contact_threshold: re-threshold the stored signed distances (m, below the stored clamp);
             None uses the stored labels.
         bbox: ``"auto"`` / ``"segmentation"``: box of the visible human pixels when segmentation was
-            rendered (zeros when the person is not visible, e.g. in most ego frames), else of the
-            projected vertices; ``"vertices"``: always the projected posed vertices (poses the body
-            model per sample, slower).
+            rendered (no box, ``has_bbox`` False, when the person is not visible, e.g. in most ego
+            frames), else of the projected vertices; ``"vertices"``: always the projected posed vertices.
+        keypoints: give ``keypoints2d`` (poses the body model per sample).
+        transfer_contact: allow contact labels rendered on the mannequin to be moved onto the body
+            model of ``model_path`` (else a different model is refused).
     """
 
     def __init__(self, root: str | Path, split: str | None = "all", *, transform: Callable | None = None,
                  body_model: str = "smplx", model_path: str | Path | None = None,
                  views: Sequence[str] = ("follow",), modalities: Sequence[str] = ("rgb", "depth", "seg"),
                  segments: Sequence[str] | None = None, contact_threshold: float | None = None,
-                 bbox: str = "auto"):
+                 bbox: str = "auto", keypoints: bool = True, transfer_contact: bool = False):
         self.root = Path(root)
         self.model_path = None if model_path is None else str(model_path)
-        self._root_str = str(self.root)
-        man_path = self.root / "manifest.json"
-        if not man_path.is_file():
-            raise FileNotFoundError(f"{man_path}: rendered dataset manifest not found (run trumans-vision render)")
-        try:
-            man = json.loads(man_path.read_text())
-        except json.JSONDecodeError:
-            raise DataError(f"{man_path}: not a valid manifest (JSON)") from None
-        if man.get("format") != "trumans-vision-rendered":
-            raise DataError(f"{man_path}: not a trumans-vision rendered dataset (format {man.get('format')!r})")
-        if int(man.get("format_version", 0)) != 1:
-            raise DataError(f"{man_path}: format version {man.get('format_version')} not supported (expected 1)")
+        man, self._source = open_source(self.root)
         self.manifest = man
         check_choice("body_model", body_model, ("smplx", "smpl"))
         check_choice("split", split or "all", SPLITS)
@@ -122,26 +128,20 @@ class TrumansFrames(Dataset):
                                  f"{contact_threshold}")
         self.contact_threshold = contact_threshold
         self.bbox_mode = bbox
+        self.keypoints = bool(keypoints)
+        self.flat_hand_mean = bool(man.get("flat_hand_mean", True))
+        self._contact_source = self._check_model(self.root / "manifest.json", transfer_contact)
         segs = sorted(man.get("segments", {}))
         if segments is not None:
             for s in segments:
                 check_choice("segments", s, segs)
-            segs = [s for s in segs if s in set(segments)]
+            keep = set(segments)
+            segs = [s for s in segs if s in keep]
         if self.split != "all":
             segs = [s for s in segs if _split_of(s) == self.split]
         self.segments = segs
-        self._cams: dict[tuple[str, str], dict] = {}
-        index = []
-        from trumans_vision.io import safe_load_npz
-
-        for s in segs:
-            for v in self.views:
-                c = safe_load_npz(self.root / s / v / "cameras.npz")
-                self._cams[(s, v)] = {"K": np.asarray(c["K"], np.float32),
-                                      "world_to_cam": np.asarray(c["world_to_cam"], np.float32),
-                                      "frame_ids": np.asarray(c["frame_ids"], np.int64)}
-                index.extend((s, v, t) for t in range(len(c["frame_ids"])))
-        self._index = index
+        self._index = FrameIndex.from_manifest(man, segs, self.views)
+        self.manifest = slim_manifest(man)  # frame ids live in the numpy index only
         self._cache: dict = {}  # per process, filled lazily
 
     def __len__(self) -> int:
@@ -158,35 +158,55 @@ class TrumansFrames(Dataset):
         d["_cache"] = {}
         return d
 
-    # ---- lazily loaded per-segment files ---------------------------------------------------------
-    def _seg_file(self, seg: str, name: str) -> dict:
-        """body.npz / contact.npz of a segment, kept for the last few segments used by this process."""
-        lru = self._cache.setdefault("segment_files", OrderedDict())
-        key = (seg, name)
-        if key in lru:
-            lru.move_to_end(key)
-            return lru[key]
-        from trumans_vision.io import safe_load_npz
+    def locate(self, i: int) -> tuple[str, str, int]:
+        """(segment, view, row) of sample ``i``."""
+        seg, view, t, _ = self._index.locate(int(i))
+        return seg, view, t
 
-        lru[key] = safe_load_npz(self.root / seg / f"{name}.npz")
-        while len(lru) > _SEGMENT_CACHE:
-            lru.popitem(last=False)
-        return lru[key]
+    def _check_model(self, man_path: Path, transfer: bool) -> str | None:
+        """None when the contact labels belong to this loader's SMPL-X file; the recorded mannequin file
+        to transfer them from when ``transfer``; else DataError (one line)."""
+        from trumans_vision.body import resolve_model_file
+        from trumans_vision.body.provenance import describe_model, file_sha256
 
-    def _instances(self, seg: str, view: str) -> dict:
-        key = (seg, view, "instances")
-        if key not in self._cache:
-            p = self.root / seg / view / "instances.json"
-            if not p.is_file():
-                raise FileNotFoundError(f"{p}: instance table not found")
-            self._cache[key] = json.loads(p.read_text())
-        return self._cache[key]
+        man = self.manifest
+        recorded = man.get("body_model_sha256")
+        if not self.has_contact or recorded is None:
+            return None
+        gender = man.get("gender", "male")
+        path, source = resolve_model_file("smplx", gender, self.model_path)
+        if file_sha256(path) == recorded:
+            return None
+        here = f"{'mannequin' if source == 'mannequin' else 'the model file'} {path}"
+        if not transfer:
+            raise DataError(f"{man_path}: contact labels are vertex ids of the {describe_model(man)} body model, "
+                            f"not of {here}; pass the same model_path, or transfer_contact=True to move them")
+        from trumans_vision.body.mannequin import mannequin_dir, model_filename
+
+        src = mannequin_dir() / "smplx" / model_filename("smplx", gender)
+        if not man.get("mannequin") or not src.is_file() or file_sha256(src) != recorded:
+            raise DataError(f"{man_path}: transfer_contact needs the model the labels were computed on "
+                            f"({describe_model(man)}); only labels rendered on this version's mannequin can be moved")
+        return str(src)
+
+    def _contact_transfer(self):
+        """VertexTransfer from the recorded mannequin onto this loader's SMPL-X (``transfer_contact``)."""
+        if "contact_transfer" not in self._cache:
+            from trumans_vision.body import BodyModel
+            from trumans_vision.contact.transfer import VertexTransfer
+
+            src = BodyModel("smplx", gender=self.manifest.get("gender", "male"), model_path=self._contact_source)
+            dst = self._body_model_x()
+            sv, dv = (m.smplx.v_template.cpu().numpy() - m.rest_joints()[0, :1].cpu().numpy() for m in (src, dst))
+            self._cache["contact_transfer"] = VertexTransfer.from_templates(  # templates aligned at the pelvis
+                sv, src.faces.cpu().numpy(), dv, source="recorded smplx", target="smplx")
+        return self._cache["contact_transfer"]
 
     def _smpl_transfer(self):
         if "smpl_transfer" not in self._cache:
             from trumans_vision.contact.transfer import VertexTransfer
 
-            self._cache["smpl_transfer"] = VertexTransfer.between("smplx", "smpl")
+            self._cache["smpl_transfer"] = VertexTransfer.between("smplx", "smpl", model_path=self.model_path)
         return self._cache["smpl_transfer"]
 
     def _body_model_x(self):
@@ -194,61 +214,94 @@ class TrumansFrames(Dataset):
             from trumans_vision.body import BodyModel
 
             self._cache["smplx_model"] = BodyModel("smplx", gender=self.manifest.get("gender", "male"),
-                                                   model_path=self.model_path)
+                                                   model_path=self.model_path, flat_hand_mean=self.flat_hand_mean)
         return self._cache["smplx_model"]
 
+    def _pose(self, params: dict):
+        """Posed SMPL-X (vertices (V, 3), joints (J, 3), float64, camera frame) of camera-frame ``params``."""
+        bm = self._body_model_x()
+        with torch.no_grad():
+            out = bm({k: torch.from_numpy(np.asarray(v, np.float32))[None] for k, v in params.items()
+                      if k != "gender"})
+        return out.vertices[0].numpy().astype(np.float64), out.joints[0].numpy().astype(np.float64)
+
+    def posed_vertices(self, i: int) -> np.ndarray:
+        """(V, 3) float64 metres: sample ``i``'s SMPL-X vertices in its camera frame, posed as rendered."""
+        seg, view, t, _ = self._index.locate(int(i) % len(self))
+        row = self._source.row(seg, view, t, signed=False)
+        return self._pose(self._body(row, row.world_to_cam))[0]
+
     def path(self, seg: str, view: str, modality: str, frame_id: int) -> str:
-        """Path (str) of one rendered file."""
-        return f"{self._root_str}/{seg}/{view}/{modality}/{int(frame_id):06d}.{_EXT[modality]}"
+        """Path (str) of one rendered file (rendered folders only)."""
+        if not isinstance(self._source, FileSource):
+            raise ValueError(f"{self.root}: a shard folder has no per-frame files")
+        return self._source.path(seg, view, modality, frame_id)
 
     # ---- one sample ---------------------------------------------------------------------------------
-    def _body(self, seg: str, t: int, T_wc: np.ndarray) -> tuple[dict, np.ndarray]:
-        """World-frame parameters of row ``t`` moved into the camera ``T_wc`` by
+    @staticmethod
+    def _body(row: Row, T_wc: np.ndarray) -> dict:
+        """World-frame parameters of the row moved into the camera ``T_wc`` by
         :func:`trumans_vision.geometry.move_body_to_camera` (float64)."""
         from trumans_vision.geometry import move_body_to_camera
 
-        b = self._seg_file(seg, "body")
-        j0 = np.asarray(b["pelvis_rest"], np.float64)
-        params = {k: np.asarray(b[k][t], np.float32) for k in _SMPLX_BLOCKS if k in b}
+        j0 = np.asarray(row.pelvis_rest, np.float64)
+        params = {k: np.asarray(row.body[k], np.float32) for k in _SMPLX_BLOCKS if k in row.body}
         f64 = lambda x: torch.from_numpy(np.asarray(x, np.float64))  # noqa: E731
         go, tr = move_body_to_camera(f64(params["global_orient"]), f64(params["transl"]), f64(T_wc), f64(j0))
         params["global_orient"], params["transl"] = go.numpy().astype(np.float32), tr.numpy().astype(np.float32)
-        params["gender"] = str(b.get("gender", np.array("male")))
-        if params["gender"] not in ("neutral", "male", "female"):
-            params["gender"] = "neutral"
-        return params, j0
+        params["gender"] = row.gender if row.gender in ("neutral", "male", "female") else "neutral"
+        return params
+
+    def _decode(self, seg: str, view: str, t: int, fid: int, modality: str):
+        """A frame file decoded: from its path (rendered folder) or its bytes (tar shard)."""
+        from trumans_vision.io import read_exr, read_png16, read_rgb
+        from trumans_vision.io.decode import decode_exr, decode_png16, decode_rgb
+
+        src = self._source.read(seg, view, t, fid, modality)
+        if isinstance(src, str):
+            return {"rgb": read_rgb, "seg": read_png16, "depth": read_exr, "normal": read_exr}[modality](src)
+        name, data = src
+        return {"rgb": decode_rgb, "seg": decode_png16, "depth": decode_exr, "normal": decode_exr}[modality](
+            data, name)
 
     def __getitem__(self, i: int) -> dict:
-
-        from trumans_vision.io import read_exr, read_png16, read_rgb
         from trumans_vision.sample import make_sample
 
         if not -len(self) <= i < len(self):
             raise IndexError(f"index {i} out of range for {len(self)} samples")
-        seg, view, t = self._index[i]
-        cam = self._cams[(seg, view)]
-        fid = int(cam["frame_ids"][t])
-        K, T = cam["K"], cam["world_to_cam"][t]
-        p = self.path(seg, view, "rgb", fid)
-        image = read_rgb(p)
+        seg, view, t, fid = self._index.locate(int(i) % len(self))
+        row = self._source.row(seg, view, t, signed=self.contact_threshold is not None)
+        K, T = row.K, row.world_to_cam
+        image = self._decode(seg, view, t, fid, "rgb")
         depth = seg_img = None
         if "depth" in self.modalities:
-            depth = torch.from_numpy(read_exr(self.path(seg, view, "depth", fid))[:, :, 0]).unsqueeze(0)
+            depth = torch.from_numpy(self._decode(seg, view, t, fid, "depth")[:, :, 0]).unsqueeze(0)
         use_seg = "seg" in self.manifest["modalities"] and self.bbox_mode in ("auto", "segmentation")
         if "seg" in self.modalities or use_seg:
-            seg_np = read_png16(self.path(seg, view, "seg", fid)).astype(np.int32)
+            seg_np = self._decode(seg, view, t, fid, "seg").astype(np.int32)
             if "seg" in self.modalities:
                 seg_img = torch.from_numpy(seg_np)
-        instances = self._instances(seg, view)
-        params, j0 = self._body(seg, t, T)
+        instances = row.instances
+        params = self._body(row, T)
         contact = None
         if self.has_contact:
-            c = self._seg_file(seg, "contact")
             if self.contact_threshold is None:
-                bits = np.asarray(c["labels"][t], np.uint8)
-                contact = np.unpackbits(bits, count=int(c["num_vertices"])).astype(np.float32)
+                contact = np.unpackbits(row.labels, count=int(row.num_vertices)).astype(np.float32)
             else:
-                contact = (np.asarray(c["signed"][t], np.float32) < self.contact_threshold).astype(np.float32)
+                contact = (np.asarray(row.signed, np.float32) < self.contact_threshold).astype(np.float32)
+            if self._contact_source is not None:
+                contact = self._contact_transfer().labels(torch.from_numpy(contact)).numpy().astype(np.float32)
+        posed = self._pose(params) if (self.keypoints or self.bbox_mode == "vertices" or
+                                       not use_seg) else None
+        kp = None
+        if self.keypoints:
+            from trumans_vision.keypoints import coco18_points, project_keypoints
+
+            d = depth
+            if d is None and "depth" in self.manifest["modalities"]:
+                d = self._decode(seg, view, t, fid, "depth")[:, :, 0]
+            pts = coco18_points(posed[0][None], posed[1][None], "smplx")[0]
+            kp = project_keypoints(pts, K, image.shape[-2:], depth=d)
         # person box
         box = None
         if use_seg:
@@ -258,10 +311,8 @@ class TrumansFrames(Dataset):
             ys, xs = (rows, cols) if len(rows) else (np.zeros(0, int), np.zeros(0, int))
             if len(xs):
                 box = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], np.float32)
-            else:  # the person is not visible in this view (e.g. ego): no box
-                box = np.zeros(4, np.float32)
-        if box is None:
-            box = self._vertex_box(params, K, image.shape[-2:])
+        else:
+            box = self._vertex_box(posed[0], K, image.shape[-2:])
         if self.body_model == "smpl":
             from trumans_vision.body import convert_body
 
@@ -270,22 +321,17 @@ class TrumansFrames(Dataset):
             params = convert_body(params, "smplx", "smpl", gender=params["gender"], model_path=self.model_path)
         sample = make_sample(image=image, K=K, world_to_cam=T, body=params, bbox=box, dataset="trumans",
                              sequence=seg, frame=fid, view=view, body_model=self.body_model, depth=depth,
-                             segmentation=seg_img, instances=instances, contact=contact)
+                             segmentation=seg_img, instances=instances, contact=contact, keypoints2d=kp)
         if "normal" in self.modalities:
-            n = read_exr(self.path(seg, view, "normal", fid))
+            n = self._decode(seg, view, t, fid, "normal")
             sample["normal"] = torch.from_numpy(np.ascontiguousarray(n.transpose(2, 0, 1)))
         return self.transform(sample) if self.transform is not None else sample
 
-    def _vertex_box(self, params: dict, K: np.ndarray, hw) -> np.ndarray:
-        """xyxy box of the posed SMPL-X vertices projected with K (camera-frame parameters), clipped."""
-        bm = self._body_model_x()
-        with torch.no_grad():
-            out = bm({k: torch.from_numpy(np.asarray(v, np.float32))[None] for k, v in params.items()
-                      if k != "gender"})
-        v = out.vertices[0].numpy().astype(np.float64)
-        v = v[v[:, 2] > 1e-3]
+    def _vertex_box(self, verts: np.ndarray, K: np.ndarray, hw) -> np.ndarray | None:
+        """xyxy box of posed camera-frame vertices (V, 3) projected with K, clipped (None: none in front)."""
+        v = verts[verts[:, 2] > 1e-3]
         if not len(v):
-            return np.zeros(4, np.float32)
+            return None
         uv = v @ np.asarray(K, np.float64).T
         uv = uv[:, :2] / uv[:, 2:3]
         h, w = int(hw[0]), int(hw[1])

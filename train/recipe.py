@@ -43,7 +43,7 @@ DEFAULTS: dict = {
               "schedule": {"name": "constant", "warmup_steps": 0, "min_lr_ratio": 0.0, "milestones": [],
                            "gamma": 0.1}},
     "loss": {"rot": 1.0, "betas": 0.01, "joints3d": 5.0, "contact": 1.0, "contact_pos_weight": 1.0},
-    "eval": {"dataset": None, "split": "test", "protocol": None, "batch_size": 32},
+    "eval": {"dataset": None, "split": "test", "protocol": None, "batch_size": 32, "geodesic": "edges"},
 }
 
 
@@ -120,6 +120,7 @@ def validate_recipe(r: dict) -> dict:
         raise ValueError(f"ratios: no weight for dataset {missing[0]!r} (recipe datasets: {', '.join(r['datasets'])})")
     if r.get("epoch_of") is not None and r["epoch_of"] not in r["datasets"]:
         raise ValueError(f"recipe epoch_of: unknown dataset {r['epoch_of']!r}; known: {', '.join(r['datasets'])}")
+    check_choice("recipe eval.geodesic", r["eval"].get("geodesic", "edges"), ("edges", "exact", "matrix"))
     for key in ("steps", "batch_size"):
         v = r["train"][key]
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
