@@ -94,7 +94,7 @@ def main(argv=None) -> int:
     t_data = time.perf_counter() - t0
     root_args = [a for n, p in roots.items() for a in ("--root", f"{n}={p}")]
     tables: dict[tuple, list] = {}
-    commands = []
+    commands, reused, loop_s = [], 0, 0.0
     for name in list_recipes():
         r = load_recipe(name)
         key = "mesh" if r["task"] == "mesh" else name.split("_trumans")[0]
@@ -106,8 +106,12 @@ def main(argv=None) -> int:
                    "--set", f"train.batch_size={bs}", *SHORT]
             _cli(cmd)
             commands.append("trumans-vision " + " ".join(cmd))
+        else:
+            reused += 1
+        loop_s += json.loads((run / "log.jsonl").read_text().splitlines()[-1])["elapsed_s"]
         js = run / "eval.json"
-        ecmd = ["eval", str(run / "checkpoint.pt"), "--dataset", dataset, "--protocol", protocol, *root_args,
+        geo = ["--geodesic", r["eval"]["geodesic"]] if r["eval"].get("geodesic") else []
+        ecmd = ["eval", str(run / "checkpoint.pt"), "--dataset", dataset, "--protocol", protocol, *geo, *root_args,
                 "--json", str(js), "--no-progress"]
         _cli(ecmd)
         commands.append("trumans-vision " + " ".join(ecmd))
@@ -116,7 +120,7 @@ def main(argv=None) -> int:
     from trumans_vision.train.eval import format_table
 
     text = [format_table(rows) for rows in tables.values()]
-    report = render_report(tables, text, args, wall, t_data, load0, os.getloadavg()[0])
+    report = render_report(tables, text, args, wall, t_data, load0, os.getloadavg()[0], reused, loop_s)
     print("\n\n".join(text))
     print(f"wall time {wall:.0f} s (data {t_data:.0f} s)")
     if args.write:
@@ -126,7 +130,7 @@ def main(argv=None) -> int:
     return 0
 
 
-def render_report(tables, text, args, wall, t_data, load0, load1) -> str:
+def render_report(tables, text, args, wall, t_data, load0, load1, reused, loop_s) -> str:
     import torch
 
     cmd = f"python bench/recipes_smoke.py --steps {args.steps} --out {args.out}" + (
@@ -146,7 +150,9 @@ def render_report(tables, text, args, wall, t_data, load0, load1) -> str:
         f"Command: `{cmd}`  ",
         f"Wall time: {wall:.0f} s in all ({t_data:.0f} s to write and render the data), on {platform.machine()} "
         f"CPU with {args.threads} torch threads, torch {torch.__version__}; load average {load0:.1f} at the start, "
-        f"{load1:.1f} at the end (a shared 2-core machine: times are indicative only).",
+        f"{load1:.1f} at the end (a shared 2-core machine: times are indicative only). Training runs reused from an "
+        f"earlier invocation: {reused} of {sum(len(v) for v in tables.values())}; the nine training loops took "
+        f"{loop_s:.0f} s together (each run's log.jsonl).",
         "",
         "How to read them: the synthetic DAMON and RICH folders label the same vertices in every image (DAMON:",
         "feet soles and a hand; RICH: feet soles), so a per-vertex head learns that constant set within a",
