@@ -62,7 +62,8 @@ def _render(m: TexturedMesh):
     texs = [MipTexture.from_image(mt.texture) if mt.texture is not None else None for mt in m.materials]
     cols = np.stack([m.materials[i].color if i >= 0 else np.ones(3) for i in m.face_material]).astype(np.float32)
     alb = shade_albedo(frags, torch.from_numpy(m.corner_uv), torch.from_numpy(m.face_material.astype(np.int64)),
-                       torch.from_numpy(cols), texs)
+                       torch.from_numpy(cols), texs, vertices_cam=torch.from_numpy(vc), faces=torch.from_numpy(m.faces),
+                       K=torch.from_numpy(K))
     return alb.numpy(), frags.face_id.numpy(), vc
 
 

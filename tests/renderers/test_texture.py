@@ -14,6 +14,7 @@ from trumans_vision.renderers.texture import (
     sample_bilinear,
     sample_texture,
     shade_albedo,
+    uv_derivative_table,
     uv_derivatives,
 )
 
@@ -36,8 +37,9 @@ def _render(v, f, cuv, tex, device, K=K64, size=(64, 64), mipmaps=True):
     frags = rasterize(torch.as_tensor(v, device=device), torch.as_tensor(f, device=device),
                       torch.as_tensor(K, dtype=torch.float32, device=device), size)
     nf = len(f)
+    mip = dict(vertices_cam=torch.as_tensor(v), faces=torch.as_tensor(f), K=torch.as_tensor(K)) if mipmaps else {}
     albedo = shade_albedo(frags, torch.as_tensor(cuv, device=device), torch.zeros(nf, dtype=torch.int64),
-                          torch.ones(nf, 3), [MipTexture.from_image(tex)], mipmaps=mipmaps)
+                          torch.ones(nf, 3), [MipTexture.from_image(tex)], **mip)
     return albedo.cpu().numpy(), frags.face_id.cpu().numpy()
 
 
@@ -158,17 +160,31 @@ def test_bilinear_repeat_and_reference_agree(device):
     np.testing.assert_allclose(tl, got, atol=1e-6)
 
 
-def test_uv_derivatives_respect_groups():
-    uv = torch.zeros(3, 4, 2)
-    uv[..., 0] = torch.arange(4.0) * 0.1
-    uv[..., 1] = torch.arange(3.0)[:, None] * 0.2
-    g = torch.zeros(3, 4, dtype=torch.int64)
-    g[:, 3] = 1                                              # last column another surface
-    d = uv_derivatives(uv, g)
-    np.testing.assert_allclose(d[:, :3, 0].numpy(), 0.1, atol=1e-6)      # forward, then backward at col 2
-    assert (d[:, 3, 0] == 0).all()                                        # no neighbour of its group
-    np.testing.assert_allclose(d[..., 3].numpy(), 0.2, atol=1e-6)
-    assert (d[..., 1] == 0).all() and (d[..., 2] == 0).all()
+def test_uv_derivatives_match_numpy_finite_differences(device):
+    v, f, cuv = _quad(z=2.4, tilt_deg=60.0, half=1.2, uv_scale=3.0)
+    frags = rasterize(torch.as_tensor(v, device=device), torch.as_tensor(f, device=device),
+                      torch.as_tensor(K64, dtype=torch.float32, device=device), (64, 64))
+    face, bary, _ = ray_cast_bary(v, f, K64, 64, 64)
+    uvn = (bary[..., None] * cuv[face.clip(0)]).sum(-2)                  # (H, W, 2) numpy, float64
+    hit = face >= 0
+    inner = hit.copy()
+    inner[:, [0, -1]] = False
+    inner[[0, -1], :] = False
+    inner &= np.roll(hit, 1, 0) & np.roll(hit, -1, 0) & np.roll(hit, 1, 1) & np.roll(hit, -1, 1)
+    ddx = (np.roll(uvn, -1, 1) - np.roll(uvn, 1, 1)) / 2                  # central differences
+    ddy = (np.roll(uvn, -1, 0) - np.roll(uvn, 1, 0)) / 2
+    want = np.concatenate([ddx, ddy], -1)[inner]
+    pix = torch.as_tensor(np.flatnonzero(inner), device=device)
+    fp = frags.face_id.reshape(-1)[pix]
+    cu = torch.as_tensor(cuv, device=device)[fp]
+    uv = (frags.bary.reshape(-1, 3)[pix][:, :, None] * cu).sum(1)
+    table = uv_derivative_table(torch.as_tensor(v, device=device), torch.as_tensor(f, device=device),
+                                torch.as_tensor(cuv, device=device), torch.as_tensor(K64))
+    got = uv_derivatives(table, fp, uv, frags.depth.reshape(-1)[pix], cu[:, 0]).cpu().numpy()
+    assert inner.sum() > 800
+    scale = np.abs(want).max(1, keepdims=True)
+    assert np.abs(got - want).max() / scale.min() < 0.02
+    assert np.abs(want[:, 3]).max() > 3 * np.abs(want[:, 3]).min()        # the footprint really varies
 
 
 def test_untextured_faces_keep_their_colour_and_nan_uv_means_none(device):
@@ -179,7 +195,8 @@ def test_untextured_faces_keep_their_colour_and_nan_uv_means_none(device):
     cuv[1] = float("nan")
     col = torch.tensor([[1.0, 0.5, 0.25], [0.2, 0.4, 0.6]])
     grey = MipTexture.from_image(np.full((2, 2, 3), 128, np.uint8))
-    alb = shade_albedo(frags, cuv, torch.tensor([0, 0]), col, [grey])
+    alb = shade_albedo(frags, cuv, torch.tensor([0, 0]), col, [grey], vertices_cam=torch.as_tensor(v),
+                       faces=torch.as_tensor(f), K=torch.as_tensor(K64))
     fid = frags.face_id.cpu()
     a = alb.cpu()
     np.testing.assert_allclose(a[fid == 1].numpy(), np.broadcast_to([0.2, 0.4, 0.6], a[fid == 1].shape), atol=1e-7)
