@@ -312,7 +312,9 @@ def shade_albedo(frags: Fragments, corner_uv: torch.Tensor, face_material: torch
     albedo = torch.where(hit[..., None], fc.index_select(0, f).view(fid.shape + (3,)), 0.0)
     cuv = corner_uv.to(dev, torch.float32)
     fm = face_material.to(dev, torch.int64)
-    if fm.numel() and int(fm.max()) >= ts.base.numel():
+    if ts.base.numel() == 0 or not fm.numel() or int(fm.max()) < 0:
+        return albedo
+    if int(fm.max()) >= ts.base.numel():
         raise ValueError(f"face_material: index {int(fm.max())} but only {ts.base.numel()} textures")
     textured = (fm >= 0) & ~torch.isnan(cuv).any(2).any(1)
     textured &= ts.base.index_select(0, fm.clamp(min=0)) >= 0

@@ -1,0 +1,226 @@
+"""Appearance: UV transfer onto the release meshes, body palettes and textures, room light, shading."""
+
+import logging
+import shutil
+
+import numpy as np
+import pytest
+import torch
+
+from tests.renderers.meshes import box, uv_sphere
+from tests.renderers.texref import checker, uv_cube
+from trumans_vision._checks import DataError
+from trumans_vision.io.textured import Material, TexturedMesh, write_textured_obj
+from trumans_vision.renderers import rasterize
+from trumans_vision.renderers.appearance import (
+    AppearanceOptions,
+    SegmentAppearance,
+    _Part,
+    body_palette,
+    room_lighting,
+    segment_rng,
+    shade_appearance,
+    transfer_uvs,
+)
+from trumans_vision.renderers.shading import shade_lambert
+from trumans_vision.renderers.texture import MipTexture, TextureSet
+
+
+def test_transfer_uvs_finds_each_face_twin_in_any_order():
+    tv, tf, tuv = uv_cube((0.0, 0.0, 0.0), 1.0)
+    tm = TexturedMesh(tv, tf, tuv, (np.arange(12) // 6).astype(np.int32), [])
+    # the release mesh: 8 shared corners (OBJ precision), faces shuffled, corners rotated, one face without twin
+    corners, inv = np.unique(np.round(tv, 3), axis=0, return_inverse=True)
+    rv = corners + 3e-7
+    rng = np.random.default_rng(0)
+    order = rng.permutation(12)
+    rf = inv.reshape(-1)[tf][order]
+    rf = np.roll(rf, 1, axis=1)
+    rf = np.concatenate([rf, [[0, 1, 2]]])                         # no textured face has these corners
+    rv = np.concatenate([rv, [[5.0, 5.0, 5.0]]])
+    rf[-1] = [0, 1, 8]
+    cuv, mat, frac = transfer_uvs(rv, rf, tm)
+    assert frac == pytest.approx(12 / 13)
+    want = np.roll(tuv[order], 1, axis=1)
+    np.testing.assert_array_equal(cuv[:12], want)
+    np.testing.assert_array_equal(mat[:12], (order // 6).astype(np.int32))
+    assert np.isnan(cuv[12]).all() and mat[12] == -1
+    # a face 1 mm off is no twin (tolerance 0.1 mm)
+    cuv2, _, frac2 = transfer_uvs(rv + [0.001, 0, 0], rf, tm)
+    assert frac2 == 0 and np.isnan(cuv2).all()
+
+
+def test_body_palette_is_seeded_per_segment_and_follows_the_parts():
+    from trumans_vision.body.parts import body_part_vertices
+
+    parts = body_part_vertices("smplx")
+    col, rec = body_palette(segment_rng(0, "seg_a"), parts, 10475)
+    col2, rec2 = body_palette(segment_rng(0, "seg_a"), parts, 10475)
+    np.testing.assert_array_equal(col, col2)
+    assert rec == rec2
+    others = [body_palette(segment_rng(s, n), parts, 10475)[1] for s, n in ((1, "seg_a"), (0, "seg_b"), (0, "seg_c"))]
+    assert all(o["top"] != rec["top"] for o in others)
+    np.testing.assert_allclose(col[parts["head"]], np.broadcast_to(rec["skin"], col[parts["head"]].shape), atol=1e-4)
+    np.testing.assert_allclose(col[parts["left_foot"]], np.broadcast_to(rec["shoes"], (len(parts["left_foot"]), 3)),
+                               atol=1e-4)
+    torso_only = np.setdiff1d(parts["torso"], parts["buttocks"])
+    np.testing.assert_allclose(col[torso_only], np.broadcast_to(rec["top"], (len(torso_only), 3)), atol=1e-4)
+    arm = col[parts["left_arm"]]
+    np.testing.assert_allclose(arm, np.broadcast_to(rec["top"] if rec["long_sleeves"] else rec["skin"], arm.shape),
+                               atol=1e-4)
+
+
+def test_room_lighting_is_seeded_and_comes_from_above():
+    a, b = room_lighting(segment_rng(0, "s")), room_lighting(segment_rng(0, "s"))
+    assert a.record() == b.record()
+    for s in range(20):
+        li = room_lighting(segment_rng(s, "s"))
+        assert 1 <= len(li.directions) <= 2 and 0.3 <= li.ambient <= 0.45
+        np.testing.assert_allclose(np.linalg.norm(li.directions, axis=1), 1.0, atol=1e-9)
+        assert (li.directions[:, 1] >= np.sin(np.radians(35)) - 1e-9).all()
+
+
+def _soup():
+    v1, f1 = box((0.0, 0.0, 3.0), (1.0, 0.6, 0.8))
+    v2, f2 = uv_sphere(10, 0.4, (0.7, 0.2, 2.5))
+    v = torch.cat([v1, v2])
+    f = torch.cat([f1, f2 + len(v1)])
+    return v, f
+
+
+def _flat_app(colors: np.ndarray, lighting=None) -> SegmentAppearance:
+    nf = len(colors)
+    part = _Part(np.full((nf, 3, 2), np.nan, np.float32), np.full(nf, -1, np.int32), colors.astype(np.float32))
+    empty = _Part(np.zeros((0, 3, 2), np.float32), np.zeros(0, np.int32), np.zeros((0, 3), np.float32))
+    return SegmentAppearance(TextureSet.pack([]), part, [], empty, lighting)
+
+
+def test_flat_headlight_appearance_equals_shade_lambert():
+    v, f = _soup()
+    K = torch.tensor([[80.0, 0, 40], [0, 80.0, 30], [0, 0, 1]])
+    frags = rasterize(v, f, K, (60, 80))
+    cols = np.random.default_rng(0).uniform(0, 1, (len(f), 3)).astype(np.float32)
+    want = shade_lambert(frags, v, f, face_colors=torch.from_numpy(cols))
+    got = shade_appearance(frags, v, f, K, _flat_app(cols), ())
+    assert int((want.int() - got.int()).abs().max()) <= 1                 # rounding of |n . l| vs |n_z|
+    assert float((want != got).float().mean()) < 0.01
+
+
+def test_room_light_on_a_floor_matches_hand_computed_lambert():
+    from trumans_vision.renderers.appearance import Lighting
+
+    # a floor (world y = 0, normal +y) seen from 2 m above looking straight down
+    v = torch.tensor([[-2.0, 0, -2], [2, 0, -2], [2, 0, 2], [-2, 0, 2]])
+    f = torch.tensor([[0, 2, 1], [0, 3, 2]])
+    R = torch.tensor([[1.0, 0, 0], [0, 0, 1], [0, -1, 0]])              # camera z = world -y (down), y = world +z
+    vc = v @ R.T + torch.tensor([0, 0, 2.0])
+    K = torch.tensor([[20.0, 0, 10], [0, 20.0, 10], [0, 0, 1]])
+    frags = rasterize(vc, f, K, (20, 20))
+    assert bool(frags.mask.all())
+    el = np.radians(60.0)
+    light = Lighting(0.3, np.array([[np.cos(el), np.sin(el), 0.0]]), np.array([0.6]))
+    rgb = shade_appearance(frags, vc, f, K, _flat_app(np.full((2, 3), 0.5, np.float32), light), (), R)
+    want = round(0.5 * (0.3 + 0.6 * np.sin(el)) * 255)
+    assert set(rgb.unique().tolist()) == {want}
+    light_below = Lighting(0.3, np.array([[0.0, -1.0, 0.0]]), np.array([0.6]))   # one-sided: no light from below
+    rgb2 = shade_appearance(frags, vc, f, K, _flat_app(np.full((2, 3), 0.5, np.float32), light_below), (), R)
+    assert set(rgb2.unique().tolist()) == {round(0.5 * 0.3 * 255)}
+
+
+@pytest.fixture(scope="module")
+def segment_scene(trumans_synth):
+    from trumans_vision.body import BodyModel
+    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.renderers.scene import load_segment_scene
+
+    rel = TrumansRelease(trumans_synth.root)
+    seg = rel.segments[0]
+    bm = BodyModel("smplx", gender="male")
+    frames = np.arange(seg.start, seg.stop, 10)
+    return load_segment_scene(rel, seg, frames, bm.faces.numpy(), contact=False), bm
+
+
+def _licensed_like_folder(tmp_path, bm, faces_ok=True):
+    """A body-model folder with the mannequin file, a UV layout and one texture (the documented convention)."""
+    d = tmp_path / "models" / "smplx"
+    d.mkdir(parents=True)
+    shutil.copy(bm.model_file, d / bm.model_file.name)
+    v = bm.smplx.v_template.numpy()
+    f = bm.faces.numpy().astype(np.int64)
+    ang = np.arctan2(v[:, 0], v[:, 2]) / (2 * np.pi) + 0.5                # cylindrical UVs
+    uv = np.stack([ang, (v[:, 1] - v[:, 1].min()) / np.ptp(v[:, 1])], 1).astype(np.float32)
+    if not faces_ok:
+        f = f[:, [0, 2, 1]]
+    mesh = TexturedMesh(v.astype(np.float32), f, uv[f], np.zeros(len(f), np.int32),
+                        [Material("skin", np.ones(3, np.float32))])
+    write_textured_obj(d / "smplx_uv.obj", mesh)
+    (d / "textures").mkdir()
+    import cv2
+
+    cv2.imwrite(str(d / "textures" / "a.png"), checker(4, 8, a=(0, 0, 255), b=(0, 255, 0)))   # BGR: red / green
+    return d
+
+
+def test_body_texture_from_the_model_folder(segment_scene, tmp_path, caplog):
+    from trumans_vision.body import BodyModel
+
+    sc, bm = segment_scene
+    d = _licensed_like_folder(tmp_path, bm)
+    bm2 = BodyModel("smplx", gender="male", model_path=d / bm.model_file.name)
+    app = SegmentAppearance.build(AppearanceOptions(body="texture"), sc, bm2)
+    assert app.record()["body"] == {"look": "texture", "texture": "a.png"}
+    assert (app.body.material == 0).all() and not np.isnan(app.body.corner_uv).any()
+    # every rendered body pixel is a shade of the texture's red or green (bilinear blends of the two)
+    body_v = bm2.smplx.v_template.numpy().astype(np.float32)
+    vc = torch.from_numpy(body_v - body_v.mean(0) + [0, 0, 2.5]) * torch.tensor([1.0, -1.0, 1.0])
+    f = bm2.faces.to(torch.int64)
+    K = torch.tensor([[200.0, 0, 50], [0, 200.0, 80], [0, 0, 1]])
+    frags = rasterize(vc, f, K, (160, 100))
+    albedo = shade_albedo_of(app, frags, vc, f, K)
+    hit = frags.mask
+    assert int(hit.sum()) > 2000
+    assert float(albedo[hit][:, 2].max()) < 1e-6                             # no blue anywhere
+    assert float(albedo[hit][:, 0].max()) > 0.99 and float(albedo[hit][:, 1].max()) > 0.99
+    bad = _licensed_like_folder(tmp_path / "bad", bm, faces_ok=False)
+    bm3 = BodyModel("smplx", gender="male", model_path=bad / bm.model_file.name)
+    with pytest.raises(DataError, match="smplx_uv.obj"):
+        SegmentAppearance.build(AppearanceOptions(body="texture"), sc, bm3)
+    with caplog.at_level(logging.WARNING):
+        app = SegmentAppearance.build(AppearanceOptions(body="texture"), sc, bm)     # mannequin folder: none
+    assert app.record()["body"]["look"] == "palette" and "smplx_uv.obj" in caplog.text
+
+
+def shade_albedo_of(app, frags, vc, f, K):
+    from trumans_vision.renderers.texture import shade_albedo
+
+    return shade_albedo(frags, torch.from_numpy(app.body.corner_uv), torch.from_numpy(app.body.material),
+                        torch.from_numpy(app.body.color), app.textures, vertices_cam=vc, faces=f, K=K)
+
+
+def test_segment_appearance_textures_scene_and_objects(segment_scene, trumans_synth, tmp_path, caplog):
+    from trumans_vision.renderers.synth_textures import write_synth_textures
+
+    sc, bm = segment_scene
+    out = tmp_path / "tex"
+    write_synth_textures(trumans_synth.root, out)
+    app = SegmentAppearance.build(AppearanceOptions(out, body="palette", lighting="room", seed=3), sc, bm)
+    rec = app.record()
+    assert rec["textured"][f"Scene_mesh/{sc.scene}.obj"] == 1.0
+    assert all(v == 1.0 for v in rec["textured"].values()) and len(rec["textured"]) == 1 + len(sc.objects)
+    assert {"skin", "top", "bottom", "shoes"} <= set(rec["body"]) and "lighting" in rec
+    assert (app.scene.material >= 0).mean() > 0.5                            # floor + walls textured
+    present = tuple(bool(p) for p in np.ones(len(sc.objects), bool))
+    cuv, mat, col = app.face_arrays(present, torch.device("cpu"))
+    assert len(mat) == len(sc.scene_faces) + sum(len(o.faces) for o in sc.objects) + len(sc.body_faces)
+    # a missing twin keeps flat colours and is listed
+    (out / "Scene_mesh" / f"{sc.scene}.glb").unlink()
+    app2 = SegmentAppearance.build(AppearanceOptions(out), sc, bm)
+    assert app2.record()["untextured"] == [f"Scene_mesh/{sc.scene}.obj"]
+    assert (app2.scene.material == -1).all()
+    np.testing.assert_array_equal(app2.scene.color, sc.scene_face_colors)
+    with pytest.raises(FileNotFoundError, match="nowhere"):
+        AppearanceOptions(tmp_path / "nowhere")
+    with pytest.raises(ValueError, match="body"):
+        AppearanceOptions(body="shiny")
+    assert AppearanceOptions().is_default and not AppearanceOptions(lighting="room").is_default
+    assert MipTexture  # re-exported helpers stay importable
