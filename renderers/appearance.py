@@ -37,7 +37,8 @@ from trumans_vision._checks import DataError, check_choice
 
 from .texture import MipTexture, TextureSet, shade_albedo
 
-__all__ = ["BODY_LOOKS", "LIGHTINGS", "AppearanceOptions", "SegmentAppearance", "Lighting", "transfer_uvs",
+__all__ = ["BODY_LOOKS", "LIGHTINGS", "AppearanceOptions", "SegmentAppearance", "FrameAppearance", "Lighting",
+           "transfer_uvs",
            "body_palette", "room_lighting", "find_textured_twin", "segment_rng", "shade_appearance"]
 
 log = logging.getLogger(__name__)
@@ -283,6 +284,11 @@ class SegmentAppearance:
             rel = f"{folder}/Object_mesh/{o.name}.obj"
             colors = _object_colors(o)
             objects.append(textured(colors, o.vertices, o.faces, rel, "object"))
+        missing = [r for r in info.get("untextured", []) if ("notice", r) not in cache]
+        if missing:
+            cache.update({("notice", r): True for r in missing})
+            log.warning("%s: no textured twin of %s; flat colours for %s", options.scene_textures,
+                        ", ".join(missing), "it" if len(missing) == 1 else "them")
         body = _body_part(options, rng, body_model, sc.body_faces, textures, info, cache)
         lighting = room_lighting(rng) if options.lighting == "room" else None
         if lighting is not None:
@@ -292,6 +298,10 @@ class SegmentAppearance:
     def record(self) -> dict:
         """JSON-able per-segment appearance (palette, lighting, textured meshes and their matched fraction)."""
         return dict(self.info)
+
+    def frame(self, sc, k: int) -> FrameAppearance:
+        """The appearance of rendered frame ``k`` of ``sc`` (its present objects)."""
+        return FrameAppearance(self, tuple(bool(o.present[k]) for o in sc.objects))
 
     def face_arrays(self, present: tuple[bool, ...], device: torch.device):
         """(corner_uv (F, 3, 2), material (F,), colour (F, 3)) tensors of a frame's soup: scene, the present
@@ -304,6 +314,19 @@ class SegmentAppearance:
             if len(self._cache) > 8:
                 self._cache.pop(next(iter(self._cache)))
         return self._cache[key]
+
+
+@dataclass
+class FrameAppearance:
+    """A segment's appearance for one frame's soup (which objects are present); see :func:`shade_appearance`."""
+
+    segment: SegmentAppearance
+    present: tuple[bool, ...]
+
+    def shade(self, frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor,
+              world_to_cam_R: torch.Tensor) -> torch.Tensor:
+        """RGB (3, H, W) uint8 of one view of this frame."""
+        return shade_appearance(frags, vertices_cam, faces, K, self.segment, self.present, world_to_cam_R)
 
 
 def _object_colors(o) -> np.ndarray:

@@ -118,7 +118,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                    threshold: float = DEFAULT_THRESHOLD, clamp: float = DEFAULT_CLAMP, every: int = 1,
                    segments: Sequence[str] | None = None, shard: tuple[int, int] | None = None,
                    rotation: str = "official", scale: float = 1.0, body_model=None,
-                   progress: bool = True) -> RenderSummary:
+                   appearance=None, progress: bool = True) -> RenderSummary:
     """Render ``views`` x ``modalities`` (+ contact) of a TRUMANS release into ``out``.
 
     Args:
@@ -135,6 +135,9 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
         scale: image scale for every view (K scaled, image size rounded; the follow video frame is
             resized with area averaging), e.g. 0.25 for quick previews and tests.
         body_model: a ``trumans_vision.body.BodyModel`` (default MALE SMPL-X, as the official code).
+        appearance: a :class:`~trumans_vision.renderers.appearance.AppearanceOptions` (textured scenes,
+            body palette / texture, room light) for the RGB of the non-follow views; None or the defaults
+            render flat Lambert colours as before. Recorded in the manifest (header and per segment).
     """
     import time
 
@@ -183,6 +186,10 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
     header = job_header(release_root, rotation=rotation, view_names=view_names, view_spec=views,
                         modalities=modalities, contact=contact, threshold=threshold, clamp=clamp, every=every,
                         scale=scale, body_model=body_model)
+    if appearance is not None and not appearance.is_default:
+        header["appearance"] = appearance.header()
+    else:
+        appearance = None
     check_header(out, header)
     done_dir = out / "manifest.d"
     todo, skipped = [], []
@@ -216,6 +223,11 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                     size = (int(round(size[0] * scale)), int(round(size[1] * scale)))
                 views_k[name] = type(c)(c.name, K, np.asarray(c.world_to_cam)[local], frames, size)
             sc = load_segment_scene(rel, seg, frames, body_faces, contact=contact, cache=cache)
+            app = None
+            if appearance is not None and "rgb" in modalities:
+                from .appearance import SegmentAppearance
+
+                app = SegmentAppearance.build(appearance, sc, body_model, cache)
             seg_dir = out / seg.name
             remove_stale_temporaries(seg_dir)
             header.setdefault("intrinsics", {})
@@ -237,7 +249,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                     geo = sc.geometry(k, verts[j])
                     rgb_video = (lambda v=video, f=int(fids[k]): v.read(f)) if video is not None else None
                     render_views(geo, views_k, k, modalities, rgb_video, out, seg.name, int(fids[k]),
-                                  torch.from_numpy(geo.faces))
+                                 torch.from_numpy(geo.faces), None if app is None else app.frame(sc, k))
                     if contact:
                         signed_all[k] = np.clip(sc.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
                     written += 1
@@ -250,7 +262,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                 write_contact(seg_dir, signed_all, frames, fids, threshold=threshold, clamp=clamp,
                               num_vertices=body_model.num_vertices)
             write_body(seg_dir, params, frames, fids, pelvis_rest=pelvis, gender=header["gender"])
-            write_segment_entry(out, seg, fids, view_names)
+            write_segment_entry(out, seg, fids, view_names, appearance=None if app is None else app.record())
             merge_manifest(out, header)
             rendered.append(seg.name)
     finally:

@@ -16,7 +16,8 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "HEADER_KEYS", "job_header", "read_manife
 FORMAT = "trumans-vision-rendered"
 FORMAT_VERSION = 1
 HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
-               "contact", "contact_threshold", "contact_clamp", "every", "scale", "body_model", "gender")
+               "contact", "contact_threshold", "contact_clamp", "every", "scale", "body_model", "gender",
+               "appearance")
 """Keys that must match between a resumed run and the manifest already in ``out``."""
 
 
@@ -101,8 +102,11 @@ def merge_header_views(out: Path, header: dict) -> None:
     merge_manifest(out, header)
 
 
-def write_segment_entry(out: Path, seg, frame_ids, view_names: list[str]) -> None:
-    """``manifest.d/<seg>.json``: written last, it marks the segment complete."""
+def write_segment_entry(out: Path, seg, frame_ids, view_names: list[str], *, appearance: dict | None = None) -> None:
+    """``manifest.d/<seg>.json``: written last, it marks the segment complete. ``appearance``: the segment's
+    appearance record (palette, lighting, textured meshes), stored only when given."""
     entry = {"name": seg.name, "scene": seg.scene, "num_frames": int(len(frame_ids)),
              "frame_ids": [int(x) for x in frame_ids], "views": view_names, "complete": True}
+    if appearance is not None:
+        entry["appearance"] = appearance
     write_json(Path(out) / "manifest.d" / f"{seg.name}.json", entry)

@@ -45,8 +45,10 @@ def save_npz(path: Path, **arrays) -> Path:
     return Path(path)
 
 
-def render_views(geo, views: dict, k: int, modalities, rgb_video, out, seg, fid, torch_faces):
-    """Rasterize frame ``k`` in every view and write the modalities whose files are missing."""
+def render_views(geo, views: dict, k: int, modalities, rgb_video, out, seg, fid, torch_faces, appearance=None):
+    """Rasterize frame ``k`` in every view and write the modalities whose files are missing. ``appearance``:
+    a :class:`~trumans_vision.renderers.appearance.FrameAppearance` for the non-follow RGB (None: flat
+    Lambert); depth, seg and normals never depend on it."""
     import cv2
 
     from trumans_vision.io import atomic_write, write_exr, write_png16
@@ -73,6 +75,8 @@ def render_views(geo, views: dict, k: int, modalities, rgb_video, out, seg, fid,
                     h, w = (int(x) for x in cam.image_size)
                     if rgb.shape[:2] != (h, w):
                         rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+                elif appearance is not None:
+                    rgb = appearance.shade(frags, v_cam, torch_faces, K, T[:3, :3]).permute(1, 2, 0).numpy()
                 else:
                     rgb = shade_lambert(frags, v_cam, torch_faces, face_colors=cols).permute(1, 2, 0).numpy()
                 with atomic_write(path) as tmp:

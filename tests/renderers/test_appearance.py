@@ -130,7 +130,7 @@ def test_room_light_on_a_floor_matches_hand_computed_lambert():
 @pytest.fixture(scope="module")
 def segment_scene(trumans_synth):
     from trumans_vision.body import BodyModel
-    from trumans_vision.loaders.trumans import TrumansRelease
+    from trumans_vision.release import TrumansRelease
     from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(trumans_synth.root)
@@ -198,7 +198,7 @@ def shade_albedo_of(app, frags, vc, f, K):
 
 
 def test_segment_appearance_textures_scene_and_objects(segment_scene, trumans_synth, tmp_path, caplog):
-    from trumans_vision.renderers.synth_textures import write_synth_textures
+    from trumans_vision.synthetic.textures import write_synth_textures
 
     sc, bm = segment_scene
     out = tmp_path / "tex"

@@ -7,6 +7,7 @@ Example::
 
     trumans-vision render Data_release rendered --views follow,ego,orbit:4 \\
         --modalities rgb,depth,seg,normal --contact --threshold 0.02 --every 2
+    trumans-vision render Data_release rendered --scene-textures Textured --body-look palette --lighting room
     torchrun --nproc_per_node 8 -m trumans_vision render Data_release rendered   # 8 shards
 """
 
@@ -35,6 +36,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="reading of the chair matrices in object_mat.npy (default official: row vectors)")
     parser.add_argument("--scale", type=float, default=1.0,
                         help="image scale of every view (default 1: 648x484 for the default cameras)")
+    parser.add_argument("--scene-textures", default=None, metavar="DIR",
+                        help="textured twins of the release meshes (DIR/Scene_mesh/<scene>.glb, "
+                             "DIR/Object_*/Object_mesh/<name>.glb; tools/blender_export_gltf.py writes them) for "
+                             "the RGB of ego/orbit/file views; meshes without a twin keep flat colours")
+    parser.add_argument("--body-look", default="flat", choices=("flat", "palette", "texture"),
+                        help="body RGB: flat colour (default), a seeded per-segment palette by body part, or the "
+                             "texture in the body-model folder (smplx_uv.obj + textures/)")
+    parser.add_argument("--lighting", default="headlight", choices=("headlight", "room"),
+                        help="headlight (default) or room: ambient + 1-2 seeded directional lights per segment")
+    parser.add_argument("--appearance-seed", type=int, default=0, help="seed of palettes and lights (default 0)")
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: up to 2)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -42,14 +53,17 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import torch
 
+    from trumans_vision.renderers.appearance import AppearanceOptions
     from trumans_vision.renderers.job import parse_shard, render_release
 
     torch.set_num_threads(args.threads if args.threads > 0 else max(1, min(2, torch.get_num_threads())))
     mods = [m.strip() for m in str(args.modalities).split(",") if m.strip()]
+    look = AppearanceOptions(args.scene_textures, body=args.body_look, lighting=args.lighting,
+                             seed=args.appearance_seed)
     summary = render_release(args.release, args.out, views=args.views, modalities=mods, contact=args.contact,
                              threshold=args.threshold, clamp=args.clamp, every=args.every,
                              segments=args.segments, shard=parse_shard(args.shard) if args.shard else None,
-                             rotation=args.rotation, scale=args.scale, progress=not args.quiet)
+                             rotation=args.rotation, scale=args.scale, appearance=look, progress=not args.quiet)
     fps = summary.frames / summary.seconds if summary.seconds > 0 else 0.0
     print(f"rendered dataset: {summary.out}  ({len(summary.rendered)} segments rendered, "
           f"{len(summary.skipped)} already complete, {summary.frames} frames in {summary.seconds:.1f} s, "

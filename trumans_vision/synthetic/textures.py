@@ -9,8 +9,8 @@ Deterministic for a seed.
 
 Example::
 
-    write_synth_textures("synth_release", "synth_release/Textured")
-    # then: trumans-vision render synth_release out --scene-textures synth_release/Textured
+    write_synth_textures("synth_release", "synth_textures")       # or: trumans-vision synth ... --textures DIR
+    # then: trumans-vision render synth_release out --scene-textures synth_textures
 """
 
 from __future__ import annotations
