@@ -12,6 +12,8 @@
    the agreement line compares unsigned distances.
 3. Loader throughput: ``TrumansFrames`` (rgb + depth + seg, follow + ego) through a DataLoader with 2
    workers vs a DataLoader with 2 workers doing only the plain OpenCV / OpenImageIO reads of the same files.
+4. Texturing cost per view (``bench/texture_cost.py``): ego + 2 orbit views through the job's
+   ``render_views``, textured scene + body palette + room light vs flat Lambert, as a ratio.
 
     python bench/render_job.py [--frames 48] [--every 4] [--threads 2] [--release DIR] [--out DIR]
 """
@@ -167,6 +169,8 @@ def main() -> None:
     ap.add_argument("--contact-only", action="store_true", help="only the contact comparison (needs --release)")
     ap.add_argument("--release", default=None, help="use this release instead of synthesising one")
     ap.add_argument("--out", default=None, help="output folder (default: a temporary folder)")
+    ap.add_argument("--scene-textures", default=None,
+                    help="textured twins for the texturing cost (default: generated for the synthetic release)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     tmp = tempfile.TemporaryDirectory(prefix="bench_render_")
@@ -194,6 +198,15 @@ def main() -> None:
     render_release(release, out_rgb, views="follow,ego", modalities=("rgb", "depth", "seg"), contact=True,
                    every=args.every, progress=False)
     bench_loader(out_rgb, args.passes)
+    from texture_cost import bench_texturing  # bench/texture_cost.py (this folder)
+
+    from trumans_vision.synthetic.textures import write_synth_textures
+
+    if args.scene_textures or not args.release:
+        tex = Path(args.scene_textures) if args.scene_textures else base / "textures"
+        if not args.scene_textures:
+            write_synth_textures(release, tex)
+        bench_texturing(release, tex, frames=4, repeats=2)
 
 
 if __name__ == "__main__":

@@ -324,9 +324,10 @@ class FrameAppearance:
     present: tuple[bool, ...]
 
     def shade(self, frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor,
-              world_to_cam_R: torch.Tensor) -> torch.Tensor:
-        """RGB (3, H, W) uint8 of one view of this frame."""
-        return shade_appearance(frags, vertices_cam, faces, K, self.segment, self.present, world_to_cam_R)
+              world_to_cam_R: torch.Tensor, *, normals: torch.Tensor | None = None) -> torch.Tensor:
+        """RGB (3, H, W) uint8 of one view of this frame (``normals``: see :func:`shade_appearance`)."""
+        return shade_appearance(frags, vertices_cam, faces, K, self.segment, self.present, world_to_cam_R,
+                                normals=normals)
 
 
 def _object_colors(o) -> np.ndarray:
@@ -369,18 +370,24 @@ def _body_part(options, rng, body_model, body_faces, textures, info, cache) -> _
 
 def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor,
                      app: SegmentAppearance, present: tuple[bool, ...],
-                     world_to_cam_R: torch.Tensor | None = None) -> torch.Tensor:
+                     world_to_cam_R: torch.Tensor | None = None, *, normals: torch.Tensor | None = None
+                     ) -> torch.Tensor:
     """RGB (3, H, W) uint8 of one view: albedo from :func:`shade_albedo`, lit by the head light (``colour *
     (0.3 + 0.7 |n . l|)``, as :func:`shade_lambert`) or the segment's room lights (world-to-camera
-    rotation ``world_to_cam_R`` (3, 3) needed). Background black."""
-    from .shading import normal_map
-
+    rotation ``world_to_cam_R`` (3, 3) needed). Background black. ``normals``: (H, W, 3) unit pixel
+    normals in the camera frame (either orientation) when the caller has them already; else smooth
+    vertex normals are interpolated here."""
     dev = frags.face_id.device
     cuv, mat, col = app.face_arrays(present, dev)
     if len(col) != faces.shape[0]:
         raise ValueError(f"app: appearance has {len(col)} faces, the frame's soup {faces.shape[0]}")
     albedo = shade_albedo(frags, cuv, mat, col, app.textures, vertices_cam=vertices_cam, faces=faces, K=K)
-    n = normal_map(frags, vertices_cam, faces).permute(1, 2, 0)              # camera-facing, (H, W, 3)
+    if normals is None:
+        from .shading import normal_map
+
+        n = normal_map(frags, vertices_cam, faces).permute(1, 2, 0)          # camera-facing, (H, W, 3)
+    else:
+        n = torch.where((normals[..., 2] > 0)[..., None], -normals, normals)
     if app.lighting is None:
         inten = 0.3 + 0.7 * n[..., 2].abs()
     else:

@@ -104,6 +104,10 @@ def test_flat_headlight_appearance_equals_shade_lambert():
     got = shade_appearance(frags, v, f, K, _flat_app(cols), ())
     assert int((want.int() - got.int()).abs().max()) <= 1                 # rounding of |n . l| vs |n_z|
     assert float((want != got).float().mean()) < 0.01
+    from trumans_vision.renderers.shading import normal_map
+
+    n = -normal_map(frags, v, f).permute(1, 2, 0)                           # given normals, other orientation
+    assert torch.equal(shade_appearance(frags, v, f, K, _flat_app(cols), (), normals=n), got)
 
 
 def test_room_light_on_a_floor_matches_hand_computed_lambert():

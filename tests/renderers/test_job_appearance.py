@@ -122,3 +122,27 @@ def test_cli_without_twins_falls_back_to_flat_with_one_notice(runs, trumans_synt
     assert a.keys() == b.keys() and all(a[k] == b[k] for k in a)              # exactly today's flat colours
     rc = main(["render", str(trumans_synth.root), str(tmp_path / "o2"), "--scene-textures", str(tmp_path / "nope")])
     assert rc == 2 and "nope: scene-textures folder not found" in capfd.readouterr().err
+
+
+def test_checker_colour_score_flags_no_clean_textured_frame(runs, tmp_path):
+    import warnings
+
+    from trumans_vision.check import run_check
+    from trumans_vision.loaders import TrumansFrames
+
+    _, textured, _, _, _ = runs
+    ds = TrumansFrames(textured, views=("follow", "ego", "orbit_0", "orbit_1"))
+    samples = [ds[i] for i in range(len(ds))]
+    assert len(samples) == 16
+    k = next(i for i, x in enumerate(samples) if x["meta"]["view"] == "orbit_0")
+    swapped = dict(samples[k])
+    swapped["image"] = samples[k]["image"][[2, 1, 0]].clone()              # a BGR frame among them
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        clean = run_check(samples, tmp_path / "clean", progress=False, write=False)
+        planted = run_check(samples[:k] + [swapped] + samples[k + 1:], tmp_path / "planted", progress=False,
+                            write=False)
+    scores = [f.scores["colour"] for f in clean.frames]
+    assert all(s is not None and s >= 0.4 for s in scores), scores          # no clean frame flagged
+    assert not any("colour" in f.flagged for f in clean.frames)
+    assert "colour" in planted.frames[k].flagged, planted.frames[k].scores   # a swapped textured frame is
