@@ -44,16 +44,21 @@ def runs(trumans_synth, tmp_path_factory, body):
 
 
 def _files(root: Path, pattern: str) -> dict[str, bytes]:
-    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob(pattern))}
+    return {str(p.relative_to(root)): p.read_bytes() for p in sorted(root.rglob(pattern)) if p.is_file()}
 
 
 def test_labels_and_follow_view_are_byte_identical(runs):
     plain, textured, _, seg, _ = runs
-    for pattern in ("depth/*.exr", "seg/*.png", "contact.npz", "body.npz", "cameras.npz", "follow/rgb/*.jpg"):
-        a, b = _files(plain, pattern), _files(textured, pattern)
-        assert a and a.keys() == b.keys(), pattern
-        assert all(a[k] == b[k] for k in a), pattern
-    assert len(_files(plain, "depth/*.exr")) == 4 * 4                       # 4 views x 4 frames
+    a, b = _files(plain / seg, "*"), _files(textured / seg, "*")
+    shaded = [k for k in a if "/rgb/" in k and not k.startswith("follow/")]
+    assert len(shaded) == 3 * 4                                              # ego + 2 orbits x 4 frames
+    assert a.keys() == b.keys()
+    same = [k for k in a if k not in shaded]
+    # depth, seg, contact + body + camera arrays, instance tables and the follow view's video frames
+    assert all(a[k] == b[k] for k in same), [k for k in same if a[k] != b[k]]
+    for part in ("depth/", "seg/", "follow/rgb/", "arrays/"):
+        assert any(part in k for k in same), part
+    assert all(a[k] != b[k] for k in shaded)
 
 
 def test_ego_and_orbit_rgb_are_textured(runs):
