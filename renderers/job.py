@@ -14,7 +14,8 @@ Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on dis
                                         float32 world frame, cam.<view>.world_to_cam (T, 4, 4), frame_ids,
                                         frames; meta.json: K / image size per view, pelvis_rest, gender
     <out>/<seg>/<view>/instances.json   instance id -> {"name", "class"}
-    <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded
+    <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded (flat
+                                                  colours, or textures / palettes / room light: .appearance)
     <out>/<seg>/<view>/depth/<frame_id:06d>.exr   float32 metres along camera z, 0 = none
     <out>/<seg>/<view>/seg/<frame_id:06d>.png     uint16 instance ids, 0 = background
     <out>/<seg>/<view>/normal/<frame_id:06d>.exr  float16 (H, W, 3) camera-frame unit normals, 0 = none
