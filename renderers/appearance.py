@@ -382,15 +382,17 @@ def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: 
     if len(col) != faces.shape[0]:
         raise ValueError(f"app: appearance has {len(col)} faces, the frame's soup {faces.shape[0]}")
     albedo = shade_albedo(frags, cuv, mat, col, app.textures, vertices_cam=vertices_cam, faces=faces, K=K)
-    if normals is None:
-        from .shading import normal_map
+    if normals is None:                                                      # as shade_lambert's smooth normals
+        from .raster import interpolate
+        from .shading import vertex_normals
 
-        n = normal_map(frags, vertices_cam, faces).permute(1, 2, 0)          # camera-facing, (H, W, 3)
-    else:
-        n = torch.where((normals[..., 2] > 0)[..., None], -normals, normals)
+        normals = torch.nn.functional.normalize(interpolate(vertex_normals(vertices_cam, faces), faces, frags),
+                                                dim=-1, eps=1e-20)
+    n = normals
     if app.lighting is None:
         inten = 0.3 + 0.7 * n[..., 2].abs()
     else:
+        n = torch.where((n[..., 2] > 0)[..., None], -n, n)                    # facing the camera
         if world_to_cam_R is None:
             raise ValueError("world_to_cam_R: needed for room lighting")
         L = torch.as_tensor(app.lighting.directions, dtype=torch.float32, device=dev) @ world_to_cam_R.to(dev).T
