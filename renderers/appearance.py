@@ -170,12 +170,15 @@ def find_textured_twin(folder: Path, rel_path: str) -> Path | None:
     return None
 
 
-def transfer_uvs(vertices: np.ndarray, faces: np.ndarray, textured, *, tol: float = 1e-4):
+def transfer_uvs(vertices: np.ndarray, faces: np.ndarray, textured, *, tol: float = 1e-4, plane_tol: float = 1e-3):
     """Move a textured mesh's UVs and materials onto faces of an untextured mesh with the same triangles.
 
     A face matches when a textured face has the same three corner positions (each within ``tol`` m,
-    in any order); its corners take that face's UVs. Returns ``corner_uv (F, 3, 2)`` float32 (NaN where
-    unmatched), ``material (F,)`` int32 (-1 unmatched) and the matched fraction.
+    in any order); its corners take that face's UVs. A face without such a twin (e.g. the other diagonal
+    of a quad) takes the UV map of a textured face it lies on: coplanar within ``plane_tol`` m with its
+    centroid inside that face, corners mapped by the face's affine UV map (exact where the surface's UVs
+    are affine across both triangulations, as for planar projections). Returns ``corner_uv (F, 3, 2)``
+    float32 (NaN where unmatched), ``material (F,)`` int32 (-1 unmatched) and the matched fraction.
     """
     from scipy.spatial import cKDTree
 
@@ -210,8 +213,53 @@ def transfer_uvs(vertices: np.ndarray, faces: np.ndarray, textured, *, tol: floa
         j = (cf[fi][:, :, None] == cg[gi][:, None, :]).argmax(2)          # corner k of f = corner j of g
         corner[fi] = textured.corner_uv[gi[:, None], j]
         mat[fi] = textured.face_material[gi]
-    frac = float(hit.mean()) if len(faces) else 1.0
+    if not hit.all():
+        v64, f64, rest = np.asarray(vertices, np.float64), np.asarray(faces, np.int64), np.flatnonzero(~hit)
+        for c in range(0, len(rest), 1 << 16):                             # bounded memory on big scenes
+            todo = np.zeros(len(faces), bool)
+            todo[rest[c:c + (1 << 16)]] = True
+            _cover(v64, f64, textured, todo, corner, mat, plane_tol)
+    frac = float((mat >= 0).mean()) if len(faces) else 1.0
     return corner, mat, frac
+
+
+def _cover(v: np.ndarray, f: np.ndarray, textured, todo: np.ndarray, corner, mat, plane_tol: float, k: int = 8):
+    """Fill ``corner`` / ``mat`` of faces ``todo`` from a coplanar textured face holding their centroid."""
+    from scipy.spatial import cKDTree
+
+    tv = np.asarray(textured.vertices, np.float64)
+    tri = tv[textured.faces]                                             # (G, 3, 3)
+    fi = np.flatnonzero(todo)
+    pts = v[f[fi]]                                                       # (M, 3, 3)
+    cen = pts.mean(1)
+    _, cand = cKDTree(tri.mean(1)).query(cen, k=min(k, len(tri)))
+    cand = cand.reshape(len(fi), -1)
+    a, e1, e2 = tri[cand, 0], tri[cand, 1] - tri[cand, 0], tri[cand, 2] - tri[cand, 0]   # (M, k, 3)
+    n = np.cross(e1, e2)
+    nn = np.linalg.norm(n, axis=-1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        un = n / nn[..., None]
+        off = np.abs(((pts[:, None, :, :] - a[:, :, None, :]) * un[:, :, None, :]).sum(-1)).max(-1)  # (M, k)
+        # barycentrics of the centroid and of the corners in each candidate (least squares on the plane)
+        g = np.stack([e1, e2], -1)                                        # (M, k, 3, 2)
+        gtg_inv = np.linalg.pinv(g)                                       # (M, k, 2, 3)
+        bc = np.einsum("mkij,mkj->mki", gtg_inv, cen[:, None] - a)
+        bp = np.einsum("mkij,mkcj->mkci", gtg_inv, pts[:, None] - a[:, :, None])   # (M, k, 3 corners, 2)
+    inside = (bc >= -1e-6).all(-1) & (bc.sum(-1) <= 1 + 1e-6) & (off <= plane_tol) & (nn > 1e-12)
+    ok = inside.any(1)
+    if not ok.any():
+        return
+    best = inside.argmax(1)
+    rows = np.flatnonzero(ok)
+    gsel = cand[rows, best[rows]]
+    b = bp[rows, best[rows]]                                              # (R, 3, 2)
+    uvt = np.nan_to_num(textured.corner_uv[gsel].astype(np.float64))      # (R, 3, 2)
+    du1, du2 = uvt[:, 1] - uvt[:, 0], uvt[:, 2] - uvt[:, 0]
+    uv = uvt[:, None, 0] + b[..., :1] * du1[:, None] + b[..., 1:] * du2[:, None]
+    has_uv = ~np.isnan(textured.corner_uv[gsel]).any((1, 2))
+    dst = fi[rows]
+    corner[dst] = np.where(has_uv[:, None, None], uv, np.nan).astype(np.float32)
+    mat[dst] = textured.face_material[gsel]
 
 
 # ------------------------------------------------------------------------------------ segment appearance

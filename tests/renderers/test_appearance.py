@@ -45,9 +45,13 @@ def test_transfer_uvs_finds_each_face_twin_in_any_order():
     np.testing.assert_array_equal(cuv[:12], want)
     np.testing.assert_array_equal(mat[:12], (order // 6).astype(np.int32))
     assert np.isnan(cuv[12]).all() and mat[12] == -1
-    # a face 1 mm off is no twin (tolerance 0.1 mm)
-    cuv2, _, frac2 = transfer_uvs(rv + [0.001, 0, 0], rf, tm)
+    # 2 mm off in every axis: no twin (tolerance 0.1 mm) and no coplanar face (1 mm)
+    cuv2, _, frac2 = transfer_uvs(rv + 0.002, rf, tm)
     assert frac2 == 0 and np.isnan(cuv2).all()
+    # shifted 1 cm within the planes of the y and z sides: those are covered by their planar UV map
+    cuv3, mat3, frac3 = transfer_uvs(rv + [0.01, 0, 0], rf, tm)
+    sides = np.abs(np.cross(rv[rf[:, 1]] - rv[rf[:, 0]], rv[rf[:, 2]] - rv[rf[:, 0]]))[:12].argmax(1)
+    assert frac3 == pytest.approx(8 / 13) and ((mat3[:12] >= 0) == (sides != 0)).all()
 
 
 def test_body_palette_is_seeded_per_segment_and_follows_the_parts():
@@ -228,3 +232,21 @@ def test_segment_appearance_textures_scene_and_objects(segment_scene, trumans_sy
         AppearanceOptions(body="shiny")
     assert AppearanceOptions().is_default and not AppearanceOptions(lighting="room").is_default
     assert MipTexture  # re-exported helpers stay importable
+
+
+def test_transfer_uvs_across_the_other_quad_diagonal():
+    # textured: a unit quad on z = 0 split along 1-3, planar UVs = 2 * (x, y); release: split along 0-2
+    tv = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
+    tf = np.array([[0, 1, 3], [1, 2, 3]])
+    tm = TexturedMesh(tv, tf, (2 * tv[tf][..., :2]).astype(np.float32), np.array([4, 4], np.int32), [])
+    rf = np.array([[0, 1, 2], [0, 2, 3], [0, 1, 2]])
+    rv = tv.copy()
+    cuv, mat, frac = transfer_uvs(rv, rf[:2], tm)
+    assert frac == 1.0 and (mat == 4).all()
+    np.testing.assert_allclose(cuv, 2 * rv[rf[:2]][..., :2], atol=1e-6)
+    # a face off the plane (2 mm) or outside every textured face is not covered
+    off = rv + [0, 0, 0.002]
+    cuv2, mat2, frac2 = transfer_uvs(off, rf[:2], tm)
+    assert frac2 == 0 and (mat2 == -1).all() and np.isnan(cuv2).all()
+    far = rv + [3.0, 0, 0]
+    assert transfer_uvs(far, rf[:2], tm)[2] == 0
