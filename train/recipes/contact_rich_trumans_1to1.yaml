@@ -17,6 +17,8 @@
 #   (model: {name: package.module:factory, args: {...}}, contract in train/contract.py) to compare.
 # trumans-vision train contact_rich_trumans_1to1 --root rich=/data/RICH --root trumans=/data/trumans_rendered --out runs/contact_rich_trumans_1to1
 # Roots may also come from $TRUMANS_VISION_RICH_ROOT / $TRUMANS_VISION_TRUMANS_ROOT.
+# Geodesic: eval.geodesic exact (exact surface geodesics on SMPL-X). To compare with the paper's numbers
+# (the RICH SMPL matrix DECO / BSTRO read): body_model: smpl and eval --geodesic-matrix smpl_neutral_geodesic_dist.npy.
 title: "RICH + TRUMANS (1:1)"
 task: contact
 body_model: smplx
@@ -31,4 +33,4 @@ train: {steps: 20000, batch_size: 32, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0,
         log_every: 50, ckpt_every: 1000, grad_clip: 0.0, optimizer: adamw,
         schedule: {name: constant, warmup_steps: 0}}
 loss: {contact: 1.0, contact_pos_weight: 3.0}
-eval: {dataset: rich, split: test, protocol: bstro, batch_size: 64}
+eval: {dataset: rich, split: test, protocol: bstro, batch_size: 64, geodesic: exact}
