@@ -14,7 +14,8 @@ Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on dis
                                         float32 world frame, cam.<view>.world_to_cam (T, 4, 4), frame_ids,
                                         frames; meta.json: K / image size per view, pelvis_rest, gender
     <out>/<seg>/<view>/instances.json   instance id -> {"name", "class"}
-    <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded
+    <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded (flat
+                                                  colours, or textures / palettes / room light: .appearance)
     <out>/<seg>/<view>/depth/<frame_id:06d>.exr   float32 metres along camera z, 0 = none
     <out>/<seg>/<view>/seg/<frame_id:06d>.png     uint16 instance ids, 0 = background
     <out>/<seg>/<view>/normal/<frame_id:06d>.exr  float16 (H, W, 3) camera-frame unit normals, 0 = none
@@ -117,7 +118,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                    threshold: float = DEFAULT_THRESHOLD, clamp: float = DEFAULT_CLAMP, every: int = 1,
                    segments: Sequence[str] | None = None, shard: tuple[int, int] | None = None,
                    rotation: str = "official", scale: float = 1.0, body_model=None, model_path=None,
-                   flat_hand_mean: bool = True, progress: bool = True) -> RenderSummary:
+                   flat_hand_mean: bool = True, appearance=None, progress: bool = True) -> RenderSummary:
     """Render ``views`` x ``modalities`` (+ contact) of a TRUMANS release into ``out``.
 
     Args:
@@ -140,6 +141,9 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
             ``$TRUMANS_VISION_BODY_MODELS``, else the mannequins).
         flat_hand_mean: read the released hand poses relative to the flat hand (True, the official
             Blender add-on and the data; see docs/DESIGN.md) or to the model's mean hand (False).
+        appearance: a :class:`~trumans_vision.renderers.appearance.AppearanceOptions` (textured scenes,
+            body palette / texture, room light) for the RGB of the non-follow views; None or the defaults
+            render flat Lambert colours as before. Recorded in the manifest (header and per segment).
     """
     import time
 
@@ -188,6 +192,10 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
     header = job_header(release_root, rotation=rotation, view_names=view_names, view_spec=views,
                         modalities=modalities, contact=contact, threshold=threshold, clamp=clamp, every=every,
                         scale=scale, body_model=body_model)
+    if appearance is not None and not appearance.is_default:
+        header["appearance"] = appearance.header()
+    else:
+        appearance = None
     check_header(out, header)
     done_dir = out / "manifest.d"
     todo, skipped = [], []
@@ -221,6 +229,11 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                     size = (int(round(size[0] * scale)), int(round(size[1] * scale)))
                 views_k[name] = type(c)(c.name, K, np.asarray(c.world_to_cam)[local], frames, size)
             sc = load_segment_scene(rel, seg, frames, body_faces, contact=contact, cache=cache)
+            app = None
+            if appearance is not None and "rgb" in modalities:
+                from .appearance import SegmentAppearance
+
+                app = SegmentAppearance.build(appearance, sc, body_model, cache)
             seg_dir = out / seg.name
             remove_stale_temporaries(seg_dir)
             header.setdefault("intrinsics", {})
@@ -242,7 +255,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                     geo = sc.geometry(k, verts[j])
                     rgb_video = (lambda v=video, f=int(fids[k]): v.read(f)) if video is not None else None
                     render_views(geo, views_k, k, modalities, rgb_video, out, seg.name, int(fids[k]),
-                                  torch.from_numpy(geo.faces))
+                                 torch.from_numpy(geo.faces), None if app is None else app.frame(sc, k))
                     if contact:
                         signed_all[k] = np.clip(sc.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
                     written += 1
@@ -254,7 +267,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
             write_segment(seg_dir, views_k, params, frames, fids, signed=signed_all if contact else None,
                           threshold=threshold, clamp=clamp, num_vertices=body_model.num_vertices,
                           pelvis_rest=pelvis, gender=header["gender"])
-            write_segment_entry(out, seg, fids, view_names)
+            write_segment_entry(out, seg, fids, view_names, appearance=None if app is None else app.record())
             merge_manifest(out, header)
             rendered.append(seg.name)
     finally:
