@@ -16,6 +16,8 @@
    * ratios job / (views x raster + contact) (target <= 1.5) and job / peer floor (target <= 2.5).
 2. ``--contact-only``: signed distances ours vs Open3D on the synthetic scene and a denser one.
 3. ``--loader``: ``TrumansFrames`` throughput vs plain OpenCV / OpenImageIO reads of the same files.
+4. ``--texturing``: texturing cost per view (``bench/texture_cost.py``): ego + 2 orbit views through
+   ``outputs.render_views``, textured scene + body palette + room light vs flat Lambert, as a ratio.
 
     python bench/render_job.py [--frames 30] [--every 1] [--threads 2] [--baseline REV] [--device cpu]
 """
@@ -341,9 +343,12 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=2, help="passes over the frames for the kernel timings")
     ap.add_argument("--contact-only", action="store_true", help="only the contact comparison")
     ap.add_argument("--loader", action="store_true", help="also the loader throughput")
+    ap.add_argument("--texturing", action="store_true", help="also the texturing cost per view")
     ap.add_argument("--passes", type=int, default=3, help="loader passes over the rendered set")
     ap.add_argument("--release", default=None, help="use this release instead of synthesising one")
     ap.add_argument("--out", default=None, help="output folder (default: a temporary folder)")
+    ap.add_argument("--scene-textures", default=None,
+                    help="textured twins for the texturing cost (default: generated for the synthetic release)")
     args = ap.parse_args()
     import sys
 
@@ -408,6 +413,16 @@ def main() -> None:
         render_release(release, out_rgb, views="follow,ego", modalities=("rgb", "depth", "seg"), contact=True,
                        every=4, progress=False)
         bench_loader(out_rgb, args.passes)
+    if args.texturing:
+        from texture_cost import bench_texturing  # bench/texture_cost.py (this folder)
+
+        from trumans_vision.synthetic.textures import write_synth_textures
+
+        if args.scene_textures or not args.release:
+            tex = Path(args.scene_textures) if args.scene_textures else base / "textures"
+            if not args.scene_textures:
+                write_synth_textures(release, tex)
+            bench_texturing(release, tex, frames=4, repeats=2)
 
 
 if __name__ == "__main__":

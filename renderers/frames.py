@@ -87,10 +87,12 @@ class SegmentRenderer:
         return np.concatenate(verts) if len(verts) > 1 else verts[0]
 
     # --------------------------------------------------------------------------------------- views
-    def render(self, k: int, fid: int, body_vertices: torch.Tensor, rgb_video=None) -> None:
+    def render(self, k: int, fid: int, body_vertices: torch.Tensor, rgb_video=None, appearance=None) -> None:
         """Render frame ``k`` (index into the segment's rendered frames, release frame id ``fid``) with the
         posed body ``body_vertices`` (V, 3) float32 world m, writing the missing modality files;
-        ``rgb_video``: a callable giving the follow view's video frame (H, W, 3) uint8 RGB, or None."""
+        ``rgb_video``: a callable giving the follow view's video frame (H, W, 3) uint8 RGB, or None;
+        ``appearance``: a :class:`~trumans_vision.renderers.appearance.FrameAppearance` for the non-follow
+        RGB (None: flat Lambert); depth, seg and normals never depend on it."""
         from trumans_vision.io import write_exr, write_png16
 
         from .raster import rasterize
@@ -110,16 +112,20 @@ class SegmentRenderer:
             size = tuple(int(x) for x in cam.image_size)
             frags = rasterize(v_cam, faces, self._K[name], image_size=size)
             shaded = "rgb" in todo and not (name == "follow" and rgb_video is not None)
-            normals = pixel_normals(frags, v_cam, faces) if (shaded or "normal" in todo) else None
+            lambert = shaded and appearance is None
+            normals = pixel_normals(frags, v_cam, faces) if (lambert or "normal" in todo) else None
             for m in todo:
                 path = frame_file(self.out, seg, name, m, fid)
                 if path.parent not in self._dirs:
                     path.parent.mkdir(parents=True, exist_ok=True)
                     self._dirs.add(path.parent)
                 if m == "rgb":
-                    if shaded:
+                    if lambert:
                         rgb = shade_lambert(frags, v_cam, faces, face_colors=cols, normals=normals)
                         rgb = rgb.permute(1, 2, 0).cpu().numpy()
+                    elif shaded:
+                        rgb = appearance.shade(frags, v_cam, faces, self._K[name], T[:3, :3]).permute(1, 2, 0)
+                        rgb = rgb.cpu().numpy()
                     else:
                         rgb = rgb_video()
                         h, w = size

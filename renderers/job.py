@@ -14,7 +14,8 @@ Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on dis
                                         float32 world frame, cam.<view>.world_to_cam (T, 4, 4), frame_ids,
                                         frames; meta.json: K / image size per view, pelvis_rest, gender
     <out>/<seg>/<view>/instances.json   instance id -> {"name", "class"}
-    <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded
+    <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded (flat
+                                                  colours, or textures / palettes / room light: .appearance)
     <out>/<seg>/<view>/depth/<frame_id:06d>.exr   float32 metres along camera z, 0 = none
     <out>/<seg>/<view>/seg/<frame_id:06d>.png     uint16 instance ids, 0 = background
     <out>/<seg>/<view>/normal/<frame_id:06d>.exr  float16 (H, W, 3) camera-frame unit normals, 0 = none
@@ -97,9 +98,9 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
                    modalities: Sequence[str] = ("rgb", "depth", "seg"), contact: bool = True,
                    threshold: float = DEFAULT_THRESHOLD, clamp: float = DEFAULT_CLAMP, every: int = 1,
                    segments: Sequence[str] | None = None, shard: tuple[int, int] | None = None,
-                   rotation: str = "official", scale: float = 1.0, body_model=None,
-                   progress: bool = True, device: str | torch.device = "cpu", writers: int = 2,
-                   body_chunk: int = 16) -> RenderSummary:
+                   rotation: str = "official", scale: float = 1.0, body_model=None, model_path=None,
+                   flat_hand_mean: bool = True, appearance=None, progress: bool = True,
+                   device: str | torch.device = "cpu", writers: int = 2, body_chunk: int = 16) -> RenderSummary:
     """Render ``views`` x ``modalities`` (+ contact) of a TRUMANS release into ``out``.
 
     Args:
@@ -116,7 +117,16 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
         rotation: chair-matrix reading passed to TrumansRelease.
         scale: image scale for every view (K scaled, image size rounded; the follow video frame is
             resized with area averaging), e.g. 0.25 for quick previews and tests.
-        body_model: a ``trumans_vision.body.BodyModel`` (default MALE SMPL-X, as the official code).
+        body_model: a ``trumans_vision.body.BodyModel`` (default MALE SMPL-X, as the official code,
+            from ``model_path`` and with ``flat_hand_mean``); it poses the body, gives the follow and
+            ego cameras their rest joints, and is recorded in the manifest.
+        model_path: SMPL-X model file or folder for the default body model (else
+            ``$TRUMANS_VISION_BODY_MODELS``, else the mannequins).
+        flat_hand_mean: read the released hand poses relative to the flat hand (True, the official
+            Blender add-on and the data; see docs/DESIGN.md) or to the model's mean hand (False).
+        appearance: a :class:`~trumans_vision.renderers.appearance.AppearanceOptions` (textured scenes,
+            body palette / texture, room light) for the RGB of the non-follow views; None or the defaults
+            render flat Lambert colours as before. Recorded in the manifest (header and per segment).
         device: where body posing, rasterization, shading and contact run (``"cpu"``, ``"cuda"``, ...).
         writers: writer threads for encoding + fsync (0: write inline).
         body_chunk: frames posed per body-model call.
@@ -166,7 +176,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
     if body_model is None:
         from trumans_vision.body import BodyModel
 
-        body_model = BodyModel("smplx", gender="male")
+        body_model = BodyModel("smplx", gender="male", model_path=model_path, flat_hand_mean=flat_hand_mean)
     pose_model = body_model                    # cameras use body_model where it is; posing runs on device
     if body_model.device != device:
         import copy
@@ -176,6 +186,10 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
     header = job_header(release_root, rotation=rotation, view_names=view_names, view_spec=views,
                         modalities=modalities, contact=contact, threshold=threshold, clamp=clamp, every=every,
                         scale=scale, body_model=body_model)
+    if appearance is not None and not appearance.is_default:
+        header["appearance"] = appearance.header()
+    else:
+        appearance = None
     check_header(out, header)
     done_dir = out / "manifest.d"
     todo, skipped = [], []
@@ -199,7 +213,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
             for seg, frames in plans:
                 written += _render_segment(rel, seg, frames, out, header, view_specs, view_names, modalities,
                                            contact, threshold, clamp, scale, body_model, pose_model, body_faces,
-                                           pelvis, cache, pool, device, body_chunk, bar)
+                                           pelvis, cache, pool, device, body_chunk, bar, appearance)
                 rendered.append(seg.name)
     finally:
         bar.close()
@@ -214,7 +228,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
 
 def _render_segment(rel, seg, frames, out, header, view_specs, view_names, modalities, contact, threshold, clamp,
                     scale, body_model, pose_model, body_faces, pelvis, cache, pool, device, body_chunk,
-                    bar) -> int:
+                    bar, appearance=None) -> int:
     """Render one segment's frames, then (all its files written) its contact / body arrays and its
     ``manifest.d`` entry. Returns the number of frames rendered."""
     from trumans_vision.cameras import cameras_for_views
@@ -235,6 +249,11 @@ def _render_segment(rel, seg, frames, out, header, view_specs, view_names, modal
             size = (int(round(size[0] * scale)), int(round(size[1] * scale)))
         views_k[name] = type(c)(c.name, K, np.asarray(c.world_to_cam)[local], frames, size)
     sc = load_segment_scene(rel, seg, frames, body_faces, contact=contact, cache=cache)
+    app = None
+    if appearance is not None and "rgb" in modalities:
+        from .appearance import SegmentAppearance
+
+        app = SegmentAppearance.build(appearance, sc, body_model, cache)
     seg_dir = out / seg.name
     remove_stale_temporaries(seg_dir)
     header.setdefault("intrinsics", {})
@@ -254,7 +273,8 @@ def _render_segment(rel, seg, frames, out, header, view_specs, view_names, modal
                 for j in range(len(verts)):
                     k = a + j
                     rgb_video = (lambda v=video, f=int(fids[k]): v.read(f)) if video is not None else None
-                    renderer.render(k, int(fids[k]), verts[j], rgb_video)
+                    renderer.render(k, int(fids[k]), verts[j], rgb_video,
+                                    None if app is None else app.frame(sc, k))
                     if contact:
                         signed_all[k] = np.clip(renderer.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
                     bar.update(1)
@@ -265,6 +285,6 @@ def _render_segment(rel, seg, frames, out, header, view_specs, view_names, modal
     write_segment(seg_dir, views_k, params, frames, fids, signed=signed_all if contact else None,
                   threshold=threshold, clamp=clamp, num_vertices=body_model.num_vertices,
                   pelvis_rest=pelvis, gender=header["gender"])
-    write_segment_entry(out, seg, fids, view_names)
+    write_segment_entry(out, seg, fids, view_names, appearance=None if app is None else app.record())
     merge_manifest(out, header)
     return len(frames)

@@ -2,9 +2,10 @@
 synthetic release, except for the deliberate changes listed in CHANGES.
 
 ``golden/job_digests.json``: digests written by ``tests/renderers/golden/job_digests.py`` with main at
-7088156 (issue-10 layout, issue-11 format v2, none of the issue-12 work; earlier bases: e8f4b05 and
-c24409c gave the same frame files, only the per-segment arrays' format and the float64 rounding of some
-camera poses moved). ``golden/job_digests_changed.json``:
+cc9a096 (issue-10 layout, issue-11 format v2, issue-13/15 manifest keys, none of the issue-12 work; earlier
+bases e8f4b05, c24409c and 7088156 gave the same frame files; only the per-segment arrays' format, the
+manifest keys and the float64 rounding of some camera poses moved). Re-generate it there when main
+changes the outputs. ``golden/job_digests_changed.json``:
 the new digests of the files a deliberate change touched, nothing else."""
 
 from __future__ import annotations
