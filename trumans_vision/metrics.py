@@ -337,6 +337,10 @@ def geodesic_errors(pred_prob, gt, *, faces=None, vertices=None, matrix=None, me
     FP = mean over predicted vertices of the distance to the nearest GT vertex; FN = mean over GT
     vertices of the distance to the nearest predicted vertex. An empty GT set means all vertices are
     GT columns (FP = 0); an empty prediction means all vertices are prediction rows (FN = 0).
+    With ``"edges"`` and ``"exact"`` only the body surface counts (the largest connected piece of
+    the mesh, :func:`~trumans_vision.contact.geodesic.body_surface`): vertices no surface path
+    reaches (SMPL-X eyeballs, vertices on no face) are left out of both sets, so the errors stay
+    finite; on a one-piece mesh (SMPL) nothing changes.
 
     ``method`` (see :mod:`trumans_vision.contact.geodesic`): ``"matrix"`` reads ``matrix`` ((V, V)
     array, or a ``.npy`` / ``.npz`` file in the DECO / BSTRO layout, memory-mapped) and equals DECO's
@@ -347,6 +351,7 @@ def geodesic_errors(pred_prob, gt, *, faces=None, vertices=None, matrix=None, me
     """
     from trumans_vision.contact.geodesic import (
         METHODS,
+        body_surface,
         exact_geodesic,
         load_distance_matrix,
         mesh_graph,
@@ -381,6 +386,9 @@ def geodesic_errors(pred_prob, gt, *, faces=None, vertices=None, matrix=None, me
     pn, gn = p.cpu().numpy(), g.cpu().numpy()
     fp, fn = np.zeros(n), np.zeros(n)
     every = np.ones(nv, dtype=bool)
+    if field is not None:  # graph / surface methods: only the body surface counts (see the docstring)
+        every = body_surface(faces, nv)
+        pn, gn = pn & every, gn & every
     for i in range(n):
         rows = pn[i] if pn[i].any() else every
         cols = gn[i] if gn[i].any() else every

@@ -263,3 +263,37 @@ def test_matrix_path_equals_deco_det_error_metric():
     np.testing.assert_allclose(fp, want_fp.numpy(), rtol=1e-6, atol=1e-7)
     np.testing.assert_allclose(fn, want_fn.numpy(), rtol=1e-6, atol=1e-7)
     assert (want_fp.numpy()[[0, 1, 5]] > 0).all()
+
+
+def test_errors_count_only_the_body_surface():
+    """Pieces no surface path reaches (SMPL-X eyeballs, vertices on no face) are left out of both sets.
+
+    Before, an empty prediction on SMPL-X made every vertex a prediction row, the eyeballs included,
+    and the FP error was inf. Hand values: on the flat grid the exact distance is the straight line,
+    the edge distance the Floyd-Warshall path.
+    """
+    from trumans_vision.contact.geodesic import body_surface
+
+    faces, verts = grid()
+    more = np.vstack([verts, [[5, 5, 5], [6, 5, 5], [5, 6, 5], [9, 9, 9]]])  # a separate triangle + a lone vertex
+    f2 = np.vstack([faces, [[16, 17, 18]]])
+    assert body_surface(f2, 20).tolist() == [True] * 16 + [False] * 4
+    euclid0 = np.linalg.norm(verts - verts[0], axis=1)
+    edges0 = floyd_warshall(faces, verts)[0]
+    gt = np.zeros((3, 20))
+    gt[:, 0] = 1
+    pred = np.zeros((3, 20))
+    pred[1, 17] = 1  # only on the separate piece: counts as an empty prediction
+    pred[2, [5, 17, 19]] = 1  # vertex 5 (0.1 m, 0.1 m) counts, 17 and 19 do not
+    for method, dist0 in (("exact", euclid0), ("edges", edges0)):
+        fp, fn = geodesic_errors(pred, gt, faces=f2, vertices=more, method=method)
+        assert np.isfinite(fp).all() and np.isfinite(fn).all()
+        np.testing.assert_allclose(fp[:2], dist0.mean(), atol=1e-9)  # all 16 surface vertices are rows
+        np.testing.assert_allclose(fn[:2], 0.0)
+        np.testing.assert_allclose([fp[2], fn[2]], [dist0[5], dist0[5]], atol=1e-9)
+    # GT only off the surface reads as empty GT: FP = 0 by DECO's rule
+    gt_off = np.zeros((1, 20))
+    gt_off[0, 18] = 1
+    fp, fn = geodesic_errors(pred[2:], gt_off, faces=f2, vertices=more, method="exact")
+    np.testing.assert_allclose(fp, 0.0)
+    np.testing.assert_allclose(fn, np.linalg.norm(verts - verts[5], axis=1).mean(), atol=1e-9)

@@ -33,8 +33,8 @@ from scipy.sparse import csgraph
 
 from trumans_vision._checks import check_file, check_shape
 
-__all__ = ["METHODS", "mesh_graph", "nearest_source_distance", "all_pairs_geodesic", "load_distance_matrix",
-           "ExactGeodesic", "exact_geodesic"]
+__all__ = ["METHODS", "mesh_graph", "body_surface", "nearest_source_distance", "all_pairs_geodesic",
+           "load_distance_matrix", "ExactGeodesic", "exact_geodesic"]
 
 METHODS = ("edges", "exact", "matrix")
 
@@ -66,6 +66,30 @@ def mesh_graph(faces, vertices) -> sp.csr_matrix:
     g = sp.coo_matrix((np.concatenate([w, w]), (np.concatenate([e[:, 0], e[:, 1]]),
                                                 np.concatenate([e[:, 1], e[:, 0]]))), shape=(n, n))
     return g.tocsr()
+
+
+def body_surface(faces, num_vertices: int) -> np.ndarray:
+    """(V,) bool: the vertices of the largest connected piece of the mesh (the body surface).
+
+    SMPL-X's eyeballs are separate closed pieces and some of its vertices lie on no face (in the
+    mannequin, 15 inside the head): no path on the surface reaches them from the body, so geodesic
+    errors on a graph or surface method count only this piece. faces: (F, 3) integer vertex ids.
+    Ties between equally large pieces go to the one with the smallest vertex id.
+    """
+    check_shape("faces", faces, (None, 3))
+    f = _np(faces).astype(np.int64)
+    n = int(num_vertices)
+    if f.size and (f.min() < 0 or f.max() >= n):
+        raise ValueError(f"faces: expected vertex ids in [0, {n}), got [{f.min()}, {f.max()}]")
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    g = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
+    _, label = csgraph.connected_components(g, directed=False)
+    used = np.zeros(n, bool)
+    used[f.reshape(-1)] = True
+    if not used.any():
+        return used
+    sizes = np.bincount(label[used], minlength=label.max() + 1)
+    return used & (label == int(np.argmax(sizes)))
 
 
 def nearest_source_distance(graph: sp.csr_matrix, sources) -> np.ndarray:
