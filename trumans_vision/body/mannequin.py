@@ -1,5 +1,9 @@
 """Mannequins: deterministic stand-ins for the licensed SMPL-X and SMPL files, in their official layouts.
 
+Length (~620 lines, over the ~500 guide): the SMPL-X and SMPL generators share every step
+(skeleton, skinning, shape space, file layout) and the cache key hashes this file's source, so it
+stays one module.
+
 ``generate(model_type, gender)`` builds the arrays; :func:`write_mannequins` writes the six files as
 ``smplx.create`` expects them (``<dir>/smplx/SMPLX_{NEUTRAL,MALE,FEMALE}.npz`` and
 ``<dir>/smpl/SMPL_{NEUTRAL,MALE,FEMALE}.pkl``, a plain pickle of numpy arrays since smplx reads SMPL

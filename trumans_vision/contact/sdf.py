@@ -1,5 +1,8 @@
 """Signed distances from body vertices to scene pieces, and the per-vertex contact labels built on them.
 
+Length (~590 lines, over the ~500 guide): the BVH build, the distance query, the winding-number
+query and the label packing share one private node layout; splitting them would export it.
+
 One definition everywhere (ARCHITECTURE.md, "Contact labels"): ``distance`` = unsigned distance to
 the nearest surface over all pieces; a point is *inside* when the generalized winding number of ONE
 piece exceeds 0.5 there (each piece alone, never the merged soup, never ray parity: an inward-facing
