@@ -6,24 +6,15 @@ import pickle
 
 import numpy as np
 import pytest
-import torch
 
-from tests.fixtures.rendered import copy_as, link_frame, read_segment
+from tests.fixtures.rendered import assert_same, copy_as, link_frame, read_segment, render_quarter
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 
 @pytest.fixture(scope="module")
 def rendered(trumans_synth, tmp_path_factory):
-    from trumans_vision.body import BodyModel
-    from trumans_vision.renderers.job import render_release
-
-    torch.set_num_threads(1)
-    out = tmp_path_factory.mktemp("scale") / "rendered"
-    segs = [s["name"] for s in trumans_synth.segments[:2]]
-    render_release(trumans_synth.root, out, views="follow,ego", modalities=("rgb", "depth", "seg"), every=20,
-                   scale=0.25, segments=segs, body_model=BodyModel("smplx", gender="male"), progress=False)
-    return out
+    return render_quarter(trumans_synth, tmp_path_factory.mktemp("scale") / "rendered", ("rgb", "depth", "seg"), 20)
 
 
 @pytest.fixture(scope="module")
@@ -31,16 +22,6 @@ def both(rendered, tmp_path_factory):
     base = tmp_path_factory.mktemp("versions")
     return copy_as(rendered, base / "v1", 1), copy_as(rendered, base / "v2", 2)
 
-
-def assert_same(a, b, key=""):
-    if isinstance(a, dict):
-        assert set(a) == set(b), key
-        for k in a:
-            assert_same(a[k], b[k], f"{key}.{k}")
-    elif isinstance(a, torch.Tensor):
-        assert a.dtype == b.dtype and a.shape == b.shape and torch.equal(a, b), key
-    else:
-        assert a == b, (key, a, b)
 
 
 def test_v2_arrays_equal_v1_archives(both):

@@ -6,25 +6,15 @@ import json
 
 import numpy as np
 import pytest
-import torch
 
-from tests.fixtures.rendered import copy_as
-from tests.loaders.test_trumans_scale import assert_same
+from tests.fixtures.rendered import assert_same, copy_as, render_quarter
 
 pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 
 @pytest.fixture(scope="module")
 def rendered(trumans_synth, tmp_path_factory):
-    from trumans_vision.body import BodyModel
-    from trumans_vision.renderers.job import render_release
-
-    torch.set_num_threads(1)
-    out = tmp_path_factory.mktemp("migrate") / "rendered"
-    segs = [s["name"] for s in trumans_synth.segments[:2]]
-    render_release(trumans_synth.root, out, views="follow,ego", modalities=("rgb", "seg"), every=20, scale=0.25,
-                   segments=segs, body_model=BodyModel("smplx", gender="male"), progress=False)
-    return out
+    return render_quarter(trumans_synth, tmp_path_factory.mktemp("migrate") / "rendered", ("rgb", "seg"), 20)
 
 
 def test_migrate_gives_the_jobs_v2_files_and_samples(rendered, tmp_path, monkeypatch):
