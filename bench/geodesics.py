@@ -19,41 +19,17 @@ import warnings
 import numpy as np
 
 
-def icosphere(subdiv: int):
-    t = (1 + 5**0.5) / 2
-    v = [[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
-         [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]]
-    f = [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-         [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11],
-         [6, 2, 10], [8, 6, 7], [9, 8, 1]]
-    v = [np.array(x, float) / np.linalg.norm(x) for x in v]
-    for _ in range(subdiv):
-        mids, nf = {}, []
-        for a, b, c in f:
-            ids = []
-            for p, q in ((a, b), (b, c), (c, a)):
-                k = (min(p, q), max(p, q))
-                if k not in mids:
-                    m = v[p] + v[q]
-                    v.append(m / np.linalg.norm(m))
-                    mids[k] = len(v) - 1
-                ids.append(mids[k])
-            ab, bc, ca = ids
-            nf += [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
-        f = nf
-    return np.array(f), np.array(v)
-
-
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--repeat", type=int, default=3)
     args = ap.parse_args()
     from trumans_vision.contact.geodesic import ExactGeodesic, mesh_graph, nearest_source_distance
+    from trumans_vision.contact.sdf import sphere_mesh
 
     print("accuracy on unit icospheres (distance from vertex 0 / great circle)")
     print(f"{'vertices':>8}  {'edges mean':>10}  {'edges max':>9}  {'exact min':>9}  {'exact max':>9}")
     for sub in (2, 3, 4):
-        faces, verts = icosphere(sub)
+        verts, faces = sphere_mesh(subdivisions=sub)
         gc = np.arccos(np.clip(verts @ verts[0], -1, 1))
         far = gc > 1e-9
         e = nearest_source_distance(mesh_graph(faces, verts), np.array([0]))[far] / gc[far]

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from trumans_vision.contact.geodesic import all_pairs_geodesic, load_distance_matrix, mesh_graph
+from trumans_vision.contact.sdf import sphere_mesh
 from trumans_vision.metrics import geodesic_errors
 
 
@@ -94,36 +95,11 @@ def test_errors_bad_input(tmp_path):
 
 
 # ----------------------------------------------------------------------------------------------- sphere
-# geodesic_errors(..., faces, vertices) on icosphere(3) with sphere_labels(642), computed by main at e8f4b05
-EDGES_FP = (1.0184051139145232, 0.4882322262216939, 0.3773938217474958)
-EDGES_FN = (0.6999617130619114, 0.4219411060917564, 0.3749846475549836)
+# geodesic_errors(..., faces, vertices) on sphere_mesh(subdivisions=3) (the unit icosphere, 642 vertices) with
+# sphere_labels(642), computed by main at e8f4b05
+EDGES_FP = (1.2043332037447974, 0.4314705993672945, 0.445492976666251)
+EDGES_FN = (0.8360777831031581, 0.5218348890986302, 0.4882779260775494)
 
-
-def icosphere(subdiv: int):
-    """Unit icosphere: 12 * 4**subdiv ... vertices (162 at 2, 642 at 3), faces outward."""
-    t = (1 + 5**0.5) / 2
-    v = [[-1, t, 0], [1, t, 0], [-1, -t, 0], [1, -t, 0], [0, -1, t], [0, 1, t], [0, -1, -t], [0, 1, -t],
-         [t, 0, -1], [t, 0, 1], [-t, 0, -1], [-t, 0, 1]]
-    f = [[0, 11, 5], [0, 5, 1], [0, 1, 7], [0, 7, 10], [0, 10, 11], [1, 5, 9], [5, 11, 4], [11, 10, 2],
-         [10, 7, 6], [7, 1, 8], [3, 9, 4], [3, 4, 2], [3, 2, 6], [3, 6, 8], [3, 8, 9], [4, 9, 5], [2, 4, 11],
-         [6, 2, 10], [8, 6, 7], [9, 8, 1]]
-    v = [np.array(x, float) / np.linalg.norm(x) for x in v]
-    for _ in range(subdiv):
-        mids, nf = {}, []
-
-        def mid(a, b, mids=mids):
-            k = (min(a, b), max(a, b))
-            if k not in mids:
-                m = v[a] + v[b]
-                v.append(m / np.linalg.norm(m))
-                mids[k] = len(v) - 1
-            return mids[k]
-
-        for a, b, c in f:
-            ab, bc, ca = mid(a, b), mid(b, c), mid(c, a)
-            nf += [[a, ab, ca], [b, bc, ab], [c, ca, bc], [ab, bc, ca]]
-        f = nf
-    return np.array(f), np.array(v)
 
 
 def great_circle(verts):
@@ -143,13 +119,13 @@ def sphere_labels(n_vert, seed=1):
 def test_exact_geodesics_within_one_percent_of_great_circle():
     from trumans_vision.contact.geodesic import exact_geodesic
 
-    faces, verts = icosphere(3)
+    verts, faces = sphere_mesh(subdivisions=3)
     assert len(verts) == 642
     gc = great_circle(verts)
     ex = exact_geodesic(faces, verts)
     for src in (0, 100, 641):
         d = ex.nearest_source_distance(np.array([src]))
-        far = gc[src] > 1e-9
+        far = np.arange(len(verts)) != src  # every vertex but the source
         ratio = d[far] / gc[src][far]
         assert 0.99 < ratio.min() and ratio.max() < 1.01, (ratio.min(), ratio.max())
         assert d[src] == 0.0
@@ -160,12 +136,12 @@ def test_exact_geodesics_within_one_percent_of_great_circle():
     np.testing.assert_allclose(got, want, rtol=0.01, atol=1e-6)
     # the edge graph is 5-10% longer than the surface at this resolution (why "exact" exists)
     edges = all_pairs_geodesic(faces, verts)[0]
-    far = gc[0] > 1e-9
+    far = np.arange(len(verts)) != 0
     assert 1.05 < np.mean(edges[far] / gc[0][far]) < 1.10
 
 
 def test_exact_errors_match_great_circle_brute_force():
-    faces, verts = icosphere(3)
+    verts, faces = sphere_mesh(subdivisions=3)
     pred, gt = sphere_labels(len(verts))
     want_fp, want_fn = brute_errors(great_circle(verts), pred, gt)
     fp, fn = geodesic_errors(pred, gt, faces=faces, vertices=verts, method="exact")
@@ -193,7 +169,7 @@ def test_exact_on_grid_is_euclidean_and_separate_components_are_inf():
 
 def test_edges_keep_their_values_on_the_sphere():
     """Pinned from the code before "exact" existed (main at e8f4b05): the edge path is unchanged."""
-    faces, verts = icosphere(3)
+    verts, faces = sphere_mesh(subdivisions=3)
     pred, gt = sphere_labels(len(verts))
     fp, fn = geodesic_errors(pred, gt, faces=faces, vertices=verts)
     fp2, fn2 = geodesic_errors(pred, gt, faces=faces, vertices=verts, method="edges")
