@@ -112,20 +112,20 @@ def segment_object_poses(release, segment, frames, *, chairs: bool = True,
     if chairs:
         names = release.object_list
         flags = np.asarray(release.array("object_flag")[frames]).reshape(len(frames), -1)
-        for idx in np.flatnonzero((flags >= 0).any(0)):
+        cols = np.flatnonzero((flags >= 0).any(0))
+        poses = {int(idx): np.tile(np.eye(4), (len(frames), 1, 1)) for idx in cols}
+        for k in np.flatnonzero((flags >= 0).any(1)):  # one read of each frame's chairs
+            for chair in release.chairs(int(frames[k]), strict=True):
+                poses[chair.index][k] = chair.transform
+        for idx in cols:
             name = names[idx]
-            poses = np.tile(np.eye(4), (len(frames), 1, 1))
-            present = flags[:, idx] >= 0
-            for k in np.flatnonzero(present):
-                chair = next(c for c in release.chairs(int(frames[k]), strict=True) if c.index == idx)
-                poses[k] = chair.transform
-            out.append(ObjectPoses(name, "chair", "chair", poses, present,
+            out.append(ObjectPoses(name, "chair", "chair", poses[int(idx)], flags[:, idx] >= 0,
                                    release.path("Object_chairs", "Object_mesh", f"{name}.obj")))
     if tracks:
         pose_file = release.path("Object_all", "Object_pose", f"{segment.base}.npy")
         if pose_file.is_file():
             fid = np.asarray(release.array("frame_id")[frames], dtype=np.int64)
-            for name, tr in sorted(release.object_tracks(segment.base).items()):
+            for name, tr in sorted(release.cached_object_tracks(segment.base).items()):
                 if len(fid) and (fid.min() < 0 or fid.max() >= len(tr.location)):
                     raise DataError(f"{pose_file}: track of {name!r} has {len(tr.location)} frames, segment "
                                     f"{segment.name} needs frame_id {int(fid.max())}")

@@ -363,7 +363,8 @@ class TrumansRelease:
             cache[(kind, name)] = self.chair_mesh(name) if kind == "chair" else self.object_mesh(name)
         return cache[(kind, name)]
 
-    def _cached_tracks(self, seg: str) -> dict[str, ObjectTrack]:
+    def cached_object_tracks(self, seg: str) -> dict[str, ObjectTrack]:
+        """:meth:`object_tracks` of ``seg``, read once per reader (the posing path asks for them per frame)."""
         cache = self.__dict__.setdefault("_track_cache", {})
         if seg not in cache:
             cache[seg] = self.object_tracks(seg)
