@@ -431,11 +431,9 @@ def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: 
         raise ValueError(f"app: appearance has {len(col)} faces, the frame's soup {faces.shape[0]}")
     albedo = shade_albedo(frags, cuv, mat, col, app.textures, vertices_cam=vertices_cam, faces=faces, K=K)
     if normals is None:                                                      # as shade_lambert's smooth normals
-        from .raster import interpolate
-        from .shading import vertex_normals
+        from .shading import pixel_normals
 
-        normals = torch.nn.functional.normalize(interpolate(vertex_normals(vertices_cam, faces), faces, frags),
-                                                dim=-1, eps=1e-20)
+        normals = pixel_normals(frags, vertices_cam, faces)
     n = normals
     if app.lighting is None:
         inten = 0.3 + 0.7 * n[..., 2].abs()

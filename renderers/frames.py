@@ -113,7 +113,7 @@ class SegmentRenderer:
             frags = rasterize(v_cam, faces, self._K[name], image_size=size)
             shaded = "rgb" in todo and not (name == "follow" and rgb_video is not None)
             lambert = shaded and appearance is None
-            normals = pixel_normals(frags, v_cam, faces) if (lambert or "normal" in todo) else None
+            normals = pixel_normals(frags, v_cam, faces) if (shaded or "normal" in todo) else None
             for m in todo:
                 path = frame_file(self.out, seg, name, m, fid)
                 if path.parent not in self._dirs:
@@ -124,7 +124,8 @@ class SegmentRenderer:
                         rgb = shade_lambert(frags, v_cam, faces, face_colors=cols, normals=normals)
                         rgb = rgb.permute(1, 2, 0).cpu().numpy()
                     elif shaded:
-                        rgb = appearance.shade(frags, v_cam, faces, self._K[name], T[:3, :3]).permute(1, 2, 0)
+                        rgb = appearance.shade(frags, v_cam, faces, self._K[name], T[:3, :3],
+                                               normals=normals).permute(1, 2, 0)
                         rgb = rgb.cpu().numpy()
                     else:
                         rgb = rgb_video()
