@@ -17,7 +17,7 @@
 2. ``--contact-only``: signed distances ours vs Open3D on the synthetic scene and a denser one.
 3. ``--loader``: ``TrumansFrames`` throughput vs plain OpenCV / OpenImageIO reads of the same files.
 4. ``--texturing``: texturing cost per view (``bench/texture_cost.py``): ego + 2 orbit views through
-   ``outputs.render_views``, textured scene + body palette + room light vs flat Lambert, as a ratio.
+   ``frames.SegmentRenderer.render``, textured scene + body palette + room light vs flat Lambert, as a ratio.
 
     python bench/render_job.py [--frames 30] [--every 1] [--threads 2] [--baseline REV] [--device cpu]
 """

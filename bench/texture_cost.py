@@ -1,6 +1,6 @@
 """Cost of appearance per rendered view: textured scene + body palette + room light vs flat Lambert.
 
-Times the job's own per-frame call (``renderers.outputs.render_views``: rasterize every view, shade,
+Times the job's own per-frame call (``renderers.frames.SegmentRenderer.render``: rasterize every view, shade,
 write the files) on frames of one segment, for the ego and two orbit views, with and without a
 :class:`~trumans_vision.renderers.appearance.FrameAppearance`; A/B calls interleaved frame by frame so
 a busy machine slows both alike; medians of milliseconds per view and their ratio (target <= 1.3).
@@ -30,7 +30,7 @@ def bench_texturing(release: Path, textures: Path, *, frames: int = 6, repeats: 
     from trumans_vision.cameras import cameras_for_views, parse_views
     from trumans_vision.release import TrumansRelease
     from trumans_vision.renderers.appearance import AppearanceOptions, SegmentAppearance
-    from trumans_vision.renderers.outputs import render_views
+    from trumans_vision.renderers.frames import SegmentRenderer
     from trumans_vision.renderers.scene import load_segment_scene
 
     rel = TrumansRelease(release)
@@ -57,16 +57,16 @@ def bench_texturing(release: Path, textures: Path, *, frames: int = 6, repeats: 
         for mods in (("rgb", "depth", "seg"), ("rgb",)):
             ms = {"flat": [], "textured": []}
             for r in range(repeats + 1):
+                jobs = {label: SegmentRenderer(sc, views, mods, tmp / f"{label}_{r}") for label in ms}
                 for k in range(len(fr)):
-                    geo = sc.geometry(k, verts[k])
-                    faces = torch.from_numpy(geo.faces)
+                    body = torch.from_numpy(verts[k])
                     for label, look in (("flat", None), ("textured", app.frame(sc, k))):
-                        d = tmp / f"{label}_{r}_{k}"
                         t = time.perf_counter()
-                        render_views(geo, views, k, mods, None, d, seg.name, int(k), faces, look)
+                        jobs[label].render(k, int(k), body, None, look)
                         if r:                                   # repeat 0 warms caches up
                             ms[label].append((time.perf_counter() - t) * 1000 / len(views))
-                        shutil.rmtree(d)
+                for label in ms:
+                    shutil.rmtree(tmp / f"{label}_{r}")
             key = "+".join(mods)
             out[key] = statistics.median(ms["textured"]) / statistics.median(ms["flat"])
             h, w = next(iter(views.values())).image_size

@@ -11,13 +11,12 @@ import zipfile
 from pathlib import Path
 
 import numpy as np
-import torch
 
 from trumans_vision.contact.sdf import pack_labels
 
 from .manifest import write_json
 
-__all__ = ["MODALITIES", "JPEG_QUALITY", "frame_file", "save_npz", "render_views", "write_view_files",
+__all__ = ["MODALITIES", "JPEG_QUALITY", "frame_file", "save_npz", "write_view_files",
            "write_segment", "remove_stale_temporaries"]
 
 MODALITIES = ("rgb", "depth", "seg", "normal")
@@ -44,53 +43,6 @@ def save_npz(path: Path, **arrays) -> Path:
     with atomic_write(path) as tmp:
         tmp.write_bytes(buf.getvalue())
     return Path(path)
-
-
-def render_views(geo, views: dict, k: int, modalities, rgb_video, out, seg, fid, torch_faces, appearance=None):
-    """Rasterize frame ``k`` in every view and write the modalities whose files are missing. ``appearance``:
-    a :class:`~trumans_vision.renderers.appearance.FrameAppearance` for the non-follow RGB (None: flat
-    Lambert); depth, seg and normals never depend on it."""
-    import cv2
-
-    from trumans_vision.io import atomic_write, write_exr, write_png16
-    from trumans_vision.renderers import rasterize
-    from trumans_vision.renderers.shading import normal_map, segmentation_image, shade_lambert
-
-    v_world = torch.from_numpy(geo.vertices.astype(np.float32))
-    inst = torch.from_numpy(geo.face_instance)
-    cols = torch.from_numpy(geo.face_colors)
-    for name, cam in views.items():
-        todo = [m for m in modalities if not frame_file(out, seg, name, m, fid).is_file()]
-        if not todo:
-            continue
-        T = torch.from_numpy(cam.world_to_cam[k].astype(np.float32))
-        v_cam = v_world @ T[:3, :3].T + T[:3, 3]
-        K = torch.from_numpy(np.asarray(cam.K, np.float32))
-        frags = rasterize(v_cam, torch_faces, K, image_size=tuple(cam.image_size))
-        for m in todo:
-            path = frame_file(out, seg, name, m, fid)
-            path.parent.mkdir(parents=True, exist_ok=True)
-            if m == "rgb":
-                if name == "follow" and rgb_video is not None:
-                    rgb = rgb_video()
-                    h, w = (int(x) for x in cam.image_size)
-                    if rgb.shape[:2] != (h, w):
-                        rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
-                elif appearance is not None:
-                    rgb = appearance.shade(frags, v_cam, torch_faces, K, T[:3, :3]).permute(1, 2, 0).numpy()
-                else:
-                    rgb = shade_lambert(frags, v_cam, torch_faces, face_colors=cols).permute(1, 2, 0).numpy()
-                with atomic_write(path) as tmp:
-                    if not cv2.imwrite(str(tmp), cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR),
-                                       [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
-                        raise OSError(f"{path}: cannot write JPEG")
-            elif m == "depth":
-                write_exr(path, frags.depth.numpy().astype(np.float32))
-            elif m == "seg":
-                write_png16(path, segmentation_image(inst, frags).numpy().astype(np.uint16))
-            elif m == "normal":
-                n = normal_map(frags, v_cam, torch_faces).permute(1, 2, 0).numpy()
-                write_exr(path, n, half=True)
 
 
 def write_view_files(seg_dir: Path, views: dict, frames, frame_ids, instances: dict) -> None:
