@@ -112,7 +112,7 @@ def export_coco(root: str | Path, out: str | Path, *, views: Sequence[str] | Non
         raise ValueError(f"{root / 'manifest.json'}: no seg modality rendered; COCO export needs instance masks")
     views = tuple(views) if views else tuple(man["views"])
     mods = ("rgb", "seg") + (("depth",) if "depth" in man["modalities"] else ())
-    ds = TrumansFrames(root, views=views, modalities=mods)
+    ds = TrumansFrames(root, views=views, modalities=mods, keypoints=False)  # posed below, COCO-17
     src = ds._source
     tables = [src.instances(s, v) for s in ds.segments for v in views]
     cats = _categories(tables)

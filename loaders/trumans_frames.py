@@ -67,7 +67,6 @@ from .trumans_store import SMPLX_BLOCKS, FileSource, FrameIndex, Row, open_sourc
 __all__ = ["TrumansFrames"]
 
 SPLITS = ("all", "train", "val")
-_SMPLX_BLOCKS = SMPLX_BLOCKS
 
 
 @functools.lru_cache(maxsize=4)
@@ -266,7 +265,7 @@ class TrumansFrames(Dataset):
         from trumans_vision.geometry import move_body_to_camera
 
         j0 = np.asarray(row.pelvis_rest, np.float64)
-        params = {k: np.asarray(row.body[k], np.float32) for k in _SMPLX_BLOCKS if k in row.body}
+        params = {k: np.asarray(row.body[k], np.float32) for k in SMPLX_BLOCKS if k in row.body}
         f64 = lambda x: torch.from_numpy(np.asarray(x, np.float64))  # noqa: E731
         go, tr = move_body_to_camera(f64(params["global_orient"]), f64(params["transl"]), f64(T_wc), f64(j0))
         params["global_orient"], params["transl"] = go.numpy().astype(np.float32), tr.numpy().astype(np.float32)

@@ -35,11 +35,10 @@ import numpy as np
 
 from trumans_vision._checks import DataError
 
-from .trumans_store import SHARDS_FORMAT, FileSource, row_to_npz
+from .trumans_store import MEMBER_OF, SHARDS_FORMAT, FileSource, row_to_npz
 
 __all__ = ["pack_rendered", "PackSummary", "parse_size", "MEMBER_OF"]
 
-MEMBER_OF = {"rgb": "jpg", "depth": "depth.exr", "seg": "seg.png", "normal": "normal.exr"}
 _OWNER = "trumans"
 
 

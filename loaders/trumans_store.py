@@ -28,12 +28,14 @@ import numpy as np
 
 from trumans_vision._checks import DataError
 
-__all__ = ["FrameIndex", "Row", "FileSource", "ShardSource", "SMPLX_BLOCKS", "EXT", "open_source", "slim_manifest",
-           "SHARDS_FORMAT", "row_to_npz", "row_from_npz"]
+__all__ = ["FrameIndex", "Row", "FileSource", "ShardSource", "SMPLX_BLOCKS", "EXT", "MEMBER_OF", "open_source",
+           "slim_manifest", "SHARDS_FORMAT", "row_to_npz", "row_from_npz"]
 
 SMPLX_BLOCKS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression",
                 "betas", "transl")
 EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
+# tar member extension per modality in a shard (WebDataset keys: <key>.jpg, <key>.depth.exr, ...)
+MEMBER_OF = {"rgb": "jpg", "depth": "depth.exr", "seg": "seg.png", "normal": "normal.exr"}
 SHARDS_FORMAT = "trumans-vision-shards"
 _LRU = 8  # v1: segments whose .npz archives stay loaded per process
 
@@ -227,7 +229,6 @@ class ShardSource:
         from trumans_vision.io.segment_arrays import NpyRows
 
         self.root = Path(root)
-        self.info = info
         self.members = list(info["members"])  # e.g. ["jpg", "depth.exr", "seg.png", "json", "npz"]
         self.shards = [s["name"] for s in info["shards"]]
         self.full = FrameIndex.from_manifest(info["manifest"], sorted(info["manifest"]["segments"]),
@@ -275,7 +276,7 @@ class ShardSource:
     def read(self, seg: str, view: str, t: int, frame_id: int, modality: str) -> tuple[str, bytes]:
         """What the decoders take for a frame file: (name, bytes)."""
         mem = self._members(seg, view, t)
-        ext = {"rgb": "jpg", "depth": "depth.exr", "seg": "seg.png", "normal": "normal.exr"}[modality]
+        ext = MEMBER_OF[modality]
         if ext not in mem:
             raise DataError(f"{mem['_name']}: no {ext} member (modality {modality} not packed)")
         return f"{mem['_name']}.{ext}", mem[ext]
