@@ -17,8 +17,6 @@ nothing about the paper's results (the paper's numbers are quoted next to them o
 from __future__ import annotations
 
 import argparse
-import contextlib
-import io
 import json
 import os
 import platform
@@ -30,7 +28,6 @@ from pathlib import Path
 SHORT = ["--set", "image_size=64", "--set", "train.num_workers=0", "--set", "train.log_every=1",
          "--set", "train.ckpt_every=0", "--set", "train.lr=1e-3", "--set", "eval.batch_size=8", "--no-progress"]
 BATCH = {"mesh_3dpw": 3, "mesh_3dpw_trumans_2to1": 3, "mesh_3dpw_trumans_1to1": 4}
-EVAL = {"mesh": ("3dpw", "3dpw-official"), "contact_rich": ("rich", "bstro"), "contact_damon": ("damon", "deco")}
 PAPER = {
     ("3dpw", "3dpw-official"): "Table 4 (virtual-marker estimator, 3DPW test): 3DPW 101.3 / 88.2 / 54.4 mm "
     "(MPVE / MPJPE / PA-MPJPE); + TRUMANS 2:1 88.8 / 77.2 / 46.4; 1:1 MPVE 78.5, MPJPE 78.5 (PA-MPJPE not recorded "
@@ -40,37 +37,21 @@ PAPER = {
 }
 
 
-def _cli(args: list[str]) -> str:
-    """Run the real CLI in-process; returns its stdout (raises on a non-zero exit)."""
-    from trumans_vision.cli import main
-
-    buf = io.StringIO()
-    with contextlib.redirect_stdout(buf):
-        code = main(args)
-    if code != 0:
-        raise SystemExit(f"trumans-vision {' '.join(args)}: exit {code}")
-    return buf.getvalue()
-
 
 def build_data(out: Path) -> dict[str, Path]:
     """Synthetic TRUMANS (rendered), 3DPW, RICH and DAMON under ``out``; returns the dataset roots."""
-    from trumans_vision.synthetic import synth_release, write_damon, write_pw3d, write_rich
+    from trumans_vision.cli.demo_train import run_cli, write_peers
+    from trumans_vision.synthetic import synth_release, write_rich
 
-    roots = {"3dpw": out / "3DPW", "rich": out / "RICH", "damon": out / "DAMON", "trumans": out / "rendered"}
+    roots = {**write_peers(out), "rich": out / "RICH", "trumans": out / "rendered"}
     if not (roots["trumans"] / "manifest.json").is_file():
         rel = synth_release(out / "Data_release", frames=40, seed=0, overwrite=True)
         seg = rel.segments[0]["name"]
-        _cli(["render", str(rel.root), str(roots["trumans"]), "--views", "follow", "--modalities", "rgb", "--contact",
-              "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"])
-    if not roots["3dpw"].is_dir():
-        write_pw3d(roots["3dpw"], "train")
-        write_pw3d(roots["3dpw"], "test", seed=1)
+        run_cli(["render", str(rel.root), str(roots["trumans"]), "--views", "follow", "--modalities", "rgb",
+                 "--contact", "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"])
     if not roots["rich"].is_dir():
         write_rich(roots["rich"], "train")
         write_rich(roots["rich"], "test", seed=3)
-    if not roots["damon"].is_dir():
-        write_damon(roots["damon"], n=4, file="hot_dca_trainval.npz")
-        write_damon(roots["damon"], n=3, file="hot_dca_test.npz", seed=5)
     return roots
 
 
@@ -94,18 +75,18 @@ def main(argv=None) -> int:
     t_data = time.perf_counter() - t0
     root_args = [a for n, p in roots.items() for a in ("--root", f"{n}={p}")]
     tables: dict[tuple, list] = {}
-    commands, reused, loop_s = [], 0, 0.0
+    from trumans_vision.cli.demo_train import run_cli
+
+    reused, loop_s = 0, 0.0
     for name in list_recipes():
         r = load_recipe(name)
-        key = "mesh" if r["task"] == "mesh" else name.split("_trumans")[0]
-        dataset, protocol = EVAL[key]
+        dataset, protocol = r["eval"]["dataset"], r["eval"]["protocol"]
         run = out / "runs" / name
         bs = BATCH.get(name, 4)
         if not (run / "checkpoint.pt").is_file():
             cmd = ["train", name, "--out", str(run), *root_args, "--set", f"train.steps={args.steps}",
                    "--set", f"train.batch_size={bs}", *SHORT]
-            _cli(cmd)
-            commands.append("trumans-vision " + " ".join(cmd))
+            run_cli(cmd)
         else:
             reused += 1
         loop_s += json.loads((run / "log.jsonl").read_text().splitlines()[-1])["elapsed_s"]
@@ -113,8 +94,7 @@ def main(argv=None) -> int:
         geo = ["--geodesic", r["eval"]["geodesic"]] if r["eval"].get("geodesic") else []
         ecmd = ["eval", str(run / "checkpoint.pt"), "--dataset", dataset, "--protocol", protocol, *geo, *root_args,
                 "--json", str(js), "--no-progress"]
-        _cli(ecmd)
-        commands.append("trumans-vision " + " ".join(ecmd))
+        run_cli(ecmd)
         tables.setdefault((dataset, protocol), []).extend(json.loads(js.read_text()))
     wall = time.perf_counter() - t0
     from trumans_vision.train.eval import format_table
@@ -159,8 +139,8 @@ def render_report(tables, text, args, wall, t_data, load0, load1, reused, loop_s
         "few steps and scores P = R = F1 = 1 with zero geodesic error: the contact rows test the plumbing,",
         "not contact estimation.",
         "The mesh rows are hundreds of millimetres: 30 steps from random weights on 10-30 marker images.",
-        "Geodesic errors on SMPL-X are infinite when a prediction or an empty-set convention reaches the",
-        "vertices no body path connects to (eyeballs; on the mannequin also 15 vertices used by no face).",
+        "Geodesic errors count only the body surface (its largest connected piece): SMPL-X's eyeballs and,",
+        "on the mannequin, the 15 vertices used by no face are left out, so the errors stay finite.",
         "",
     ]
     for (dataset, protocol), t in zip(tables, text):

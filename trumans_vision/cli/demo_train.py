@@ -14,7 +14,7 @@ import io
 import json
 from pathlib import Path
 
-__all__ = ["write_peers", "train_and_evaluate"]
+__all__ = ["write_peers", "run_cli", "train_and_evaluate"]
 
 TINY = "trumans_vision.train.models:TinyEstimator"  # the demo also shows the --model plug-in path
 SMALL = ["--model", TINY, "--set", "image_size=64", "--set", "train.num_workers=0", "--set", "train.log_every=1",
@@ -36,7 +36,8 @@ def write_peers(out: Path) -> dict[str, Path]:
     return roots
 
 
-def _cli(args: list[str]) -> str:
+def run_cli(args: list[str]) -> str:
+    """Run the real CLI in-process; returns its stdout (raises RuntimeError on a non-zero exit)."""
     from trumans_vision.cli import main
 
     buf = io.StringIO()
@@ -59,12 +60,12 @@ def train_and_evaluate(out: Path, rendered: Path, steps: int = 4) -> list[str]:
         root_args = ["--root", f"{dataset}={roots[dataset]}", "--root", f"trumans={rendered}"]
         ckpt = run / "checkpoint.pt"
         if ckpt.is_file() and load_checkpoint(ckpt)["step"] < steps:
-            _cli(["train", name, "--out", str(run), "--resume", "--set", f"train.steps={steps}", *root_args,
+            run_cli(["train", name, "--out", str(run), "--resume", "--set", f"train.steps={steps}", *root_args,
                   "--no-progress"])
         elif not ckpt.is_file():
-            _cli(["train", name, "--out", str(run), "--set", f"train.steps={steps}",
+            run_cli(["train", name, "--out", str(run), "--set", f"train.steps={steps}",
                   "--set", f"train.batch_size={batch}", *root_args, *SMALL])
-        text = _cli(["eval", str(ckpt), "--dataset", dataset, "--protocol", protocol, *root_args,
+        text = run_cli(["eval", str(ckpt), "--dataset", dataset, "--protocol", protocol, *root_args,
                      "--json", str(run / "eval.json"), "--no-progress"])
         tables.append(text.strip())
         json.loads((run / "eval.json").read_text())  # written and readable
