@@ -44,9 +44,10 @@ import torch.nn as nn
 from trumans_vision._checks import check_choice
 from trumans_vision.sample import BODY_SHAPES, NUM_VERTICES
 
+from .recipe import BUILTIN_NAMES
+
 __all__ = ["resolve_class", "build_model", "check_predictions", "BUILTIN_NAMES"]
 
-BUILTIN_NAMES = (None, "", "builtin")
 
 
 def _import_module(mod_name: str, what: str):

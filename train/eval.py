@@ -76,7 +76,7 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
     posing."""
     from tqdm.auto import tqdm
 
-    from trumans_vision.train.contract import build_model, check_predictions
+    from trumans_vision.train.contract import BUILTIN_NAMES, build_model, check_predictions
     from trumans_vision.train.data import RecipeTransform, resolve_loader
     from trumans_vision.train.loop import load_checkpoint, make_body_model, to_device
     from trumans_vision.train.recipe import dataset_root
@@ -106,7 +106,7 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
                                          shuffle=False, num_workers=num_workers)
     margs = dict(recipe["model"].get("args") or {})
     mname = recipe["model"].get("name")
-    if mname in (None, "", "builtin"):
+    if mname in BUILTIN_NAMES:
         margs.pop("backbone_weights", None)  # the checkpoint holds every weight
     model = build_model(task, bmodel, mname, **margs).to(dev)
     model.load_state_dict(ckpt["model"])

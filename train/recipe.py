@@ -25,7 +25,12 @@ import yaml
 from trumans_vision._checks import check_choice
 
 __all__ = ["load_recipe", "apply_overrides", "recipe_dir", "list_recipes", "dataset_root", "env_var",
-           "DEFAULTS", "validate_recipe"]
+           "DEFAULTS", "DEFAULT_SCHEDULE", "BUILTIN_NAMES", "validate_recipe"]
+
+# the learning-rate schedule a recipe gets when it names none (train/schedule.py reads it)
+DEFAULT_SCHEDULE = {"name": "constant", "warmup_steps": 0, "min_lr_ratio": 0.0, "milestones": [], "gamma": 0.1}
+# ``model.name`` values that mean the built-in reference model of the task (train/contract.py)
+BUILTIN_NAMES = (None, "", "builtin")
 
 DEFAULTS: dict = {
     "name": "",
@@ -40,8 +45,7 @@ DEFAULTS: dict = {
     "train": {"steps": 1000, "batch_size": 32, "optimizer": "adamw", "lr": 1e-4, "weight_decay": 1e-4,
               "momentum": 0.9, "seed": 0, "num_workers": 4, "amp": True, "amp_dtype": "bfloat16",
               "log_every": 10, "ckpt_every": 500, "grad_clip": 0.0,
-              "schedule": {"name": "constant", "warmup_steps": 0, "min_lr_ratio": 0.0, "milestones": [],
-                           "gamma": 0.1}},
+              "schedule": copy.deepcopy(DEFAULT_SCHEDULE)},
     "loss": {"rot": 1.0, "betas": 0.01, "joints3d": 5.0, "contact": 1.0, "contact_pos_weight": 1.0},
     "eval": {"dataset": None, "split": "test", "protocol": None, "batch_size": 32, "geodesic": "edges"},
 }
@@ -120,7 +124,9 @@ def validate_recipe(r: dict) -> dict:
         raise ValueError(f"ratios: no weight for dataset {missing[0]!r} (recipe datasets: {', '.join(r['datasets'])})")
     if r.get("epoch_of") is not None and r["epoch_of"] not in r["datasets"]:
         raise ValueError(f"recipe epoch_of: unknown dataset {r['epoch_of']!r}; known: {', '.join(r['datasets'])}")
-    check_choice("recipe eval.geodesic", r["eval"].get("geodesic", "edges"), ("edges", "exact", "matrix"))
+    from trumans_vision.contact.geodesic import METHODS
+
+    check_choice("recipe eval.geodesic", r["eval"].get("geodesic", "edges"), METHODS)
     for key in ("steps", "batch_size"):
         v = r["train"][key]
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
@@ -153,7 +159,7 @@ def load_recipe(recipe: str | Path | Mapping, overrides: Sequence[str] = ()) -> 
         name = p.stem
     r = _merge(DEFAULTS, data)
     m = data.get("model")
-    if isinstance(m, Mapping) and m.get("name") not in (None, "", "builtin"):  # not the built-ins' args
+    if isinstance(m, Mapping) and m.get("name") not in BUILTIN_NAMES:  # not the built-ins' args
         r["model"] = {"name": m["name"], "args": copy.deepcopy(dict(m.get("args") or {}))}
     r["name"] = r.get("name") or name
     r = apply_overrides(r, overrides)

@@ -26,12 +26,13 @@ import torch
 
 from trumans_vision._checks import check_choice
 
+from .recipe import DEFAULT_SCHEDULE
+
 __all__ = ["lr_factor", "lr_at", "build_optimizer", "validate_train", "SCHEDULES", "OPTIMIZERS",
            "DEFAULT_SCHEDULE"]
 
 SCHEDULES = ("constant", "cosine", "step")
 OPTIMIZERS = ("adamw", "sgd")
-DEFAULT_SCHEDULE = {"name": "constant", "warmup_steps": 0, "min_lr_ratio": 0.0, "milestones": [], "gamma": 0.1}
 
 
 def lr_factor(step: int, total: int, schedule: dict) -> float:
