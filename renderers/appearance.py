@@ -330,7 +330,7 @@ class SegmentAppearance:
         for o in sc.objects:
             folder = "Object_chairs" if o.cls == "chair" else "Object_all"
             rel = f"{folder}/Object_mesh/{o.name}.obj"
-            colors = _object_colors(o)
+            colors = o.face_colors()
             objects.append(textured(colors, o.vertices, o.faces, rel, "object"))
         missing = [r for r in info.get("untextured", []) if ("notice", r) not in cache]
         if missing:
@@ -377,11 +377,6 @@ class FrameAppearance:
         return shade_appearance(frags, vertices_cam, faces, K, self.segment, self.present, world_to_cam_R,
                                 normals=normals)
 
-
-def _object_colors(o) -> np.ndarray:
-    from .scene import _COLORS, _face_colors
-
-    return _face_colors(o.colors, o.faces, _COLORS["chair"] if o.cls == "chair" else (0.6, 0.5, 0.4))
 
 
 def _body_part(options, rng, body_model, body_faces, textures, info, cache) -> _Part:

@@ -54,7 +54,6 @@ class SegmentRenderer:
         self.device = torch.device(device)
         self.torch_contact = self.device.type != "cpu" if torch_contact is None else bool(torch_contact)
         self.pool = pool
-        self._scene_v = sc.scene_vertices.astype(np.float32)
         self._soups: dict = {}
         self._K = {n: torch.from_numpy(np.asarray(c.K, np.float32)).to(self.device) for n, c in views.items()}
         self._dirs: set = set()
@@ -76,16 +75,6 @@ class SegmentRenderer:
             self._soups[key] = hit
         return hit
 
-    def _static_vertices(self, k: int) -> np.ndarray:
-        """Scene + posed present objects of frame ``k``, (N, 3) float32 world m (the arithmetic of
-        :meth:`SegmentScene.geometry`)."""
-        verts = [self._scene_v]
-        for o in self.sc.objects:
-            if o.present[k]:
-                T = o.poses[k]
-                verts.append((o.vertices @ T[:3, :3].T + T[:3, 3]).astype(np.float32))
-        return np.concatenate(verts) if len(verts) > 1 else verts[0]
-
     # --------------------------------------------------------------------------------------- views
     def render(self, k: int, fid: int, body_vertices: torch.Tensor, rgb_video=None, appearance=None) -> None:
         """Render frame ``k`` (index into the segment's rendered frames, release frame id ``fid``) with the
@@ -99,7 +88,7 @@ class SegmentRenderer:
         from .shading import normal_map, pixel_normals, segmentation_image, shade_lambert
 
         faces, inst, cols = self._soup(k)
-        static = torch.from_numpy(self._static_vertices(k))
+        static = torch.from_numpy(self.sc.static_vertices(k))
         bv = body_vertices.to(torch.float32)
         v_world = torch.cat([static.to(bv.device), bv]).to(self.device)
         seg = self.sc.segment
@@ -157,11 +146,7 @@ class SegmentRenderer:
             return self.sc.signed_distances(k, body_vertices.cpu().numpy(), clamp=clamp)
         from trumans_vision.contact.torch_sdf import device_piece, signed_distances_torch
 
-        pieces = [device_piece(p, self.device) for p in self.sc.pieces]
-        poses: list = [None] * len(pieces)
-        for o in self.sc.objects:
-            if o.present[k]:
-                pieces.append(device_piece(o.piece, self.device))
-                poses.append(o.poses[k])
+        pieces, poses = self.sc.contact_pieces(k)
+        pieces = [device_piece(p, self.device) for p in pieces]
         d = signed_distances_torch(body_vertices.to(self.device), pieces, poses, clamp=clamp)
         return d.cpu().numpy()

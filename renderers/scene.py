@@ -49,6 +49,10 @@ class SceneObject:
     present: np.ndarray
     piece: MeshPiece | None = None
 
+    def face_colors(self) -> np.ndarray:
+        """(F, 3) float32 in [0, 1]: the mean vertex colour of each face, else the class colour."""
+        return _face_colors(self.colors, self.faces, _COLORS["chair"] if self.cls == "chair" else (0.6, 0.5, 0.4))
+
 
 @dataclass
 class FrameGeometry:
@@ -85,9 +89,21 @@ class SegmentScene:
             out[o.instance] = {"name": o.name, "class": o.cls}
         return out
 
+    def static_vertices(self, k: int) -> np.ndarray:
+        """(N, 3) float32 world m: the scene's vertices, then those of each object present in rendered frame
+        ``k`` posed (in ``objects`` order): the soup of :meth:`geometry` without the body."""
+        if "_scene_v32" not in self.__dict__:  # converted once per segment, not per frame
+            self.__dict__["_scene_v32"] = self.scene_vertices.astype(np.float32)
+        verts = [self.__dict__["_scene_v32"]]
+        for o in self.objects:
+            if o.present[k]:
+                T = o.poses[k]
+                verts.append((o.vertices @ T[:3, :3].T + T[:3, 3]).astype(np.float32))
+        return np.concatenate(verts) if len(verts) > 1 else verts[0]
+
     def geometry(self, k: int, body_vertices: np.ndarray) -> FrameGeometry:
         """The soup of rendered frame ``k`` (index into ``frames``) with the posed body (10475, 3) world m."""
-        verts = [self.scene_vertices.astype(np.float32)]
+        static = self.static_vertices(k)
         faces = [self.scene_faces]
         inst = [np.full(len(self.scene_faces), SCENE_ID, np.int32)]
         cols = [self.scene_face_colors]
@@ -95,14 +111,12 @@ class SegmentScene:
         for o in self.objects:
             if not o.present[k]:
                 continue
-            T = o.poses[k]
-            verts.append((o.vertices @ T[:3, :3].T + T[:3, 3]).astype(np.float32))
             faces.append(o.faces + n)
             inst.append(np.full(len(o.faces), o.instance, np.int32))
-            cols.append(_face_colors(o.colors, o.faces, _COLORS["chair"] if o.cls == "chair" else (0.6, 0.5, 0.4)))
+            cols.append(o.face_colors())
             n += len(o.vertices)
         bv = np.asarray(body_vertices, dtype=np.float32)
-        verts.append(bv)
+        verts = [static, bv]
         faces.append(self.body_faces + n)
         inst.append(np.full(len(self.body_faces), HUMAN_ID, np.int32))
         cols.append(np.tile(np.asarray(_COLORS["human"], np.float32), (len(self.body_faces), 1)))
@@ -112,13 +126,19 @@ class SegmentScene:
     def signed_distances(self, k: int, body_vertices: np.ndarray, *, clamp: float) -> np.ndarray:
         """Clamped signed distances (V,) float32 m of the body vertices of frame ``k`` to the scene
         components and the present objects (ARCHITECTURE.md "Contact labels")."""
+        pieces, poses = self.contact_pieces(k)
+        return signed_distances(np.asarray(body_vertices, np.float64), pieces, poses, clamp=clamp)
+
+    def contact_pieces(self, k: int) -> tuple[list[MeshPiece], list]:
+        """The contact pieces of rendered frame ``k`` and their poses: the scene components (pose None),
+        then each present object's piece with its object-to-world (4, 4)."""
         pieces = list(self.pieces)
         poses: list = [None] * len(pieces)
         for o in self.objects:
             if o.present[k]:
                 pieces.append(o.piece)
                 poses.append(o.poses[k])
-        return signed_distances(np.asarray(body_vertices, np.float64), pieces, poses, clamp=clamp)
+        return pieces, poses
 
 
 def _face_colors(vertex_colors, faces, default) -> np.ndarray:
