@@ -18,7 +18,7 @@ from trumans_vision._checks import DataError
 from trumans_vision.body import convert_body
 from trumans_vision.sample import NUM_VERTICES, validate_sample
 
-__all__ = ["to_body_model", "RecipeTransform", "resolve_loader", "build_datasets", "LOADERS"]
+__all__ = ["to_body_model", "RecipeTransform", "resolve_loader", "make_dataset", "build_datasets", "LOADERS"]
 
 LOADERS = ("PW3D", "RICH", "DAMON", "TrumansFrames")
 
@@ -87,6 +87,23 @@ def resolve_loader(name: str):
         raise ValueError(f"loader {name}: not available from trumans_vision.loaders ({e})") from None
 
 
+def make_dataset(recipe: dict, name: str, spec: Mapping, *, roots: Mapping[str, str] | None = None,
+                 split: str | None = None, model_path=None, transform=None):
+    """One dataset of ``recipe`` from its entry ``spec`` (see :func:`build_datasets`), with ``transform``
+    (default: the recipe's :class:`RecipeTransform`)."""
+    from trumans_vision.train.recipe import dataset_root
+
+    kwargs = dict(spec.get("args") or {})
+    sp = split if split is not None else spec.get("split")
+    if sp is not None:
+        kwargs["split"] = sp
+    if model_path is not None:
+        kwargs.setdefault("model_path", str(model_path))
+    if transform is None:
+        transform = RecipeTransform(recipe["image_size"], recipe["body_model"], recipe["task"])
+    return resolve_loader(spec["loader"])(dataset_root(recipe, name, roots), transform=transform, **kwargs)
+
+
 def build_datasets(recipe: dict, *, split: str | None = None, names=None,
                    roots: Mapping[str, str] | None = None, model_path=None) -> dict:
     """name -> dataset for the recipe's datasets (or ``names``), each with :class:`RecipeTransform`.
@@ -102,15 +119,8 @@ def build_datasets(recipe: dict, *, split: str | None = None, names=None,
     for name in names or recipe["datasets"]:
         if name not in recipe["datasets"]:
             raise ValueError(f"dataset: {name!r} is not in the recipe; known: {', '.join(recipe['datasets'])}")
-        spec = recipe["datasets"][name]
-        cls = resolve_loader(spec["loader"])
-        kwargs = dict(spec.get("args") or {})
-        sp = split if split is not None else spec.get("split")
-        if sp is not None:
-            kwargs["split"] = sp
-        if model_path is not None:
-            kwargs.setdefault("model_path", str(model_path))
-        out[name] = cls(dataset_root(recipe, name, roots), transform=tf, **kwargs)
+        out[name] = make_dataset(recipe, name, recipe["datasets"][name], roots=roots, split=split,
+                                 model_path=model_path, transform=tf)
         if len(out[name]) == 0:
             raise ValueError(f"dataset {name}: no samples under {dataset_root(recipe, name, roots)}")
     return out

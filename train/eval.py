@@ -77,9 +77,8 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
     from tqdm.auto import tqdm
 
     from trumans_vision.train.contract import BUILTIN_NAMES, build_model, check_predictions
-    from trumans_vision.train.data import RecipeTransform, resolve_loader
+    from trumans_vision.train.data import make_dataset
     from trumans_vision.train.loop import load_checkpoint, make_body_model, to_device
-    from trumans_vision.train.recipe import dataset_root
 
     ckpt = checkpoint if isinstance(checkpoint, dict) else load_checkpoint(checkpoint)
     recipe = ckpt["recipe"]
@@ -92,14 +91,8 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
         raise ValueError(f"protocol 3dpw-official needs SMPL joints; {checkpoint} predicts {bmodel}")
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     if dataset_obj is None:
-        spec = _dataset_spec(recipe, dataset, split)
-        kwargs = dict(spec.get("args") or {})
-        if spec.get("split") is not None:
-            kwargs["split"] = spec["split"]
-        tf = RecipeTransform(recipe["image_size"], bmodel, task)
-        if model_path is not None:
-            kwargs.setdefault("model_path", str(model_path))
-        dataset_obj = resolve_loader(spec["loader"])(dataset_root(recipe, dataset, roots), transform=tf, **kwargs)
+        dataset_obj = make_dataset(recipe, dataset, _dataset_spec(recipe, dataset, split), roots=roots,
+                                   model_path=model_path)
     n_total = len(dataset_obj) if limit is None else min(limit, len(dataset_obj))
     subset = torch.utils.data.Subset(dataset_obj, range(n_total))
     loader = torch.utils.data.DataLoader(subset, batch_size=batch_size or recipe["eval"].get("batch_size", 32),
