@@ -29,18 +29,18 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["export_coco", "CocoKeypoints", "COCO_KEYPOINTS", "COCO_SKELETON", "COCO17_FROM_SMPLX", "project_keypoints",
-           "coco17_to_openpose18"]
+from trumans_vision.keypoints import coco18_points
+
+__all__ = ["export_coco", "CocoKeypoints", "COCO_KEYPOINTS", "COCO_SKELETON", "COCO17_FROM_OPENPOSE18",
+           "project_keypoints", "coco17_to_openpose18"]
 
 COCO_KEYPOINTS = ("nose", "left_eye", "right_eye", "left_ear", "right_ear", "left_shoulder", "right_shoulder",
                   "left_elbow", "right_elbow", "left_wrist", "right_wrist", "left_hip", "right_hip", "left_knee",
                   "right_knee", "left_ankle", "right_ankle")
 COCO_SKELETON = [[16, 14], [14, 12], [17, 15], [15, 13], [12, 13], [6, 12], [7, 13], [6, 7], [6, 8], [7, 9],
                  [8, 10], [9, 11], [2, 3], [1, 2], [1, 3], [2, 4], [3, 5], [4, 6], [5, 7]]
-# ("j", joint) of the 55 SMPL-X joints or ("v", vertex) of the smplx landmark vertices, per COCO keypoint
-COCO17_FROM_SMPLX = (("v", 9120), ("v", 9448), ("v", 9929), ("v", 6), ("v", 616), ("j", 16), ("j", 17),
-                     ("j", 18), ("j", 19), ("j", 20), ("j", 21), ("j", 1), ("j", 2), ("j", 4), ("j", 5),
-                     ("j", 7), ("j", 8))
+# COCO-17 from OpenPose COCO-18 (the points of trumans_vision.keypoints): index into COCO-18 per COCO keypoint
+COCO17_FROM_OPENPOSE18 = (0, 15, 14, 17, 16, 5, 2, 6, 3, 7, 4, 11, 8, 12, 9, 13, 10)
 # OpenPose COCO-18 (the sample schema's keypoints2d) from COCO-17: index into COCO-17, -1 = neck
 _OPENPOSE18_FROM_COCO17 = (0, -1, 6, 8, 10, 5, 7, 9, 12, 14, 16, 11, 13, 15, 2, 1, 4, 3)
 
@@ -157,8 +157,7 @@ def _person_keypoints(bm, sample: dict, person: np.ndarray) -> np.ndarray:
     body = {k: v[None] for k, v in sample["body"].items() if isinstance(v, torch.Tensor)}
     with torch.no_grad():
         o = bm(body)
-    joints, verts = o.joints[0].numpy(), o.vertices[0].numpy()
-    pts = np.stack([verts[i] if kind == "v" else joints[i] for kind, i in COCO17_FROM_SMPLX])
+    pts = coco18_points(o.vertices.numpy(), o.joints.numpy(), "smplx")[0][list(COCO17_FROM_OPENPOSE18)]
     depth = sample["depth"][0].numpy() if bool(sample["has_depth"]) else None
     return project_keypoints(pts, sample["K"].numpy(), person.shape, depth, person)
 
