@@ -30,6 +30,8 @@ from collections.abc import Callable, Sequence
 
 import torch
 
+from trumans_vision._checks import UsageError
+
 __all__ = [
     "COCO18_FLIP", "hflip", "flip_body", "crop_resize", "crop_box", "color_jitter",
     "RandomHorizontalFlip", "CropAroundBox", "Resize", "ColorJitter", "Compose",
@@ -91,7 +93,7 @@ def _has_bbox(sample: dict) -> torch.Tensor:
 def _one(values, what: str) -> str:
     vals = set(values) if isinstance(values, (list, tuple)) else {values}
     if len(vals) != 1:
-        raise ValueError(f"{what}: a batch must hold one body topology, got {sorted(vals)}")
+        raise UsageError(f"{what}: a batch must hold one body topology, got {sorted(vals)}")
     return vals.pop()
 
 

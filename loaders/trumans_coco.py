@@ -29,6 +29,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from trumans_vision._checks import UsageError
 from trumans_vision.keypoints import coco18_points
 
 __all__ = ["export_coco", "CocoKeypoints", "COCO_KEYPOINTS", "COCO_SKELETON", "COCO17_FROM_OPENPOSE18",
@@ -109,7 +110,7 @@ def export_coco(root: str | Path, out: str | Path, *, views: Sequence[str] | Non
     probe = TrumansFrames(root, views=(), modalities=())
     man = probe.manifest
     if "seg" not in man["modalities"]:
-        raise ValueError(f"{root / 'manifest.json'}: no seg modality rendered; COCO export needs instance masks")
+        raise UsageError(f"{root / 'manifest.json'}: no seg modality rendered; COCO export needs instance masks")
     views = tuple(views) if views else tuple(man["views"])
     mods = ("rgb", "seg") + (("depth",) if "depth" in man["modalities"] else ())
     ds = TrumansFrames(root, views=views, modalities=mods, keypoints=False)  # posed below, COCO-17

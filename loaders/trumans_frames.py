@@ -60,7 +60,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
-from trumans_vision._checks import DataError, check_choice
+from trumans_vision._checks import DataError, UsageError, check_choice
 
 from .trumans_store import SMPLX_BLOCKS, FileSource, FrameIndex, Row, open_source, slim_manifest
 
@@ -132,7 +132,7 @@ class TrumansFrames(Dataset):
         if contact_threshold is not None:
             clamp = float(man.get("contact_clamp", 0.1))
             if not -clamp < contact_threshold < clamp:
-                raise ValueError(f"contact_threshold: expected a value inside (-{clamp}, {clamp}) m, got "
+                raise UsageError(f"contact_threshold: expected a value inside (-{clamp}, {clamp}) m, got "
                                  f"{contact_threshold}")
         self.contact_threshold = contact_threshold
         self.bbox_mode = bbox
@@ -254,7 +254,7 @@ class TrumansFrames(Dataset):
     def path(self, seg: str, view: str, modality: str, frame_id: int) -> str:
         """Path (str) of one rendered file (rendered folders only)."""
         if not isinstance(self._source, FileSource):
-            raise ValueError(f"{self.root}: a shard folder has no per-frame files")
+            raise UsageError(f"{self.root}: a shard folder has no per-frame files")
         return self._source.path(seg, view, modality, frame_id)
 
     # ---- one sample ---------------------------------------------------------------------------------

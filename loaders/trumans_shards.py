@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import DataError
+from trumans_vision._checks import DataError, UsageError
 
 from .trumans_store import MEMBER_OF, SHARDS_FORMAT, FileSource, row_to_npz
 
@@ -68,9 +68,9 @@ def parse_size(text: str | int) -> int:
     try:
         n = int(float(num) * mult)
     except ValueError:
-        raise ValueError(f"shard_size: expected a size such as 1GB or 500MB, got {text!r}") from None
+        raise UsageError(f"shard_size: expected a size such as 1GB or 500MB, got {text!r}") from None
     if n < 1:
-        raise ValueError(f"shard_size: expected a positive size, got {text!r}")
+        raise UsageError(f"shard_size: expected a positive size, got {text!r}")
     return n
 
 
@@ -122,7 +122,7 @@ def pack_rendered(root: str | Path, out: str | Path, *, shard_size: int | str = 
     """Pack every view and rendered modality of the rendered dataset ``root`` into tar shards in ``out``.
 
     Resumable: finished shards are kept and the run continues after them; a finished pack is left as is.
-    Settings (source manifest, shard size) differ from a partial pack in ``out``: ValueError (one line).
+    Settings (source manifest, shard size) differ from a partial pack in ``out``: UsageError (one line).
     """
     from tqdm import tqdm
 
@@ -134,7 +134,7 @@ def pack_rendered(root: str | Path, out: str | Path, *, shard_size: int | str = 
     root, out = Path(root), Path(out)
     size_limit = parse_size(shard_size)
     if (root / "shards.json").is_file():
-        raise ValueError(f"{root}: already a shard folder (pack reads a rendered dataset)")
+        raise UsageError(f"{root}: already a shard folder (pack reads a rendered dataset)")
     TrumansFrames(root, views=(), modalities=())  # validates the folder (one-line errors)
     man = json.loads((root / "manifest.json").read_text())  # with the frame ids, for the shard index
     mods = [m for m in man["modalities"] if m in MEMBER_OF]
@@ -152,7 +152,7 @@ def pack_rendered(root: str | Path, out: str | Path, *, shard_size: int | str = 
                 "members": members, "shard_size": size_limit, "samples": len(ds)}
     sp = out / ".pack.json"
     if sp.is_file() and json.loads(sp.read_text()) != settings:
-        raise ValueError(f"{sp}: a partial pack with other settings is in {out}; choose another OUT")
+        raise UsageError(f"{sp}: a partial pack with other settings is in {out}; choose another OUT")
     atomic_write_text(sp, json.dumps(settings, sort_keys=True))
     for p in out.glob(".shard-*.tmp*"):  # temporaries of a killed run
         p.unlink()

@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import DataError
+from trumans_vision._checks import DataError, UsageError
 
 __all__ = ["FrameIndex", "Row", "FileSource", "ShardSource", "SMPLX_BLOCKS", "EXT", "MEMBER_OF", "open_source",
            "slim_manifest", "SHARDS_FORMAT", "row_to_npz", "row_from_npz"]
@@ -79,15 +79,15 @@ class FrameIndex:
         return self.segments[s], self.views[v], t, int(self.frame_ids[self.seg_start[s] + t])
 
     def find(self, segment: str, view: str, frame_id: int) -> int:
-        """Sample index of ``frame_id`` of ``segment`` in ``view`` (ValueError when absent)."""
+        """Sample index of ``frame_id`` of ``segment`` in ``view`` (UsageError when absent)."""
         s = self._seg_pos[segment]
         hit = np.flatnonzero(self.frame_ids[self.seg_start[s]:self.seg_start[s + 1]] == int(frame_id))
         if not len(hit):
-            raise ValueError(f"segment {segment}: no frame {frame_id}")
+            raise UsageError(f"segment {segment}: no frame {frame_id}")
         return self.position(segment, view, int(hit[0]))
 
     def position(self, segment: str, view: str, row: int) -> int:
-        """Inverse of :meth:`locate` (ValueError when absent)."""
+        """Inverse of :meth:`locate` (UsageError when absent)."""
         s, v = self._seg_pos[segment], self.views.index(view)
         return int(self.block_start[s * len(self.views) + v] + row)
 

@@ -33,7 +33,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from trumans_vision._checks import DataError, check_choice
+from trumans_vision._checks import DataError, UsageError, check_choice
 
 from .texture import MipTexture, TextureSet, shade_albedo
 
@@ -423,7 +423,7 @@ def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: 
     dev = frags.face_id.device
     cuv, mat, col = app.face_arrays(present, dev)
     if len(col) != faces.shape[0]:
-        raise ValueError(f"app: appearance has {len(col)} faces, the frame's soup {faces.shape[0]}")
+        raise UsageError(f"app: appearance has {len(col)} faces, the frame's soup {faces.shape[0]}")
     albedo = shade_albedo(frags, cuv, mat, col, app.textures, vertices_cam=vertices_cam, faces=faces, K=K)
     if normals is None:                                                      # as shade_lambert's smooth normals
         from .shading import pixel_normals
@@ -435,7 +435,7 @@ def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: 
     else:
         n = torch.where((n[..., 2] > 0)[..., None], -n, n)                    # facing the camera
         if world_to_cam_R is None:
-            raise ValueError("world_to_cam_R: needed for room lighting")
+            raise UsageError("world_to_cam_R: needed for room lighting")
         L = torch.as_tensor(app.lighting.directions, dtype=torch.float32, device=dev) @ world_to_cam_R.to(dev).T
         w = torch.as_tensor(app.lighting.intensities, dtype=torch.float32, device=dev)
         inten = app.lighting.ambient + ((n @ L.T).clamp(min=0) * w).sum(-1)

@@ -26,7 +26,7 @@ complete segments and, inside an incomplete one, re-renders only the frames whos
 (outputs are deterministic, so the result is byte-identical to an uninterrupted run). A run whose
 settings differ from an existing output's manifest stops before writing anything.
 
-Sharding (:mod:`.shards`): the selected segments are dealt by frame counts (longest first, each to the
+Sharding (:mod:`.work_split`): the selected segments are dealt by frame counts (longest first, each to the
 shard with the fewest frames; deterministic, disjoint), shard ``(i, N)`` from ``shard=``, torchrun's
 ``RANK``/``WORLD_SIZE`` or Slurm's task ids. Shards write disjoint segment folders and their own
 ``manifest.d`` entries; ``manifest.json`` is re-merged from all entries under an exclusive file lock, so
@@ -49,12 +49,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from trumans_vision._checks import DataError, check_choice
+from trumans_vision._checks import DataError, UsageError, check_choice
 from trumans_vision.contact.sdf import DEFAULT_CLAMP, DEFAULT_THRESHOLD
 
 from .manifest import check_header, job_header, merge_header_views, merge_manifest, read_manifest, write_segment_entry
 from .outputs import MODALITIES, remove_stale_temporaries, write_segment, write_view_files
-from .shards import balanced_shards, parse_shard, shard_from_env
+from .work_split import balanced_shards, parse_shard, shard_from_env
 
 __all__ = ["RenderSummary", "render_release", "parse_shard", "shard_from_env", "preflight"]
 
@@ -113,7 +113,7 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
         every: render every K-th frame of each segment (local index 0, K, 2K, ...).
         segments: segment names to render (default all, in release order).
         shard: (i, N): render shard i of N of the selection, dealt by frame counts (default: RANK/WORLD_SIZE,
-            else Slurm's SLURM_PROCID/SLURM_NTASKS and array task ids, see :mod:`.shards`).
+            else Slurm's SLURM_PROCID/SLURM_NTASKS and array task ids, see :mod:`.work_split`).
         rotation: chair-matrix reading passed to TrumansRelease.
         scale: image scale for every view (K scaled, image size rounded; the follow video frame is
             resized with area averaging), e.g. 0.25 for quick previews and tests.
@@ -145,16 +145,16 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
     for m in modalities:
         check_choice("modalities", m, MODALITIES)
     if not modalities and not contact:
-        raise ValueError("modalities: nothing to render (no modality and no contact)")
+        raise UsageError("modalities: nothing to render (no modality and no contact)")
     if int(every) < 1:
-        raise ValueError(f"every: expected a positive frame step, got {every}")
+        raise UsageError(f"every: expected a positive frame step, got {every}")
     if not 0 < clamp:
-        raise ValueError(f"clamp: expected a positive distance in metres, got {clamp}")
+        raise UsageError(f"clamp: expected a positive distance in metres, got {clamp}")
     if not -clamp < threshold < clamp:
-        raise ValueError(f"threshold: expected a value inside (-{clamp}, {clamp}) m (the stored clamp), "
+        raise UsageError(f"threshold: expected a value inside (-{clamp}, {clamp}) m (the stored clamp), "
                          f"got {threshold}")
     if not 0 < scale <= 4:
-        raise ValueError(f"scale: expected a factor in (0, 4], got {scale}")
+        raise UsageError(f"scale: expected a factor in (0, 4], got {scale}")
     view_specs = parse_views(views)
     view_names = [n for v in view_specs for n in v.names]
     shard = shard_from_env() if shard is None else shard
@@ -164,13 +164,13 @@ def render_release(release_root: str | Path, out: str | Path, *, views: str = "f
         known = {s.name: s for s in all_segs}
         for name in segments:
             if name not in known:
-                raise ValueError(f"segments: unknown segment {name!r}; the release has {len(known)} "
+                raise UsageError(f"segments: unknown segment {name!r}; the release has {len(known)} "
                                  f"(e.g. {', '.join(list(known)[:3])})")
         wanted = set(segments)
         all_segs = [s for s in all_segs if s.name in wanted]
     device = torch.device(device)
     if device.type == "cuda" and not torch.cuda.is_available():
-        raise ValueError(f"device: {device} asked but torch sees no CUDA device")
+        raise UsageError(f"device: {device} asked but torch sees no CUDA device")
     lengths = [len(range(s.start, s.stop, int(every))) for s in all_segs]
     mine = [all_segs[i] for i in balanced_shards(lengths, shard[1])[shard[0]]]
     if body_model is None:

@@ -8,7 +8,7 @@ import contextlib
 import json
 from pathlib import Path
 
-from trumans_vision._checks import DataError
+from trumans_vision._checks import DataError, UsageError
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "HEADER_KEYS", "job_header", "read_manifest", "merge_manifest",
            "check_header", "merge_header_views", "write_json", "write_segment_entry"]
@@ -88,7 +88,7 @@ def merge_manifest(out: str | Path, header: dict) -> dict:
 
 
 def check_header(out: Path, header: dict) -> None:
-    """Stop (ValueError, one line) when ``out`` holds a rendered dataset with other settings or made with
+    """Stop (UsageError, one line) when ``out`` holds a rendered dataset with other settings or made with
     another body model (a licensed model resumed onto mannequin frames would mix the two)."""
     from trumans_vision.body.provenance import describe_model, model_mismatch
 
@@ -97,13 +97,13 @@ def check_header(out: Path, header: dict) -> None:
         return
     why = model_mismatch(old, header)
     if why is not None:
-        raise ValueError(f"{out / 'manifest.json'}: output was rendered with the {describe_model(old)} body "
+        raise UsageError(f"{out / 'manifest.json'}: output was rendered with the {describe_model(old)} body "
                          f"model, this run uses the {describe_model(header)} ({why}); choose another OUT "
                          "or the same --model-path / --flat-hand-mean")
     diff = [k for k in HEADER_KEYS if old.get(k) != header.get(k)]
     if diff:
         k = diff[0]
-        raise ValueError(f"{out / 'manifest.json'}: output holds a rendered dataset with other settings "
+        raise UsageError(f"{out / 'manifest.json'}: output holds a rendered dataset with other settings "
                          f"({k}: {old.get(k)!r} there, {header.get(k)!r} asked); choose another OUT")
 
 

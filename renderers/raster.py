@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import torch
 
-from trumans_vision._checks import check_dtype, check_shape
+from trumans_vision._checks import UsageError, check_dtype, check_shape
 
 from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, small_classes, take
 from ._clip import clip_planes, clip_triangles
@@ -348,26 +348,26 @@ def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, 
     check_dtype("faces", faces, (torch.int64, torch.int32))
     check_shape("K", K, ["...", 3, 3])
     if vertices_cam.dim() not in (2, 3):
-        raise ValueError(f"vertices_cam: expected shape (V, 3) or (B, V, 3), got {tuple(vertices_cam.shape)}")
+        raise UsageError(f"vertices_cam: expected shape (V, 3) or (B, V, 3), got {tuple(vertices_cam.shape)}")
     if K.dim() not in (2, 3):
-        raise ValueError(f"K: expected shape (3, 3) or (B, 3, 3), got {tuple(K.shape)}")
+        raise UsageError(f"K: expected shape (3, 3) or (B, 3, 3), got {tuple(K.shape)}")
     if len(image_size) != 2 or int(image_size[0]) <= 0 or int(image_size[1]) <= 0:
-        raise ValueError(f"image_size: expected (H, W) with positive sizes, got {tuple(image_size)}")
+        raise UsageError(f"image_size: expected (H, W) with positive sizes, got {tuple(image_size)}")
     if not near > 0:
-        raise ValueError(f"near: expected a positive distance in metres, got {near}")
+        raise UsageError(f"near: expected a positive distance in metres, got {near}")
     height, width = int(image_size[0]), int(image_size[1])
     batched = vertices_cam.dim() == 3
     verts = vertices_cam if batched else vertices_cam[None]
     nb = verts.shape[0]
     Ks = K if K.dim() == 3 else K[None].expand(nb, 3, 3)
     if Ks.shape[0] != nb:
-        raise ValueError(f"K: expected batch size {nb} to match vertices_cam, got {Ks.shape[0]}")
+        raise UsageError(f"K: expected batch size {nb} to match vertices_cam, got {Ks.shape[0]}")
     last = Ks[:, 2].double().cpu().tolist()                            # allclose(., (0, 0, 1)), one transfer
     if not all(abs(x - y) <= 1e-8 + 1e-5 * y for row in last for x, y in zip(row, (0.0, 0.0, 1.0))):
-        raise ValueError("K: expected last row (0, 0, 1)")
+        raise UsageError("K: expected last row (0, 0, 1)")
     faces, faces_t, fmin, fmax = _prepared_faces(faces, verts.device)
     if faces.numel() and (fmin < 0 or fmax >= verts.shape[1]):
-        raise ValueError(f"faces: expected indices in [0, {verts.shape[1]}), got [{fmin}, {fmax}]")
+        raise UsageError(f"faces: expected indices in [0, {verts.shape[1]}), got [{fmin}, {fmax}]")
     lead = (nb,) if batched else ()
     if out is None:
         out = Fragments(depth=torch.empty(lead + (height, width), dtype=torch.float32, device=verts.device),
@@ -379,7 +379,7 @@ def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, 
                                ("bary", lead + (height, width, 3), torch.float32)):
             got = getattr(out, name)
             if tuple(got.shape) != want or got.dtype != dt or got.device != verts.device:
-                raise ValueError(f"out.{name}: expected {tuple(want)} {str(dt)[6:]} on {verts.device}, got "
+                raise UsageError(f"out.{name}: expected {tuple(want)} {str(dt)[6:]} on {verts.device}, got "
                                  f"{tuple(got.shape)} {str(got.dtype)[6:]} on {got.device}")
     for i in range(nb):
         views = (out.depth, out.face_id, out.bary) if not batched else (out.depth[i], out.face_id[i], out.bary[i])
@@ -410,7 +410,7 @@ def interpolate(attributes: torch.Tensor, faces: torch.Tensor, fragments: Fragme
     if attributes.dim() == 2:
         attributes = attributes[None].expand(fid.shape[0], -1, -1) if batched else attributes
     if batched != (attributes.dim() == 3):
-        raise ValueError(f"attributes: expected shape (B, V, C) for batched fragments, got {tuple(attributes.shape)}")
+        raise UsageError(f"attributes: expected shape (B, V, C) for batched fragments, got {tuple(attributes.shape)}")
     faces = faces.to(device=fid.device, dtype=torch.int64)
     attributes = attributes.to(fid.device)
     nf, c = faces.shape[0], attributes.shape[-1]

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import torch
 
-from trumans_vision._checks import check_shape
+from trumans_vision._checks import UsageError, check_shape
 
 from .raster import Fragments, interpolate
 
@@ -133,9 +133,9 @@ def shade_lambert(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Ten
             with :func:`normal_map`.
     """
     if vertex_colors is not None and face_colors is not None:
-        raise ValueError("vertex_colors, face_colors: give at most one")
+        raise UsageError("vertex_colors, face_colors: give at most one")
     if not 0.0 <= ambient <= 1.0:
-        raise ValueError(f"ambient: expected a value in [0, 1], got {ambient}")
+        raise UsageError(f"ambient: expected a value in [0, 1], got {ambient}")
     n = _normals(frags, vertices_cam, faces, smooth, normals)
     light = torch.nn.functional.normalize(torch.as_tensor(light_dir, dtype=n.dtype, device=n.device), dim=0)
     axis = torch.nonzero(light).view(-1).tolist()
@@ -164,7 +164,7 @@ def segmentation_image(face_instance: torch.Tensor, frags: Fragments) -> torch.T
     check_shape("face_instance", face_instance, [None])
     ids = face_instance.to(device=frags.face_id.device, dtype=torch.int32)
     if frags.face_id.numel() and int(frags.face_id.max()) >= ids.shape[0]:
-        raise ValueError(f"face_instance: expected one id per face (at least {int(frags.face_id.max()) + 1}), "
+        raise UsageError(f"face_instance: expected one id per face (at least {int(frags.face_id.max()) + 1}), "
                          f"got {ids.shape[0]}")
     return _face_gather(ids[:, None], frags)[..., 0]                    # background row: 0
 

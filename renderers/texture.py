@@ -32,7 +32,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from trumans_vision._checks import check_shape
+from trumans_vision._checks import UsageError, check_shape
 
 from .raster import Fragments
 
@@ -120,7 +120,7 @@ class TextureSet:
 
     def __post_init__(self):
         if self.texels.numel() >= 1 << 24:
-            raise ValueError(f"textures: {self.texels.numel()} texels in one set; at most 2**24 (use max_size)")
+            raise UsageError(f"textures: {self.texels.numel()} texels in one set; at most 2**24 (use max_size)")
         self.table_off, self.table_h, self.table_w = (self.table[:, i].to(torch.float32) for i in range(3))
 
     @classmethod
@@ -296,10 +296,10 @@ def shade_albedo(frags: Fragments, corner_uv: torch.Tensor, face_material: torch
     """
     fid = frags.face_id
     if fid.dim() != 2:
-        raise ValueError(f"frags: expected unbatched fragments (H, W), got face_id of shape {tuple(fid.shape)}")
+        raise UsageError(f"frags: expected unbatched fragments (H, W), got face_id of shape {tuple(fid.shape)}")
     mip = vertices_cam is not None
     if mip != (faces is not None) or mip != (K is not None):
-        raise ValueError("vertices_cam, faces, K: give all three (mipmapping) or none (level 0 only)")
+        raise UsageError("vertices_cam, faces, K: give all three (mipmapping) or none (level 0 only)")
     dev = fid.device
     check_shape("corner_uv", corner_uv, ["F", 3, 2])
     check_shape("face_material", face_material, [corner_uv.shape[0]])
@@ -315,7 +315,7 @@ def shade_albedo(frags: Fragments, corner_uv: torch.Tensor, face_material: torch
     if ts.base.numel() == 0 or not fm.numel() or int(fm.max()) < 0:
         return albedo
     if int(fm.max()) >= ts.base.numel():
-        raise ValueError(f"face_material: index {int(fm.max())} but only {ts.base.numel()} textures")
+        raise UsageError(f"face_material: index {int(fm.max())} but only {ts.base.numel()} textures")
     textured = (fm >= 0) & ~torch.isnan(cuv).any(2).any(1)
     textured &= ts.base.index_select(0, fm.clamp(min=0)) >= 0
     fm = torch.where(textured, fm, -1)

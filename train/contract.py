@@ -41,7 +41,7 @@ from pathlib import Path
 import torch
 import torch.nn as nn
 
-from trumans_vision._checks import check_choice
+from trumans_vision._checks import UsageError, check_choice
 from trumans_vision.sample import BODY_SHAPES, NUM_VERTICES
 
 from .recipe import BUILTIN_NAMES
@@ -54,7 +54,7 @@ def _import_module(mod_name: str, what: str):
     if mod_name.endswith(".py"):
         path = Path(mod_name).expanduser()
         if not path.is_file():
-            raise ValueError(f"{what}: {path}: no such file")
+            raise UsageError(f"{what}: {path}: no such file")
         name = "trumans_vision_plugin_" + path.stem
         if name in sys.modules and getattr(sys.modules[name], "__file__", None) == str(path.resolve()):
             return sys.modules[name]
@@ -66,7 +66,7 @@ def _import_module(mod_name: str, what: str):
     try:
         return importlib.import_module(mod_name)
     except ImportError as e:
-        raise ValueError(f"{what}: cannot import module {mod_name!r} ({e})") from None
+        raise UsageError(f"{what}: cannot import module {mod_name!r} ({e})") from None
 
 
 def resolve_class(path: str, what: str = "model"):
@@ -74,11 +74,11 @@ def resolve_class(path: str, what: str = "model"):
     not found."""
     mod_name, sep, cls_name = str(path).rpartition(":")
     if not sep or not mod_name or not cls_name or (len(mod_name) == 1 and mod_name.isalpha()):
-        raise ValueError(f"{what}: expected an import path 'package.module:Class', got {path!r}")
+        raise UsageError(f"{what}: expected an import path 'package.module:Class', got {path!r}")
     obj = _import_module(mod_name, what)
     for part in cls_name.split("."):
         if not hasattr(obj, part):
-            raise ValueError(f"{what}: module {mod_name!r} has no {cls_name!r}")
+            raise UsageError(f"{what}: module {mod_name!r} has no {cls_name!r}")
         obj = getattr(obj, part)
     return obj
 
@@ -91,26 +91,26 @@ def build_model(task: str, body_model: str, name: str | None = None, **args) -> 
     check_choice("task", task, tuple(BUILTIN))
     factory = BUILTIN[task] if name in BUILTIN_NAMES else resolve_class(name)
     if not callable(factory):
-        raise ValueError(f"model {name}: not callable (expected a class or function building an nn.Module)")
+        raise UsageError(f"model {name}: not callable (expected a class or function building an nn.Module)")
     try:
         model = factory(task=task, body_model=body_model, **args)
     except TypeError as e:
-        raise ValueError(f"model {name or 'builtin'}: cannot be built with task=, body_model= and the recipe's "
+        raise UsageError(f"model {name or 'builtin'}: cannot be built with task=, body_model= and the recipe's "
                          f"model.args {sorted(args)} ({e})") from None
     if not isinstance(model, nn.Module):
-        raise ValueError(f"model {name}: the factory returned {type(model).__name__}, expected a torch.nn.Module")
+        raise UsageError(f"model {name}: the factory returned {type(model).__name__}, expected a torch.nn.Module")
     return model
 
 
-def _bad(name: str, key: str, want, got) -> ValueError:
-    return ValueError(f"model {name}: out[{key}] expected {want}, got {got}")
+def _bad(name: str, key: str, want, got) -> UsageError:
+    return UsageError(f"model {name}: out[{key}] expected {want}, got {got}")
 
 
 def check_predictions(out, task: str, body_model: str, batch_size: int, name: str = "") -> None:
-    """Raise a one-line ValueError when ``out`` does not follow the contract for ``task``."""
+    """Raise a one-line UsageError when ``out`` does not follow the contract for ``task``."""
     name = name or "builtin"
     if not isinstance(out, dict):
-        raise ValueError(f"model {name}: forward must return a dict, got {type(out).__name__}")
+        raise UsageError(f"model {name}: forward must return a dict, got {type(out).__name__}")
     if task == "mesh":
         body = out.get("body")
         if not isinstance(body, dict):

@@ -14,7 +14,7 @@ from collections.abc import Mapping
 
 import torch
 
-from trumans_vision._checks import DataError
+from trumans_vision._checks import DataError, UsageError
 from trumans_vision.body import convert_body
 from trumans_vision.sample import NUM_VERTICES, validate_sample
 
@@ -79,12 +79,12 @@ def resolve_loader(name: str):
 
         return resolve_class(name, "loader")
     if name not in LOADERS:
-        raise ValueError(f"loader: expected one of {', '.join(LOADERS)} or 'package.module:Class', got {name!r}")
+        raise UsageError(f"loader: expected one of {', '.join(LOADERS)} or 'package.module:Class', got {name!r}")
     loaders = importlib.import_module("trumans_vision.loaders")
     try:
         return getattr(loaders, name)
     except (AttributeError, ImportError) as e:
-        raise ValueError(f"loader {name}: not available from trumans_vision.loaders ({e})") from None
+        raise UsageError(f"loader {name}: not available from trumans_vision.loaders ({e})") from None
 
 
 def make_dataset(recipe: dict, name: str, spec: Mapping, *, roots: Mapping[str, str] | None = None,
@@ -118,9 +118,9 @@ def build_datasets(recipe: dict, *, split: str | None = None, names=None,
     tf = RecipeTransform(recipe["image_size"], recipe["body_model"], recipe["task"])
     for name in names or recipe["datasets"]:
         if name not in recipe["datasets"]:
-            raise ValueError(f"dataset: {name!r} is not in the recipe; known: {', '.join(recipe['datasets'])}")
+            raise UsageError(f"dataset: {name!r} is not in the recipe; known: {', '.join(recipe['datasets'])}")
         out[name] = make_dataset(recipe, name, recipe["datasets"][name], roots=roots, split=split,
                                  model_path=model_path, transform=tf)
         if len(out[name]) == 0:
-            raise ValueError(f"dataset {name}: no samples under {dataset_root(recipe, name, roots)}")
+            raise UsageError(f"dataset {name}: no samples under {dataset_root(recipe, name, roots)}")
     return out

@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from trumans_vision._checks import check_choice
+from trumans_vision._checks import UsageError, check_choice
 
 __all__ = ["evaluate", "format_table", "PROTOCOL_TASK", "DEFAULT_LOADERS"]
 
@@ -54,7 +54,7 @@ def _dataset_spec(recipe: dict, name: str, split: str) -> dict:
     elif name in DEFAULT_LOADERS:
         spec = {"loader": DEFAULT_LOADERS[name], "args": {"body_model": recipe["body_model"]}}
     else:
-        raise ValueError(f"dataset: {name!r} is neither in the checkpoint's recipe nor one of "
+        raise UsageError(f"dataset: {name!r} is neither in the checkpoint's recipe nor one of "
                          f"{', '.join(DEFAULT_LOADERS)}")
     spec["split"] = split if (split is not None and spec.get("loader") != "TrumansFrames") else spec.get("split")
     return spec
@@ -86,9 +86,9 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
     protocol = protocol or recipe["eval"].get("protocol")
     check_choice("protocol", protocol, tuple(PROTOCOL_TASK))
     if PROTOCOL_TASK[protocol] != task:
-        raise ValueError(f"protocol {protocol} is for {PROTOCOL_TASK[protocol]} models; {checkpoint} is a {task} model")
+        raise UsageError(f"protocol {protocol} is for {PROTOCOL_TASK[protocol]} models; {checkpoint} is a {task} model")
     if protocol == "3dpw-official" and bmodel != "smpl":
-        raise ValueError(f"protocol 3dpw-official needs SMPL joints; {checkpoint} predicts {bmodel}")
+        raise UsageError(f"protocol 3dpw-official needs SMPL joints; {checkpoint} predicts {bmodel}")
     dev = torch.device(device or ("cuda" if torch.cuda.is_available() else "cpu"))
     if dataset_obj is None:
         dataset_obj = make_dataset(recipe, dataset, _dataset_spec(recipe, dataset, split), roots=roots,
@@ -117,19 +117,19 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
         check_choice("geodesic", method, METHODS)
         if method == "matrix":
             if geodesic_matrix is None:
-                raise ValueError("geodesic 'matrix' needs a (V, V) matrix file (--geodesic-matrix, e.g. the RICH / "
+                raise UsageError("geodesic 'matrix' needs a (V, V) matrix file (--geodesic-matrix, e.g. the RICH / "
                                  "DECO smpl_neutral_geodesic_dist.npy); or use --geodesic exact")
             if isinstance(geodesic_matrix, (str, Path)):
                 geodesic_matrix = load_distance_matrix(geodesic_matrix)
             if geodesic_matrix.shape[0] != NUM_VERTICES[bmodel]:
-                raise ValueError(f"geodesic matrix: {geodesic_matrix.shape[0]} vertices, but {checkpoint} predicts "
+                raise UsageError(f"geodesic matrix: {geodesic_matrix.shape[0]} vertices, but {checkpoint} predicts "
                                  f"{bmodel} ({NUM_VERTICES[bmodel]} vertices); use --geodesic exact")
         else:
             if geodesic_matrix is not None:
-                raise ValueError(f"geodesic {method!r} takes no geodesic matrix (that is method 'matrix')")
+                raise UsageError(f"geodesic {method!r} takes no geodesic matrix (that is method 'matrix')")
             bm = make_body_model(bmodel, "cpu", model_path=model_path)
             if bm is None:
-                raise ValueError("contact evaluation needs trumans_vision.body for the mesh (or --geodesic-matrix)")
+                raise UsageError("contact evaluation needs trumans_vision.body for the mesh (or --geodesic-matrix)")
             faces = bm.faces.cpu().numpy()
             rest = _rest_vertices(bm, bmodel)
     for batch in tqdm(loader, disable=not progress, desc=f"eval {recipe['name']} on {dataset}", unit="batch"):
@@ -165,7 +165,7 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
             if "neutral" not in bms:
                 bms["neutral"] = make_body_model(bmodel, dev, model_path=model_path)
                 if bms["neutral"] is None:
-                    raise ValueError("mesh evaluation needs trumans_vision.body.BodyModel")
+                    raise UsageError("mesh evaluation needs trumans_vision.body.BodyModel")
             pred = {k: out["body"][k] for k in ("global_orient", "body_pose", "betas")}
             pv, pj = _pose(bms["neutral"], pred)
             gv, gj = torch.zeros_like(pv), torch.zeros_like(pj)
@@ -202,14 +202,14 @@ def format_table(results: list[dict]) -> str:
     """Rows laid out like Table 4 (mesh: MPVE, MPJPE, PA-MPJPE) or Table 5 (contact: P, R, F1, geodesic
     FP / FN errors in cm); one row per checkpoint, one task and protocol per table."""
     if not results:
-        raise ValueError("format_table: no results")
+        raise UsageError("format_table: no results")
     tasks = {(r["task"], r["protocol"], r["dataset"], r["split"]) for r in results}
     if len(tasks) != 1:
-        raise ValueError(f"format_table: one task, protocol and dataset per table, got {sorted(tasks)}")
+        raise UsageError(f"format_table: one task, protocol and dataset per table, got {sorted(tasks)}")
     task, protocol, dataset, split = tasks.pop()
     methods = {r.get("geodesic", "edges") for r in results} if task == "contact" else set()
     if len(methods) > 1:
-        raise ValueError(f"format_table: one geodesic method per table, got {sorted(methods)}")
+        raise UsageError(f"format_table: one geodesic method per table, got {sorted(methods)}")
     geo = methods.pop() if methods else ""
     cols = [(k, h.replace("{g}", geo), d) for k, h, d in _COLUMNS[task]]
     titles = [r["title"] for r in results]

@@ -29,6 +29,7 @@ import torch
 import yaml
 from torch.utils.data import ConcatDataset, DataLoader
 
+from trumans_vision._checks import DataError, UsageError
 from trumans_vision.io import atomic_write
 from trumans_vision.train.mixing import RatioBatchSampler
 
@@ -75,7 +76,7 @@ def load_checkpoint(path: str | Path, map_location="cpu") -> dict:
     p = check_file(path, "checkpoint")
     ckpt = torch.load(p, map_location=map_location, weights_only=True)
     if not isinstance(ckpt, dict) or ckpt.get("format") != CHECKPOINT_FORMAT:
-        raise ValueError(f"{p}: not a trumans-vision training checkpoint")
+        raise DataError(f"{p}: not a trumans-vision training checkpoint")
     return ckpt
 
 
@@ -154,7 +155,7 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
 
     dsets = datasets if datasets is not None else build_datasets(recipe, roots=roots, model_path=model_path)
     if list(dsets) != list(recipe["datasets"]):
-        raise ValueError(f"datasets: expected {list(recipe['datasets'])}, got {list(dsets)}")
+        raise UsageError(f"datasets: expected {list(recipe['datasets'])}, got {list(dsets)}")
     sampler = RatioBatchSampler({n: len(d) for n, d in dsets.items()}, recipe["ratios"], cfg["batch_size"],
                                 seed=seed, rank=rank, world_size=world, epoch_of=recipe.get("epoch_of"))
     gen = torch.Generator().manual_seed(seed)

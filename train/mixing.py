@@ -26,6 +26,8 @@ from collections.abc import Iterator, Mapping
 
 import numpy as np
 
+from trumans_vision._checks import UsageError
+
 __all__ = ["RatioBatchSampler", "parse_ratios", "largest_remainder"]
 
 _STATE_VERSION = 1
@@ -41,25 +43,25 @@ def parse_ratios(ratios: str | Mapping[str, float], names) -> dict[str, float]:
         items = [(str(k), v) for k, v in ratios.items()]
     else:
         if not isinstance(ratios, str) or not ratios.strip():
-            raise ValueError(f"ratios: expected 'name:weight,...' (e.g. 'trumans:2,3dpw:1'), got {ratios!r}")
+            raise UsageError(f"ratios: expected 'name:weight,...' (e.g. 'trumans:2,3dpw:1'), got {ratios!r}")
         items = []
         for part in ratios.split(","):
             name, sep, w = part.strip().rpartition(":")
             if not sep or not name.strip():
-                raise ValueError(f"ratios: expected 'name:weight' in {ratios!r}, got {part.strip()!r}")
+                raise UsageError(f"ratios: expected 'name:weight' in {ratios!r}, got {part.strip()!r}")
             items.append((name.strip(), w.strip()))
     out: dict[str, float] = {}
     for name, w in items:
         try:
             wf = float(w)
         except (TypeError, ValueError):
-            raise ValueError(f"ratios: weight of {name!r} must be a number, got {w!r}") from None
+            raise UsageError(f"ratios: weight of {name!r} must be a number, got {w!r}") from None
         if not np.isfinite(wf) or wf <= 0:
-            raise ValueError(f"ratios: weight of {name!r} must be > 0, got {w}")
+            raise UsageError(f"ratios: weight of {name!r} must be > 0, got {w}")
         if name not in names:
-            raise ValueError(f"ratios: unknown dataset {name!r}; known: {', '.join(names)}")
+            raise UsageError(f"ratios: unknown dataset {name!r}; known: {', '.join(names)}")
         if name in out:
-            raise ValueError(f"ratios: dataset {name!r} is given twice")
+            raise UsageError(f"ratios: dataset {name!r} is given twice")
         out[name] = wf
     return out
 
@@ -98,41 +100,41 @@ class RatioBatchSampler:
                  rank: int | None = 0, world_size: int | None = 1, epoch_of: str | None = None,
                  steps: int | None = None):
         if not isinstance(sizes, Mapping) or not sizes:
-            raise ValueError("sizes: expected a non-empty mapping name -> dataset length")
+            raise UsageError("sizes: expected a non-empty mapping name -> dataset length")
         self.sizes = {str(k): int(v) for k, v in sizes.items()}
         for name, n in self.sizes.items():
             if n <= 0:
-                raise ValueError(f"sizes: dataset {name!r} is empty (length {n})")
+                raise UsageError(f"sizes: dataset {name!r} is empty (length {n})")
         if not isinstance(batch_size, (int, np.integer)) or batch_size <= 0:
-            raise ValueError(f"batch_size: expected a positive integer, got {batch_size!r}")
+            raise UsageError(f"batch_size: expected a positive integer, got {batch_size!r}")
         self.batch_size = int(batch_size)
         weights = parse_ratios(ratios, self.sizes)
         missing = [n for n in self.sizes if n not in weights]
         if missing:
-            raise ValueError(f"ratios: no weight for dataset {missing[0]!r} (give every dataset in sizes a weight)")
+            raise UsageError(f"ratios: no weight for dataset {missing[0]!r} (give every dataset in sizes a weight)")
         self.ratios = {n: weights[n] for n in self.sizes}
         self.counts = largest_remainder(self.ratios, self.batch_size)
         zero = [n for n, c in self.counts.items() if c == 0]
         if zero:
-            raise ValueError(f"batch_size: {self.batch_size} is too small for ratios {self.ratios}: "
+            raise UsageError(f"batch_size: {self.batch_size} is too small for ratios {self.ratios}: "
                              f"{zero[0]!r} would get 0 samples per batch")
         if rank is None or world_size is None:
             rank, world_size = _dist_rank_world()
         if not (0 <= int(rank) < int(world_size)):
-            raise ValueError(f"rank: expected 0 <= rank < world_size={world_size}, got {rank}")
+            raise UsageError(f"rank: expected 0 <= rank < world_size={world_size}, got {rank}")
         self.rank, self.world_size = int(rank), int(world_size)
         self.seed = int(seed)
         if steps is not None and epoch_of is not None:
-            raise ValueError("epoch: give epoch_of or steps, not both")
+            raise UsageError("epoch: give epoch_of or steps, not both")
         if steps is not None:
             if int(steps) <= 0:
-                raise ValueError(f"steps: expected a positive integer, got {steps}")
+                raise UsageError(f"steps: expected a positive integer, got {steps}")
             self.steps_per_epoch = int(steps)
             self.epoch_of = None
         else:
             self.epoch_of = next(iter(self.sizes)) if epoch_of is None else str(epoch_of)
             if self.epoch_of not in self.sizes:
-                raise ValueError(f"epoch_of: unknown dataset {self.epoch_of!r}; known: {', '.join(self.sizes)}")
+                raise UsageError(f"epoch_of: unknown dataset {self.epoch_of!r}; known: {', '.join(self.sizes)}")
             per_step = self.world_size * self.counts[self.epoch_of]
             self.steps_per_epoch = max(1, self.sizes[self.epoch_of] // per_step)
         self.offsets = dict(zip(self.sizes, np.cumsum([0] + list(self.sizes.values()))[:-1].tolist()))
@@ -196,10 +198,10 @@ class RatioBatchSampler:
         for key in ("seed", "counts", "sizes", "world_size"):
             mine = getattr(self, key)
             if key in state and _plain(state[key]) != _plain(mine):
-                raise ValueError(f"sampler state: {key} was {state[key]!r} when saved, now {mine!r}")
+                raise UsageError(f"sampler state: {key} was {state[key]!r} when saved, now {mine!r}")
         pos = int(state["position"])
         if pos < 0:
-            raise ValueError(f"sampler state: position must be >= 0, got {pos}")
+            raise UsageError(f"sampler state: position must be >= 0, got {pos}")
         self.position = pos
 
     def __repr__(self) -> str:

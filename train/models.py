@@ -18,7 +18,7 @@ import torch
 import torch.nn as nn
 import torch.nn.functional as F
 
-from trumans_vision._checks import check_choice, check_file, check_shape
+from trumans_vision._checks import DataError, UsageError, check_choice, check_file, check_shape
 from trumans_vision.sample import BODY_SHAPES, NUM_VERTICES
 from trumans_vision.train.contract import build_model, resolve_class
 
@@ -88,7 +88,7 @@ class Backbone(nn.Module):
             missing, unexpected = self.net.load_state_dict(state, strict=False)
             if missing or unexpected:
                 bad = (missing or unexpected)[0]
-                raise ValueError(f"{path}: not a {name} state dict ({'missing' if missing else 'unexpected'} "
+                raise DataError(f"{path}: not a {name} state dict ({'missing' if missing else 'unexpected'} "
                                  f"key {bad!r})")
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
@@ -108,7 +108,7 @@ class MeshRegressor(nn.Module):
                  backbone_weights: str | Path | None = None, num_iters: int = 3, hidden: int = 1024):
         super().__init__()
         if task != "mesh":
-            raise ValueError(f"task: MeshRegressor does mesh, got {task!r}")
+            raise UsageError(f"task: MeshRegressor does mesh, got {task!r}")
         self.body_model = body_model
         self.num_joints = num_pose_joints(body_model)
         self.num_iters = int(num_iters)
@@ -145,7 +145,7 @@ class ContactEstimator(nn.Module):
                  backbone_weights: str | Path | None = None, hidden: int = 512):
         super().__init__()
         if task != "contact":
-            raise ValueError(f"task: ContactEstimator does contact, got {task!r}")
+            raise UsageError(f"task: ContactEstimator does contact, got {task!r}")
         check_choice("body_model", body_model, tuple(NUM_VERTICES))
         self.body_model = body_model
         self.num_vertices = NUM_VERTICES[body_model]

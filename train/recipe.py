@@ -22,7 +22,7 @@ from pathlib import Path
 
 import yaml
 
-from trumans_vision._checks import check_choice
+from trumans_vision._checks import DataError, UsageError, check_choice
 
 __all__ = ["load_recipe", "apply_overrides", "recipe_dir", "list_recipes", "dataset_root", "env_var",
            "DEFAULTS", "DEFAULT_SCHEDULE", "BUILTIN_NAMES", "validate_recipe"]
@@ -76,13 +76,13 @@ def apply_overrides(recipe: dict, overrides: Sequence[str]) -> dict:
     for item in overrides or ():
         key, sep, value = str(item).partition("=")
         if not sep or not key.strip():
-            raise ValueError(f"--set: expected key=value, got {item!r}")
+            raise UsageError(f"--set: expected key=value, got {item!r}")
         parts = key.strip().split(".")
         node = out
         for p in parts[:-1]:
             if not isinstance(node.get(p), dict):
                 if p in node and node[p] is not None:
-                    raise ValueError(f"--set {key}: {p!r} is not a section")
+                    raise UsageError(f"--set {key}: {p!r} is not a section")
                 node[p] = {}
             node = node[p]
         try:
@@ -98,22 +98,22 @@ def validate_recipe(r: dict) -> dict:
     if isinstance(r.get("model"), str):  # model: package.module:factory
         r["model"] = {"name": r["model"], "args": {}}
     if not isinstance(r.get("model"), dict):
-        raise ValueError(f"recipe model: expected 'package.module:factory' or {{name: ..., args: {{...}}}}, "
+        raise UsageError(f"recipe model: expected 'package.module:factory' or {{name: ..., args: {{...}}}}, "
                          f"got {r.get('model')!r}")
     r["model"].setdefault("args", {})
     if r["model"]["args"] is None:
         r["model"]["args"] = {}
     if not isinstance(r["model"]["args"], dict):
-        raise ValueError(f"recipe model.args: expected a mapping, got {r['model']['args']!r}")
+        raise UsageError(f"recipe model.args: expected a mapping, got {r['model']['args']!r}")
     from trumans_vision.train.schedule import validate_train
 
     validate_train(r["train"])
     check_choice("recipe body_model", r["body_model"], ("smpl", "smplx"))
     if not isinstance(r["datasets"], dict) or not r["datasets"]:
-        raise ValueError("recipe datasets: expected at least one dataset")
+        raise UsageError("recipe datasets: expected at least one dataset")
     for name, d in r["datasets"].items():
         if not isinstance(d, dict) or not d.get("loader"):
-            raise ValueError(f"recipe datasets.{name}: expected a mapping with a 'loader'")
+            raise UsageError(f"recipe datasets.{name}: expected a mapping with a 'loader'")
     if not r["ratios"]:
         r["ratios"] = ",".join(f"{n}:1" for n in r["datasets"])
     from trumans_vision.train.mixing import parse_ratios
@@ -121,21 +121,21 @@ def validate_recipe(r: dict) -> dict:
     weights = parse_ratios(str(r["ratios"]) if not isinstance(r["ratios"], dict) else r["ratios"], r["datasets"])
     missing = [n for n in r["datasets"] if n not in weights]
     if missing:
-        raise ValueError(f"ratios: no weight for dataset {missing[0]!r} (recipe datasets: {', '.join(r['datasets'])})")
+        raise UsageError(f"ratios: no weight for dataset {missing[0]!r} (recipe datasets: {', '.join(r['datasets'])})")
     if r.get("epoch_of") is not None and r["epoch_of"] not in r["datasets"]:
-        raise ValueError(f"recipe epoch_of: unknown dataset {r['epoch_of']!r}; known: {', '.join(r['datasets'])}")
+        raise UsageError(f"recipe epoch_of: unknown dataset {r['epoch_of']!r}; known: {', '.join(r['datasets'])}")
     from trumans_vision.contact.geodesic import METHODS
 
     check_choice("recipe eval.geodesic", r["eval"].get("geodesic", "edges"), METHODS)
     for key in ("steps", "batch_size"):
         v = r["train"][key]
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
-            raise ValueError(f"recipe train.{key}: expected a positive integer, got {v!r}")
+            raise UsageError(f"recipe train.{key}: expected a positive integer, got {v!r}")
     size = r["image_size"]
     if isinstance(size, int):
         r["image_size"] = [size, size]
     if not (isinstance(r["image_size"], list) and len(r["image_size"]) == 2):
-        raise ValueError(f"recipe image_size: expected an int or [H, W], got {size!r}")
+        raise UsageError(f"recipe image_size: expected an int or [H, W], got {size!r}")
     return r
 
 
@@ -155,7 +155,7 @@ def load_recipe(recipe: str | Path | Mapping, overrides: Sequence[str] = ()) -> 
         with open(p, encoding="utf-8") as f:
             data = yaml.safe_load(f) or {}
         if not isinstance(data, dict):
-            raise ValueError(f"{p}: expected a YAML mapping")
+            raise DataError(f"{p}: expected a YAML mapping")
         name = p.stem
     r = _merge(DEFAULTS, data)
     m = data.get("model")
@@ -175,6 +175,6 @@ def dataset_root(recipe: dict, name: str, cli_roots: Mapping[str, str] | None = 
     """The root folder of dataset ``name`` (command line > recipe > environment); one-line error if none."""
     root = (cli_roots or {}).get(name) or recipe["datasets"].get(name, {}).get("root") or os.environ.get(env_var(name))
     if not root:
-        raise ValueError(f"dataset {name}: no root folder (use --root {name}=PATH, --set datasets.{name}.root=PATH "
+        raise UsageError(f"dataset {name}: no root folder (use --root {name}=PATH, --set datasets.{name}.root=PATH "
                          f"or ${env_var(name)})")
     return Path(root).expanduser()

@@ -24,7 +24,7 @@ import math
 
 import torch
 
-from trumans_vision._checks import check_choice
+from trumans_vision._checks import UsageError, check_choice
 
 from .recipe import DEFAULT_SCHEDULE
 
@@ -77,21 +77,21 @@ def validate_train(cfg: dict) -> None:
             except ValueError:
                 pass
         if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0 or not math.isfinite(v):
-            raise ValueError(f"recipe train.{key}: expected a number >= 0, got {cfg.get(key)!r}")
+            raise UsageError(f"recipe train.{key}: expected a number >= 0, got {cfg.get(key)!r}")
     check_choice("recipe train.amp_dtype", str(cfg.get("amp_dtype") or "bfloat16"), ("bfloat16", "float16"))
     sch = cfg.get("schedule") or {}
     if not isinstance(sch, dict):
-        raise ValueError(f"recipe train.schedule: expected a mapping {{name: ..., warmup_steps: ...}}, got {sch!r}")
+        raise UsageError(f"recipe train.schedule: expected a mapping {{name: ..., warmup_steps: ...}}, got {sch!r}")
     unknown = sorted(set(sch) - set(DEFAULT_SCHEDULE))
     if unknown:
-        raise ValueError(f"recipe train.schedule: unknown key {unknown[0]!r}; known: {', '.join(DEFAULT_SCHEDULE)}")
+        raise UsageError(f"recipe train.schedule: unknown key {unknown[0]!r}; known: {', '.join(DEFAULT_SCHEDULE)}")
     check_choice("recipe train.schedule.name", sch.get("name", "constant"), SCHEDULES)
     warm = sch.get("warmup_steps", 0) or 0
     if not isinstance(warm, int) or isinstance(warm, bool) or warm < 0:
-        raise ValueError(f"recipe train.schedule.warmup_steps: expected an integer >= 0, got {warm!r}")
+        raise UsageError(f"recipe train.schedule.warmup_steps: expected an integer >= 0, got {warm!r}")
     ms = sch.get("milestones") or []
     if not isinstance(ms, list) or any(not isinstance(m, int) or m <= 0 for m in ms) or ms != sorted(ms):
-        raise ValueError(f"recipe train.schedule.milestones: expected increasing positive step numbers, got {ms!r}")
+        raise UsageError(f"recipe train.schedule.milestones: expected increasing positive step numbers, got {ms!r}")
     r = sch.get("min_lr_ratio", 0.0)
     if not isinstance(r, (int, float)) or not 0 <= r <= 1:
-        raise ValueError(f"recipe train.schedule.min_lr_ratio: expected a number in [0, 1], got {r!r}")
+        raise UsageError(f"recipe train.schedule.min_lr_ratio: expected a number in [0, 1], got {r!r}")

@@ -1,7 +1,15 @@
 """The one input-check helper: every public function validates its arguments through these.
 
-Errors are ``ValueError`` / ``TypeError`` with one line naming the argument, what was expected and what
-was given, e.g. ``vertices: expected shape (B, V, 3), got (10, 2)``.
+Errors are typed, one line each, naming the argument (or file), what was expected and what was given,
+e.g. ``vertices: expected shape (B, V, 3), got (10, 2)``:
+
+- :class:`UsageError` (a ``ValueError``): a bad argument or setting given by the caller;
+- :class:`DataError` (a ``ValueError``): a file on disk is missing a piece or holds a wrong value;
+- ``TypeError``: an argument of the wrong type (a programming error, not bad user input).
+
+The CLI turns exactly ``UsageError``, ``DataError`` and the file-system errors of an unusable path
+(``FileNotFoundError``, ``PermissionError``, ...) into one line and exit 2; anything else is a bug
+and shows its traceback.
 """
 
 from __future__ import annotations
@@ -12,7 +20,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-__all__ = ["check_shape", "check_dtype", "check_choice", "check_file", "DataError"]
+__all__ = ["check_shape", "check_dtype", "check_choice", "check_file", "UsageError", "DataError"]
+
+
+class UsageError(ValueError):
+    """A bad argument or setting from the caller; the message names the argument, expected and got."""
 
 
 class DataError(ValueError):
@@ -38,20 +50,20 @@ def check_shape(name: str, x, spec: Sequence[int | str | None], *, ndim_options:
     if spec and spec[0] == "...":
         spec = spec[1:]
         if len(shape) < len(spec):
-            raise ValueError(f"{name}: expected shape {want_str}, got {shape}")
+            raise UsageError(f"{name}: expected shape {want_str}, got {shape}")
         shape = shape[len(shape) - len(spec):]
     if len(shape) != len(spec):
-        raise ValueError(f"{name}: expected shape {want_str}, got {tuple(x.shape)}")
+        raise UsageError(f"{name}: expected shape {want_str}, got {tuple(x.shape)}")
     named: dict[str, int] = {}
     for got, want in zip(shape, spec):
         if want is None:
             continue
         if isinstance(want, str):
             if want in named and named[want] != got:
-                raise ValueError(f"{name}: expected shape {want_str} with equal {want}, got {tuple(x.shape)}")
+                raise UsageError(f"{name}: expected shape {want_str} with equal {want}, got {tuple(x.shape)}")
             named[want] = got
         elif got != want:
-            raise ValueError(f"{name}: expected shape {want_str}, got {tuple(x.shape)}")
+            raise UsageError(f"{name}: expected shape {want_str}, got {tuple(x.shape)}")
     return named
 
 
@@ -67,7 +79,7 @@ def check_dtype(name: str, x, dtypes) -> None:
 def check_choice(name: str, value, choices: Sequence) -> None:
     """Check that ``value`` is one of ``choices``; the error lists the valid ones."""
     if value not in choices:
-        raise ValueError(f"{name}: expected one of {', '.join(map(str, choices))}; got {value!r}")
+        raise UsageError(f"{name}: expected one of {', '.join(map(str, choices))}; got {value!r}")
 
 
 def check_file(path: str | Path, what: str = "file") -> Path:

@@ -15,7 +15,7 @@ zero betas), ``R_cw = R_c R_w^T`` and ``t_cw = J0 + t_c - R_cw (J0 + t_w)``.
 
 ``orbit:N`` cameras ring the segment-average pelvis; by default (``keep_inside``) each one is pulled in
 along its line of sight in front of the first wall or object between it and the person (vectorised
-Moller-Trumbore ray casts, :func:`ray_mesh_hits`), so no orbit camera ends outside the room.
+Moller-Trumbore ray casts, :func:`trumans_vision.geometry.ray_mesh_hits`), so no orbit camera ends outside the room.
 
 ``file:PATH`` cameras: an ``.npz`` with ``K`` (3, 3) and ``world_to_cam`` (4, 4) (one fixed camera) or
 (T, 4, 4) (one per frame of the segment, T = segment length), optional ``image_size`` (2,) = (H, W).
@@ -36,7 +36,8 @@ from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import DataError
+from trumans_vision._checks import DataError, UsageError
+from trumans_vision.geometry import ray_mesh_hits
 
 log = logging.getLogger(__name__)
 
@@ -45,7 +46,7 @@ __all__ = [
     "Cameras", "ViewSpec", "default_intrinsics", "intrinsics_from_fov", "look_at",
     "recover_video_camera", "video_root_in_camera", "head_transforms", "ego_from_heads", "orbit_eyes",
     "follow_cameras", "ego_cameras", "orbit_cameras_for", "file_cameras",
-    "parse_views", "cameras_for_views", "ray_mesh_hits", "pull_in_eyes", "ORBIT_MARGIN", "ORBIT_MIN_DISTANCE",
+    "parse_views", "cameras_for_views", "pull_in_eyes", "ORBIT_MARGIN", "ORBIT_MIN_DISTANCE",
 ]
 
 DEFAULT_FOV_X_DEG = 76.0
@@ -97,9 +98,9 @@ def intrinsics_from_fov(fov_x_deg: float, width: int, height: int) -> np.ndarray
     image centre is exactly on the optical axis).
     """
     if not 0 < fov_x_deg < 180:
-        raise ValueError(f"fov_x_deg: expected a field of view in (0, 180) degrees, got {fov_x_deg}")
+        raise UsageError(f"fov_x_deg: expected a field of view in (0, 180) degrees, got {fov_x_deg}")
     if int(width) <= 0 or int(height) <= 0:
-        raise ValueError(f"width, height: expected positive pixel sizes, got {width}x{height}")
+        raise UsageError(f"width, height: expected positive pixel sizes, got {width}x{height}")
     f = (width / 2.0) / math.tan(math.radians(fov_x_deg) / 2.0)
     return np.array([[f, 0.0, width / 2.0], [0.0, f, height / 2.0], [0.0, 0.0, 1.0]])
 
@@ -113,7 +114,7 @@ def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     """world_to_cam (..., 4, 4) float64 for cameras at ``eye`` (..., 3) looking at ``target`` (world m).
 
     OpenCV axes: camera z from ``eye`` to ``target``, y "down" (against ``up`` projected on the image
-    plane), x to the right. Raises ValueError when the view direction is parallel to ``up``.
+    plane), x to the right. Raises UsageError when the view direction is parallel to ``up``.
     """
     eye = np.asarray(eye, dtype=np.float64)
     target = np.asarray(target, dtype=np.float64)
@@ -121,12 +122,12 @@ def look_at(eye, target, up=(0.0, 1.0, 0.0)) -> np.ndarray:
     z = target - eye
     nz = np.linalg.norm(z, axis=-1, keepdims=True)
     if np.any(nz < 1e-12):
-        raise ValueError("look_at: eye and target coincide (zero-length view direction)")
+        raise UsageError("look_at: eye and target coincide (zero-length view direction)")
     z = z / nz
     x = np.cross(z, up)
     n = np.linalg.norm(x, axis=-1, keepdims=True)
     if np.any(n < 1e-9):
-        raise ValueError("look_at: viewing direction is parallel to up")
+        raise UsageError("look_at: viewing direction is parallel to up")
     x = x / n
     y = np.cross(z, x)
     R = np.stack([x, y, z], axis=-2)
@@ -158,7 +159,7 @@ def recover_video_camera(orient_world, transl_world, orient_cam, transl_cam, pel
     tw = np.asarray(transl_world, dtype=np.float64)
     tc = np.asarray(transl_cam, dtype=np.float64)
     if Rw.shape != Rc.shape or tw.shape != tc.shape or tw.shape[:-1] != Rw.shape[:-2]:
-        raise ValueError(f"recover_video_camera: world/camera rows differ ({tw.shape} vs {tc.shape})")
+        raise UsageError(f"recover_video_camera: world/camera rows differ ({tw.shape} vs {tc.shape})")
     R = Rc @ np.swapaxes(Rw, -1, -2)
     t = j0 + tc - (R @ (j0 + tw)[..., None])[..., 0]
     T = np.zeros(R.shape[:-2] + (4, 4))
@@ -272,48 +273,6 @@ def ego_cameras(release, segment, *, body_model=None, K=None, offset=EGO_OFFSET)
                    fr.astype(np.int64))
 
 
-def ray_mesh_hits(origins, directions, vertices, faces, *, t_min: float = 1e-6, t_max: float = math.inf,
-                  chunk: int = 65536) -> np.ndarray:
-    """Nearest ray/triangle hit distance per ray (vectorised Moller-Trumbore, both faces count).
-
-    origins, directions: (R, 3) float world metres (directions need not be unit: distances are in
-    units of ``|direction|``); vertices (V, 3) float; faces (F, 3) int. Only hits with ``t_min <= t <=
-    t_max`` count. Triangles are processed ``chunk`` at a time, so memory is O(R * chunk) for meshes
-    of any size (real TRUMANS scenes have 1e5-1e6 triangles). Degenerate triangles never hit.
-    Returns (R,) float64 distances, ``inf`` where a ray hits nothing.
-    """
-    o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
-    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
-    if o.shape != d.shape:
-        raise ValueError(f"ray_mesh_hits: origins {o.shape} and directions {d.shape} differ")
-    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
-    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
-    best = np.full(len(o), np.inf)
-    if len(f) == 0 or len(o) == 0:
-        return best
-    if f.min() < 0 or f.max() >= len(v):
-        raise ValueError(f"ray_mesh_hits: face indices outside [0, {len(v)})")
-    eps = 1e-12
-    for a in range(0, len(f), chunk):
-        tri = v[f[a:a + chunk]]  # (C, 3, 3)
-        v0 = tri[:, 0]
-        e1, e2 = tri[:, 1] - v0, tri[:, 2] - v0  # (C, 3)
-        p = np.cross(d[:, None, :], e2[None])  # (R, C, 3)
-        det = np.einsum("rcj,cj->rc", p, e1)
-        ok = np.abs(det) > eps * np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) * \
-            np.linalg.norm(d, axis=1)[:, None]
-        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
-        s = o[:, None, :] - v0[None]  # (R, C, 3)
-        u = np.einsum("rcj,rcj->rc", s, p) * inv
-        q = np.cross(s, e1[None])  # (R, C, 3)
-        w = np.einsum("rj,rcj->rc", d, q) * inv
-        t = np.einsum("cj,rcj->rc", e2, q) * inv
-        hit = ok & (u >= 0.0) & (w >= 0.0) & (u + w <= 1.0) & (t >= t_min) & (t <= t_max)
-        if hit.any():
-            best = np.minimum(best, np.where(hit, t, np.inf).min(axis=1))
-    return best
-
-
 ORBIT_MARGIN = 0.15
 """Clearance (m, along the view ray) kept between a pulled-in orbit camera and the surface it met."""
 ORBIT_MIN_DISTANCE = 0.8
@@ -340,11 +299,11 @@ def pull_in_eyes(centre, eyes, vertices, faces, *, margin: float = ORBIT_MARGIN,
     c = np.asarray(centre, dtype=np.float64).reshape(3)
     e = np.asarray(eyes, dtype=np.float64).reshape(-1, 3)
     if margin < 0 or min_distance <= 0:
-        raise ValueError(f"pull_in_eyes: need margin >= 0 and min_distance > 0, got {margin}, {min_distance}")
+        raise UsageError(f"pull_in_eyes: need margin >= 0 and min_distance > 0, got {margin}, {min_distance}")
     vec = e - c
     nominal = np.linalg.norm(vec, axis=1)
     if np.any(nominal < 1e-9):
-        raise ValueError("pull_in_eyes: a camera sits at the centre it looks at")
+        raise UsageError("pull_in_eyes: a camera sits at the centre it looks at")
     dirs = vec / nominal[:, None]
     dist = nominal.copy()
     blocked = np.zeros(len(e), bool)
@@ -385,9 +344,9 @@ def orbit_eyes(centre, n: int, *, radius: float = 2.2, height: float = 1.6) -> n
     """(n, 3) float64 nominal orbit eyes: on a circle of ``radius`` m about the vertical through ``centre``
     (3,), at ABSOLUTE world height ``height`` m; eye k at angle 2 pi k / n from +z about the y axis."""
     if int(n) < 1:
-        raise ValueError(f"orbit: expected N >= 1, got {n}")
+        raise UsageError(f"orbit: expected N >= 1, got {n}")
     if not radius > 0:
-        raise ValueError(f"radius: expected a positive distance in metres, got {radius}")
+        raise UsageError(f"radius: expected a positive distance in metres, got {radius}")
     c = np.asarray(centre, dtype=np.float64).reshape(3)
     a = 2 * math.pi * np.arange(n) / n
     return np.stack([c[0] + radius * np.sin(a), np.full(n, float(height)), c[2] + radius * np.cos(a)], 1)
@@ -408,7 +367,7 @@ def orbit_cameras_for(release, segment, n: int, *, radius: float = 2.2, height: 
     ``keep_inside=False`` the nominal circle is returned unchanged (no mesh is read).
     """
     if n < 1:
-        raise ValueError(f"orbit: expected N >= 1, got {n}")
+        raise UsageError(f"orbit: expected N >= 1, got {n}")
     seg = _segment(release, segment)
     c = np.asarray(release.array("human_joints")[seg.start:seg.stop, 0], dtype=np.float64).mean(0)
     fr = np.arange(seg.start, seg.stop, dtype=np.int64)
@@ -464,17 +423,17 @@ def parse_views(spec: str) -> list[ViewSpec]:
             out.append(ViewSpec(name))
         elif name == "orbit":
             if not arg.isdigit() or int(arg) < 1:
-                raise ValueError(f"views: orbit needs a camera count, e.g. orbit:4; got {tok!r}")
+                raise UsageError(f"views: orbit needs a camera count, e.g. orbit:4; got {tok!r}")
             out.append(ViewSpec("orbit", int(arg)))
         elif name == "file" and arg:
             out.append(ViewSpec("file", arg))
         else:
-            raise ValueError(f"views: unknown view {tok!r}; expected {', '.join(VIEW_KINDS)}")
+            raise UsageError(f"views: unknown view {tok!r}; expected {', '.join(VIEW_KINDS)}")
     if not out:
-        raise ValueError(f"views: no view given; expected a comma list of {', '.join(VIEW_KINDS)}")
+        raise UsageError(f"views: no view given; expected a comma list of {', '.join(VIEW_KINDS)}")
     names = [n for v in out for n in v.names]
     if len(set(names)) != len(names):
-        raise ValueError(f"views: a view is named twice in {spec!r}")
+        raise UsageError(f"views: a view is named twice in {spec!r}")
     return out
 
 

@@ -5,22 +5,26 @@ y down, z forward); ``world_to_cam`` is a 4x4 rigid transform with ``X_cam = R @
 centres sit at integer + 0.5, so a point projects to ``u = fx * x / z + cx`` in continuous pixel
 coordinates and pixel index ``floor(u)`` contains it. Rotation conversions come from kornia.
 
-All functions take torch tensors (any float dtype/device) and broadcast over leading dims.
+All functions take torch tensors (any float dtype/device) and broadcast over leading dims, except the
+numpy float64 ray caster :func:`ray_mesh_hits` (camera placement against scene meshes).
 """
 
 from __future__ import annotations
 
+import math
+
 import kornia.geometry.conversions as kc
+import numpy as np
 import torch
 
-from ._checks import check_shape
+from ._checks import UsageError, check_shape
 
 __all__ = [
     "YUP_FROM_ZUP", "ZUP_FROM_YUP", "GL_TO_CV",
     "zup_to_yup", "yup_to_zup", "opengl_to_opencv", "opencv_to_opengl",
     "rigid", "invert_rigid", "transform_points", "project", "unproject",
     "axis_angle_to_matrix", "matrix_to_axis_angle", "euler_xyz_to_matrix",
-    "move_body_to_camera",
+    "move_body_to_camera", "ray_mesh_hits",
 ]
 
 # (x, y, z)_zup -> (x, z, -y)_yup  (Blender z-up to TRUMANS y-up)
@@ -180,3 +184,45 @@ def move_body_to_camera(global_orient, transl, world_to_cam, pelvis_rest) -> tup
     orient = matrix_to_axis_angle(R @ axis_angle_to_matrix(go))
     new_t = (R @ (j0 + tr).unsqueeze(-1)).squeeze(-1) + t - j0
     return orient, new_t
+
+
+def ray_mesh_hits(origins, directions, vertices, faces, *, t_min: float = 1e-6, t_max: float = math.inf,
+                  chunk: int = 65536) -> np.ndarray:
+    """Nearest ray/triangle hit distance per ray (vectorised Moller-Trumbore, both faces count).
+
+    origins, directions: (R, 3) float world metres (directions need not be unit: distances are in
+    units of ``|direction|``); vertices (V, 3) float; faces (F, 3) int. Only hits with ``t_min <= t <=
+    t_max`` count. Triangles are processed ``chunk`` at a time, so memory is O(R * chunk) for meshes
+    of any size (real TRUMANS scenes have 1e5-1e6 triangles). Degenerate triangles never hit.
+    Returns (R,) float64 distances, ``inf`` where a ray hits nothing.
+    """
+    o = np.asarray(origins, dtype=np.float64).reshape(-1, 3)
+    d = np.asarray(directions, dtype=np.float64).reshape(-1, 3)
+    if o.shape != d.shape:
+        raise UsageError(f"ray_mesh_hits: origins {o.shape} and directions {d.shape} differ")
+    v = np.asarray(vertices, dtype=np.float64).reshape(-1, 3)
+    f = np.asarray(faces, dtype=np.int64).reshape(-1, 3)
+    best = np.full(len(o), np.inf)
+    if len(f) == 0 or len(o) == 0:
+        return best
+    if f.min() < 0 or f.max() >= len(v):
+        raise UsageError(f"ray_mesh_hits: face indices outside [0, {len(v)})")
+    eps = 1e-12
+    for a in range(0, len(f), chunk):
+        tri = v[f[a:a + chunk]]  # (C, 3, 3)
+        v0 = tri[:, 0]
+        e1, e2 = tri[:, 1] - v0, tri[:, 2] - v0  # (C, 3)
+        p = np.cross(d[:, None, :], e2[None])  # (R, C, 3)
+        det = np.einsum("rcj,cj->rc", p, e1)
+        ok = np.abs(det) > eps * np.linalg.norm(e1, axis=1) * np.linalg.norm(e2, axis=1) * \
+            np.linalg.norm(d, axis=1)[:, None]
+        inv = np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0)
+        s = o[:, None, :] - v0[None]  # (R, C, 3)
+        u = np.einsum("rcj,rcj->rc", s, p) * inv
+        q = np.cross(s, e1[None])  # (R, C, 3)
+        w = np.einsum("rj,rcj->rc", d, q) * inv
+        t = np.einsum("cj,rcj->rc", e2, q) * inv
+        hit = ok & (u >= 0.0) & (w >= 0.0) & (u + w <= 1.0) & (t >= t_min) & (t <= t_max)
+        if hit.any():
+            best = np.minimum(best, np.where(hit, t, np.inf).min(axis=1))
+    return best

@@ -1,4 +1,4 @@
-"""Mesh and contact metrics under named protocols (facts: shared/formats/peers.md).
+"""Mesh and contact metrics under named protocols (facts and sources: docs/FORMATS.md).
 
 Mesh metrics take (N, J, 3) or (N, V, 3) arrays or tensors in **metres** and return per-sample values
 (N,) in **millimetres**; average over samples yourself (the papers report the mean over frames).
@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from trumans_vision._checks import check_choice, check_file, check_shape
+from trumans_vision._checks import DataError, UsageError, check_choice, check_file, check_shape
 
 __all__ = [
     "mpjpe", "pa_mpjpe", "mpve", "pck", "auc", "umeyama", "procrustes_align",
@@ -57,7 +57,7 @@ def _pair(pred, gt, what: str = "J") -> tuple[torch.Tensor, torch.Tensor, Callab
     check_shape("pred", pred, ("N", what, 3))
     check_shape("gt", gt, ("N", what, 3))
     if tuple(pred.shape) != tuple(gt.shape):
-        raise ValueError(f"pred: expected the shape of gt {tuple(gt.shape)}, got {tuple(pred.shape)}")
+        raise UsageError(f"pred: expected the shape of gt {tuple(gt.shape)}, got {tuple(pred.shape)}")
     p, back = _as_tensor("pred", pred)
     g, _ = _as_tensor("gt", gt)
     return p, g.to(p.device), back
@@ -128,7 +128,7 @@ def mpve(pred, gt, *, align: str, pred_root=None, gt_root=None):
     p, g, back = _pair(pred, gt, "V")
     if align == "root":
         if pred_root is None or gt_root is None:
-            raise ValueError("mpve: align='root' needs pred_root and gt_root, (N, 3) metres")
+            raise UsageError("mpve: align='root' needs pred_root and gt_root, (N, 3) metres")
         check_shape("pred_root", pred_root, (p.shape[0], 3))
         check_shape("gt_root", gt_root, (p.shape[0], 3))
         pr, _ = _as_tensor("pred_root", pred_root)
@@ -187,7 +187,7 @@ def load_regressor(path: str | Path) -> np.ndarray:
     else:
         arr = np.load(p, allow_pickle=False)
     if arr.ndim != 2:
-        raise ValueError(f"{p}: expected a (J, V) joint regressor, got shape {arr.shape}")
+        raise DataError(f"{p}: expected a (J, V) joint regressor, got shape {arr.shape}")
     return np.asarray(arr, dtype=np.float64)
 
 
@@ -259,7 +259,7 @@ def evaluate_mesh(protocol: str | MeshProtocol, *, pred_vertices, gt_vertices, p
     if proto.joints == "model":
         if pred_joints is None or gt_joints is None:
             need = f"(N, {proto.num_joints}, 3)"
-            raise ValueError(f"protocol {proto.name}: needs pred_joints and gt_joints {need}")
+            raise UsageError(f"protocol {proto.name}: needs pred_joints and gt_joints {need}")
         pj, _ = _as_tensor("pred_joints", pred_joints)
         gj, _ = _as_tensor("gt_joints", gt_joints)
         if proto.num_joints is not None:
@@ -267,7 +267,7 @@ def evaluate_mesh(protocol: str | MeshProtocol, *, pred_vertices, gt_vertices, p
             check_shape("gt_joints", gj, (pv.shape[0], proto.num_joints, 3))
     else:
         if regressor is None:
-            raise ValueError(f"protocol {proto.name}: needs a joint regressor (J, V) array or file")
+            raise UsageError(f"protocol {proto.name}: needs a joint regressor (J, V) array or file")
         reg = load_regressor(regressor) if isinstance(regressor, (str, Path)) else regressor
         reg, _ = _as_tensor("regressor", reg)
         check_shape("regressor", reg, (proto.num_joints, pv.shape[1]))
@@ -365,17 +365,17 @@ def geodesic_errors(pred_prob, gt, *, faces=None, vertices=None, matrix=None, me
     check_choice("method", method, METHODS)
     if method == "matrix":
         if matrix is None or faces is not None or vertices is not None:
-            raise ValueError("geodesic_errors: method 'matrix' takes matrix=... (and no faces / vertices)")
+            raise UsageError("geodesic_errors: method 'matrix' takes matrix=... (and no faces / vertices)")
         d = load_distance_matrix(matrix) if isinstance(matrix, (str, Path)) else matrix
         check_shape("matrix", d, (nv, nv))
         field = None
     else:
         if matrix is not None or faces is None or vertices is None:
-            raise ValueError(f"geodesic_errors: give either matrix=... or both faces=... and vertices=... "
+            raise UsageError(f"geodesic_errors: give either matrix=... or both faces=... and vertices=... "
                              f"(method {method!r} takes faces and vertices)")
         check_shape("vertices", vertices, (None, 3))
         if vertices.shape[0] != nv:
-            raise ValueError(f"vertices: expected {nv} vertices to match pred_prob, got {vertices.shape[0]}")
+            raise UsageError(f"vertices: expected {nv} vertices to match pred_prob, got {vertices.shape[0]}")
         if method == "edges":
             graph = mesh_graph(faces, vertices)
 

@@ -41,6 +41,8 @@ from collections.abc import Mapping
 
 import torch
 
+from trumans_vision._checks import UsageError
+
 __all__ = ["BODY_SHAPES", "NUM_VERTICES", "FLAGS", "OPTIONAL", "make_sample", "validate_sample", "zero_body",
            "collate"]
 
@@ -69,7 +71,7 @@ _META = {"dataset": str, "sequence": str, "frame": int, "view": str, "instances"
 def zero_body(body_model: str = "smplx", gender: str = "neutral") -> dict:
     """A body dict of zeros (rest pose at the origin) for ``body_model``."""
     if body_model not in BODY_SHAPES:
-        raise ValueError(f"body_model: expected one of {', '.join(BODY_SHAPES)}; got {body_model!r}")
+        raise UsageError(f"body_model: expected one of {', '.join(BODY_SHAPES)}; got {body_model!r}")
     body = {k: torch.zeros(s, dtype=torch.float32) for k, s in BODY_SHAPES[body_model].items()}
     body["body_model"] = body_model
     body["gender"] = gender
@@ -80,7 +82,7 @@ def _f32(x, shape=None, name: str = "value") -> torch.Tensor:
     """float32 tensor of ``x``, which must have exactly ``shape`` (no reshaping)."""
     t = torch.as_tensor(x, dtype=torch.float32)
     if shape is not None and tuple(t.shape) != tuple(shape):
-        raise ValueError(f"sample[{name!r}]: expected shape {tuple(shape)}, got {tuple(t.shape)}")
+        raise UsageError(f"sample[{name!r}]: expected shape {tuple(shape)}, got {tuple(t.shape)}")
     return t
 
 
@@ -152,7 +154,7 @@ def make_sample(
 
 def _expect(cond: bool, key: str, want: str, got) -> None:
     if not cond:
-        raise ValueError(f"sample[{key!r}]: expected {want}, got {got}")
+        raise UsageError(f"sample[{key!r}]: expected {want}, got {got}")
 
 
 def _tensor(sample: Mapping, key: str, shape: tuple, dtype: torch.dtype, where: str = "") -> torch.Tensor:
@@ -167,7 +169,7 @@ def _tensor(sample: Mapping, key: str, shape: tuple, dtype: torch.dtype, where: 
 
 
 def validate_sample(sample: Mapping) -> None:
-    """Raise ``ValueError`` with one line (key, expected, got) if ``sample`` breaks the schema."""
+    """Raise ``UsageError`` with one line (key, expected, got) if ``sample`` breaks the schema."""
     _expect(isinstance(sample, Mapping), "<sample>", "a dict", type(sample).__name__)
     required = ("image", "depth", "segmentation", "K", "world_to_cam", "body", "contact", "contact_valid",
                 "keypoints2d", "bbox", "meta") + FLAGS
@@ -224,7 +226,7 @@ def collate(samples: list) -> dict:
     from torch.utils.data import default_collate
 
     if not samples:
-        raise ValueError("collate: expected at least one sample, got none")
+        raise UsageError("collate: expected at least one sample, got none")
     keys = list(dict.fromkeys(k for s in samples for k in s))
     partial = [k for k in keys if any(k not in s for s in samples)]
     if not partial:

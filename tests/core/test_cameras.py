@@ -15,8 +15,8 @@ from trumans_vision.cameras import (
     ORBIT_MIN_DISTANCE,
     orbit_cameras_for,
     pull_in_eyes,
-    ray_mesh_hits,
 )
+from trumans_vision.geometry import ray_mesh_hits
 from trumans_vision.io import write_obj
 from trumans_vision.release import TrumansRelease
 

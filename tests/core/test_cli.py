@@ -3,6 +3,8 @@
 import subprocess
 import sys
 
+import pytest
+
 from trumans_vision import __version__
 from trumans_vision.cli import main
 
@@ -87,3 +89,40 @@ def test_our_input_errors_stay_one_line(monkeypatch, capsys, tmp_path):
         assert main(["info"]) == 2
         err = capsys.readouterr().err
         assert err.count("\n") == 1 and want in err and err.startswith("trumans-vision info: error: "), err
+
+
+def test_error_class_decides_not_the_source_line(monkeypatch, capsys, tmp_path):
+    """The CLI maps exactly UsageError / DataError / unusable-path errors to one line: a one-line
+    ``if ...: raise`` of ours is still one line, a plain ValueError raised by a ``raise`` statement is
+    a bug (traceback), and neither needs the source file (the old rule read the raising line)."""
+    from trumans_vision._checks import UsageError
+
+    def one_line_if_raise(args):
+        if True: raise UsageError("every: expected >= 1, got 0")  # noqa: E701
+
+    def plain_value_error(args):
+        raise ValueError("not a checked error")
+
+    _failing(monkeypatch, one_line_if_raise)
+    assert main(["info"]) == 2
+    assert capsys.readouterr().err == "trumans-vision info: error: every: expected >= 1, got 0\n"
+    _failing(monkeypatch, plain_value_error)
+    with pytest.raises(ValueError, match="not a checked error"):
+        main(["info"])
+    import linecache  # noqa: F401  (the rule reads no source: clearing the cache changes nothing)
+
+    linecache.clearcache()
+    _failing(monkeypatch, one_line_if_raise)
+    assert main(["info"]) == 2
+
+
+def test_library_checks_raise_typed_errors():
+    import numpy as np
+
+    from trumans_vision._checks import DataError, UsageError, check_choice, check_shape
+
+    assert issubclass(UsageError, ValueError) and issubclass(DataError, ValueError)
+    with pytest.raises(UsageError):
+        check_shape("x", np.zeros((2, 2)), (3, 3))
+    with pytest.raises(UsageError):
+        check_choice("view", "side", ("follow", "ego"))

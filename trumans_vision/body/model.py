@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .._checks import check_choice, check_shape
+from .._checks import UsageError, check_choice, check_shape
 from .mannequin import COUNTS, mannequin_dir, model_filename
 
 __all__ = ["BodyModel", "BodyOutput", "MannequinWarning", "resolve_model_file", "ENV_VAR"]
@@ -177,12 +177,12 @@ class BodyModel(torch.nn.Module):
         for k, v in params.items():
             if k == "body_model":
                 if v != self.model_type:
-                    raise ValueError(f"params['body_model']: expected {self.model_type!r}, got {v!r}")
+                    raise UsageError(f"params['body_model']: expected {self.model_type!r}, got {v!r}")
                 continue
             if k == "gender" or isinstance(v, str):
                 continue
             if k not in widths:
-                raise ValueError(f"params: unknown key {k!r} for {self.model_type}; valid: {', '.join(widths)}")
+                raise UsageError(f"params: unknown key {k!r} for {self.model_type}; valid: {', '.join(widths)}")
             if not torch.is_tensor(v):
                 v = torch.as_tensor(np.asarray(v))
             if not (v.is_floating_point()):
@@ -196,7 +196,7 @@ class BodyModel(torch.nn.Module):
             if k in tensors:
                 v = tensors[k]
                 if v.shape[0] not in (1, batch):  # (1, n) blocks broadcast over the batch
-                    raise ValueError(f"{k}: expected shape ({batch}, {n}) or (1, {n}), got {tuple(v.shape)}")
+                    raise UsageError(f"{k}: expected shape ({batch}, {n}) or (1, {n}), got {tuple(v.shape)}")
                 out[k] = v.to(device=self.device, dtype=torch.float32).expand(batch, n)
             else:
                 out[k] = torch.zeros(batch, n, device=self.device, dtype=torch.float32)

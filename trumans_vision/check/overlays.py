@@ -7,6 +7,8 @@ from pathlib import Path
 
 import numpy as np
 
+from trumans_vision._checks import UsageError
+
 __all__ = ["to_hwc", "body_overlay", "contact_overlay", "segmentation_overlay", "depth_panels", "instance_colour",
            "hstack", "thumbnail", "write_png", "colourize"]
 
@@ -175,5 +177,5 @@ def write_png(path: str | Path, rgb: np.ndarray) -> Path:
 
     ok, buf = cv2.imencode(".png", np.ascontiguousarray(rgb[..., ::-1]))
     if not ok:  # pragma: no cover - OpenCV failure
-        raise ValueError(f"{path}: could not encode PNG")
+        raise UsageError(f"{path}: could not encode PNG")
     return atomic_write_bytes(path, buf.tobytes())

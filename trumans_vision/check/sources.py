@@ -13,7 +13,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import check_choice
+from trumans_vision._checks import UsageError, check_choice
 
 __all__ = ["DATASETS", "open_samples", "release_samples"]
 
@@ -23,9 +23,9 @@ _LOADERS = {"trumans": "TrumansFrames", "3dpw": "PW3D", "rich": "RICH", "damon":
 
 def _indices(n: int, every: int, limit: int | None) -> list[int]:
     if every < 1:
-        raise ValueError(f"every: expected >= 1, got {every}")
+        raise UsageError(f"every: expected >= 1, got {every}")
     if limit is not None and limit < 1:
-        raise ValueError(f"limit: expected >= 1, got {limit}")
+        raise UsageError(f"limit: expected >= 1, got {limit}")
     idx = list(range(0, n, every))
     return idx[:limit] if limit is not None else idx
 

@@ -2,12 +2,13 @@
 
 Each command lives in ``trumans_vision/cli/<name>.py`` and defines ``add_arguments(parser)`` and
 ``run(args) -> int``; the module docstring's first line is its help. Bad input prints one line and
-exits 2 (``--debug`` shows the traceback): a :class:`~trumans_vision._checks.DataError` (a file holds
-a wrong value), a ``FileNotFoundError`` or one of its file-system siblings (``FileExistsError``,
-``NotADirectoryError``, ``IsADirectoryError``, ``PermissionError``: the path the user gave is unusable),
-or a ``ValueError`` raised by a ``raise`` statement in this package (our argument checks). Anything
-else (``TypeError``, ``KeyError``, a ``ValueError`` from inside numpy or torch, ...) is a bug: it is
-not caught, so Python shows the traceback (exit 1).
+exits 2 (``--debug`` shows the traceback). Bad input is exactly: a
+:class:`~trumans_vision._checks.UsageError` (a bad argument or setting), a
+:class:`~trumans_vision._checks.DataError` (a file holds a wrong value), or a ``FileNotFoundError`` or
+one of its file-system siblings (``FileExistsError``, ``NotADirectoryError``, ``IsADirectoryError``,
+``PermissionError``: the path the user gave is unusable). Every check in the package raises one of
+those. Anything else (a plain ``ValueError`` from numpy or torch, ``TypeError``, ``KeyError``, ...) is
+a bug: it is not caught, so Python shows the traceback (exit 1).
 """
 
 from __future__ import annotations
@@ -25,23 +26,10 @@ _PATH_ERRORS = (FileNotFoundError, FileExistsError, NotADirectoryError, IsADirec
 
 
 def _is_bad_input(e: BaseException) -> bool:
-    """True for the errors that mean bad input (see the module docstring); False for bugs."""
-    from .._checks import DataError
+    """True for the error classes that mean bad input (see the module docstring); False for bugs."""
+    from .._checks import DataError, UsageError
 
-    if isinstance(e, (DataError, *_PATH_ERRORS)):
-        return True
-    if type(e) is not ValueError:
-        return False
-    tb = e.__traceback__
-    while tb is not None and tb.tb_next is not None:
-        tb = tb.tb_next
-    if tb is None:
-        return False
-    import linecache
-
-    module = str(tb.tb_frame.f_globals.get("__name__", ""))
-    line = linecache.getline(tb.tb_frame.f_code.co_filename, tb.tb_lineno).strip()
-    return (module == "trumans_vision" or module.startswith("trumans_vision.")) and line.startswith("raise")
+    return isinstance(e, (UsageError, DataError, *_PATH_ERRORS))
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -11,6 +11,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from trumans_vision._checks import UsageError
+
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     from trumans_vision.check.sources import DATASETS
@@ -36,7 +38,7 @@ def run(args: argparse.Namespace) -> int:
     from trumans_vision.check.sources import open_samples
 
     if args.fail_under is not None and not 0.0 <= args.fail_under <= 1.0:
-        raise ValueError(f"--fail-under: expected a score in [0, 1], got {args.fail_under}")
+        raise UsageError(f"--fail-under: expected a score in [0, 1], got {args.fail_under}")
     out = Path(args.out) if args.out else Path(f"check_{args.dataset.replace('-', '_')}")
     samples, total = open_samples(args.dataset, args.root, split=args.split, every=args.every, limit=args.limit,
                                   model_path=args.model_path,

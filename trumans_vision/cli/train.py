@@ -18,13 +18,15 @@ from __future__ import annotations
 
 import argparse
 
+from trumans_vision._checks import UsageError
+
 
 def _roots(items) -> dict:
     out = {}
     for item in items or ():
         name, sep, path = item.partition("=")
         if not sep or not name or not path:
-            raise ValueError(f"--root: expected NAME=PATH, got {item!r}")
+            raise UsageError(f"--root: expected NAME=PATH, got {item!r}")
         out[name] = path
     return out
 

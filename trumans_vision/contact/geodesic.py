@@ -31,7 +31,7 @@ import numpy as np
 import scipy.sparse as sp
 from scipy.sparse import csgraph
 
-from trumans_vision._checks import check_file, check_shape
+from trumans_vision._checks import DataError, UsageError, check_file, check_shape
 
 __all__ = ["METHODS", "mesh_graph", "body_surface", "nearest_source_distance", "all_pairs_geodesic",
            "load_distance_matrix", "ExactGeodesic", "exact_geodesic"]
@@ -56,7 +56,7 @@ def mesh_graph(faces, vertices) -> sp.csr_matrix:
     f = _np(faces).astype(np.int64)
     v = _np(vertices).astype(np.float64)
     if f.size and (f.min() < 0 or f.max() >= len(v)):
-        raise ValueError(f"faces: expected vertex ids in [0, {len(v)}), got [{f.min()}, {f.max()}]")
+        raise UsageError(f"faces: expected vertex ids in [0, {len(v)}), got [{f.min()}, {f.max()}]")
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     e = np.unique(np.sort(e, axis=1), axis=0)
     e = e[e[:, 0] != e[:, 1]]
@@ -80,7 +80,7 @@ def body_surface(faces, num_vertices: int) -> np.ndarray:
     f = _np(faces).astype(np.int64)
     n = int(num_vertices)
     if f.size and (f.min() < 0 or f.max() >= n):
-        raise ValueError(f"faces: expected vertex ids in [0, {n}), got [{f.min()}, {f.max()}]")
+        raise UsageError(f"faces: expected vertex ids in [0, {n}), got [{f.min()}, {f.max()}]")
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     g = sp.coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(n, n))
     _, label = csgraph.connected_components(g, directed=False)
@@ -100,7 +100,7 @@ def nearest_source_distance(graph: sp.csr_matrix, sources) -> np.ndarray:
     src = _np(sources)
     ids = np.flatnonzero(src) if src.dtype == bool else src.astype(np.int64).reshape(-1)
     if ids.size == 0:
-        raise ValueError("sources: expected at least one source vertex, got none")
+        raise UsageError("sources: expected at least one source vertex, got none")
     return csgraph.dijkstra(graph, directed=False, indices=ids, min_only=True)
 
 
@@ -119,7 +119,7 @@ def load_distance_matrix(path: str | Path) -> np.ndarray:
     else:
         d = np.load(p, mmap_mode="r", allow_pickle=False)
     if d.ndim != 2 or d.shape[0] != d.shape[1]:
-        raise ValueError(f"{p}: expected a square (V, V) distance matrix, got shape {d.shape}")
+        raise DataError(f"{p}: expected a square (V, V) distance matrix, got shape {d.shape}")
     return d
 
 
@@ -168,9 +168,9 @@ class ExactGeodesic:
         src = _np(sources)
         ids = np.flatnonzero(src) if src.dtype == bool else np.unique(src.astype(np.int64).reshape(-1))
         if ids.size == 0:
-            raise ValueError("sources: expected at least one source vertex, got none")
+            raise UsageError("sources: expected at least one source vertex, got none")
         if ids.min() < 0 or ids.max() >= self.num_vertices:
-            raise ValueError(f"sources: expected vertex ids in [0, {self.num_vertices}), got "
+            raise UsageError(f"sources: expected vertex ids in [0, {self.num_vertices}), got "
                              f"[{ids.min()}, {ids.max()}]")
         key = ids.tobytes()
         if key in self._cache:

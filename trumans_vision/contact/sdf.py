@@ -50,7 +50,7 @@ import scipy.sparse as sp
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 
-from .._checks import check_shape
+from .._checks import UsageError, check_shape
 
 __all__ = [
     "DEFAULT_THRESHOLD", "DEFAULT_CLAMP", "MeshPiece", "split_components", "scene_pieces",
@@ -105,11 +105,11 @@ class MeshPiece:
         check_shape("vertices", v, (None, 3))
         check_shape("faces", f, (None, 3))
         if len(f) == 0:
-            raise ValueError(f"faces: piece {name!r} has no triangles")
+            raise UsageError(f"faces: piece {name!r} has no triangles")
         if f.min() < 0 or f.max() >= len(v):
-            raise ValueError(f"faces: index out of range for {len(v)} vertices in piece {name!r}")
+            raise UsageError(f"faces: index out of range for {len(v)} vertices in piece {name!r}")
         if not np.isfinite(v).all():
-            raise ValueError(f"vertices: piece {name!r} has non-finite coordinates")
+            raise UsageError(f"vertices: piece {name!r} has non-finite coordinates")
         tri = v[f]
         nodes, leaf_tris = _build_tree(tri, leaf_size, max_leaf_extent)
         # per-vertex incident triangles (up to 8) for tight distance upper bounds
@@ -486,10 +486,10 @@ def _rigid_pose(pose) -> np.ndarray:
     T = np.asarray(pose, dtype=np.float64)
     check_shape("pose", T, (4, 4))
     if not np.isfinite(T).all():
-        raise ValueError("pose: non-finite rigid transform")
+        raise UsageError("pose: non-finite rigid transform")
     R = T[:3, :3]
     if not np.allclose(R.T @ R, np.eye(3), atol=1e-4) or np.linalg.det(R) < 0:
-        raise ValueError("pose: expected a rigid transform (rotation without scale or mirror)")
+        raise UsageError("pose: expected a rigid transform (rotation without scale or mirror)")
     return T
 
 
@@ -504,7 +504,7 @@ def signed_distances(points, pieces: Sequence[MeshPiece], poses: Sequence | None
     p = np.asarray(points, dtype=np.float64)
     check_shape("points", p, (None, 3))
     if poses is not None and len(poses) != len(pieces):
-        raise ValueError(f"poses: expected {len(pieces)} transforms (one per piece), got {len(poses)}")
+        raise UsageError(f"poses: expected {len(pieces)} transforms (one per piece), got {len(poses)}")
     poses = [None] * len(pieces) if poses is None else [None if T is None else _rigid_pose(T) for T in poses]
     workers = _WORKERS if threads is None else max(1, int(threads))
     if workers > 1 and len(p) >= 2048:

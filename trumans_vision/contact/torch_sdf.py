@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 import torch
 
-from .._checks import check_shape
+from .._checks import UsageError, check_shape
 from .sdf import _BRUTE_PAIRS, _KEY_OFFSET, DEFAULT_CLAMP, MeshPiece
 
 __all__ = ["TorchPiece", "device_piece", "signed_distances_torch"]
@@ -201,7 +201,7 @@ def signed_distances_torch(points: torch.Tensor, pieces: Sequence[TorchPiece], p
     array; None = identity) per piece. Negative = inside some piece (winding number > 0.5)."""
     check_shape("points", points, (None, 3))
     if poses is not None and len(poses) != len(pieces):
-        raise ValueError(f"poses: expected {len(pieces)} transforms (one per piece), got {len(poses)}")
+        raise UsageError(f"poses: expected {len(pieces)} transforms (one per piece), got {len(poses)}")
     p = points.to(torch.float64)
     dist = torch.full((p.shape[0],), float(clamp), dtype=torch.float64, device=p.device)
     inside = torch.zeros(p.shape[0], dtype=torch.bool, device=p.device)

@@ -26,7 +26,7 @@ import scipy.sparse as sp
 import torch
 from scipy.spatial import cKDTree
 
-from trumans_vision._checks import DataError, check_choice, check_file, check_shape
+from trumans_vision._checks import DataError, UsageError, check_choice, check_file, check_shape
 
 __all__ = [
     "VertexTransfer",
@@ -167,7 +167,7 @@ def correspondence_from_templates(
     check_shape("target_vertices", tgt, (None, 3))
     ns = src.shape[0]
     if faces.size and (faces.min() < 0 or faces.max() >= ns):
-        raise ValueError(f"source_faces: indices must lie in [0, {ns}), got [{faces.min()}, {faces.max()}]")
+        raise UsageError(f"source_faces: indices must lie in [0, {ns}), got [{faces.min()}, {faces.max()}]")
     k = max(1, min(k, ns))
     # vertex -> incident faces as a padded table
     inc = sp.csr_matrix((np.ones(faces.size), (faces.reshape(-1), np.repeat(np.arange(len(faces)), 3))),
@@ -229,7 +229,7 @@ def transfer_vertices(matrix: sp.csr_matrix, values, *, _cache: dict | None = No
         vec = values.ndim >= 1 and values.shape[-1] == ns
         x = values[..., None] if vec else values
         if x.ndim < 2 or x.shape[-2] != ns:
-            raise ValueError(f"values: expected shape (..., {ns}, C) or (..., {ns}), got {values.shape}")
+            raise UsageError(f"values: expected shape (..., {ns}, C) or (..., {ns}), got {values.shape}")
         lead, c = x.shape[:-2], x.shape[-1]
         flat = np.moveaxis(x.reshape(-1, ns, c), 1, 0).reshape(ns, -1)
         out = np.asarray(matrix @ flat.astype(np.float64))
@@ -241,7 +241,7 @@ def transfer_vertices(matrix: sp.csr_matrix, values, *, _cache: dict | None = No
     vec = values.ndim >= 1 and values.shape[-1] == ns
     x = values[..., None] if vec else values
     if x.ndim < 2 or x.shape[-2] != ns:
-        raise ValueError(f"values: expected shape (..., {ns}, C) or (..., {ns}), got {tuple(values.shape)}")
+        raise UsageError(f"values: expected shape (..., {ns}, C) or (..., {ns}), got {tuple(values.shape)}")
     dtype = values.dtype if values.is_floating_point() else torch.float32
     key = (str(values.device), dtype)
     cache = _cache if _cache is not None else {}

@@ -12,7 +12,7 @@ import cv2
 import numpy as np
 import torch
 
-from .._checks import DataError
+from .._checks import DataError, UsageError
 from .atomic import atomic_write
 
 __all__ = ["read_exr", "write_exr", "read_png16", "write_png16", "read_rgb", "read_mask"]
@@ -32,7 +32,7 @@ def write_exr(path: str | Path, array: np.ndarray, *, half: bool = False,
     if array.ndim == 2:
         array = array[:, :, None]
     if array.ndim != 3 or not 1 <= array.shape[2] <= 4:
-        raise ValueError(f"array: expected shape (H, W) or (H, W, C) with C in 1..4, got {array.shape}")
+        raise UsageError(f"array: expected shape (H, W) or (H, W, C) with C in 1..4, got {array.shape}")
     dtype = np.float16 if half else np.float32
     array = np.ascontiguousarray(array.astype(dtype, copy=False))
     h, w, c = array.shape
@@ -79,9 +79,9 @@ def write_png16(path: str | Path, array: np.ndarray) -> Path:
     """Write a (H, W) integer array with values in [0, 65535] as a 16-bit single-channel PNG."""
     array = np.asarray(array)
     if array.ndim != 2:
-        raise ValueError(f"array: expected shape (H, W), got {array.shape}")
+        raise UsageError(f"array: expected shape (H, W), got {array.shape}")
     if array.size and (array.min() < 0 or array.max() > 65535):
-        raise ValueError(f"array: values must lie in [0, 65535], got [{array.min()}, {array.max()}]")
+        raise UsageError(f"array: values must lie in [0, 65535], got [{array.min()}, {array.max()}]")
     path = Path(path)
     with atomic_write(path) as tmp:
         if not cv2.imwrite(str(tmp), array.astype(np.uint16)):

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import DataError
+from .._checks import DataError, UsageError
 from .atomic import atomic_write
 
 __all__ = ["Mesh", "read_obj", "read_mesh", "write_obj"]
@@ -90,13 +90,13 @@ def write_obj(path: str | Path, vertices: np.ndarray, faces: np.ndarray, colors:
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if v.ndim != 2 or v.shape[1] != 3:
-        raise ValueError(f"vertices: expected shape (V, 3), got {v.shape}")
+        raise UsageError(f"vertices: expected shape (V, 3), got {v.shape}")
     if f.ndim != 2 or f.shape[1] != 3:
-        raise ValueError(f"faces: expected shape (F, 3), got {f.shape}")
+        raise UsageError(f"faces: expected shape (F, 3), got {f.shape}")
     if colors is not None:
         c = np.asarray(colors, dtype=np.float64)
         if c.shape != v.shape:
-            raise ValueError(f"colors: expected shape {v.shape}, got {c.shape}")
+            raise UsageError(f"colors: expected shape {v.shape}, got {c.shape}")
         vlines = [f"v {a:.6f} {b:.6f} {z:.6f} {r:.4f} {g:.4f} {bl:.4f}" for (a, b, z), (r, g, bl) in zip(v, c)]
     else:
         vlines = [f"v {a:.6f} {b:.6f} {z:.6f}" for a, b, z in v]

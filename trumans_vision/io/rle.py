@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from trumans_vision._checks import UsageError
+
 __all__ = ["encode_rle", "decode_rle", "rle_iou"]
 
 
@@ -13,7 +15,7 @@ def encode_rle(mask: np.ndarray) -> dict:
 
     mask = np.asarray(mask)
     if mask.ndim != 2:
-        raise ValueError(f"mask: expected shape (H, W), got {mask.shape}")
+        raise UsageError(f"mask: expected shape (H, W), got {mask.shape}")
     rle = mask_utils.encode(np.asfortranarray(mask.astype(np.uint8)))
     return {"size": [int(rle["size"][0]), int(rle["size"][1])], "counts": rle["counts"].decode("ascii")}
 
@@ -28,7 +30,7 @@ def decode_rle(rle: dict) -> np.ndarray:
     from pycocotools import mask as mask_utils
 
     if not isinstance(rle, dict) or "size" not in rle or "counts" not in rle:
-        raise ValueError("rle: expected a dict with 'size' and 'counts'")
+        raise UsageError("rle: expected a dict with 'size' and 'counts'")
     return mask_utils.decode(_as_coco(rle)).astype(bool)
 
 

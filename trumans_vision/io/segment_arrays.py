@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import DataError
+from trumans_vision._checks import DataError, UsageError
 
 __all__ = ["ARRAYS_VERSION", "NpyRows", "write_npy", "write_segment_arrays", "SegmentArrays"]
 
@@ -152,7 +152,7 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
     for v, (K, w2c, size) in cameras.items():
         w2c = np.asarray(w2c, np.float64)
         if w2c.shape != (T, 4, 4):
-            raise ValueError(f"cameras[{v!r}]: expected world_to_cam ({T}, 4, 4), got {w2c.shape}")
+            raise UsageError(f"cameras[{v!r}]: expected world_to_cam ({T}, 4, 4), got {w2c.shape}")
         write_npy(d / f"cam.{v}.world_to_cam.npy", w2c)
         meta["K"][v] = np.asarray(K, np.float64).tolist()
         meta["image_size"][v] = [int(x) for x in size]

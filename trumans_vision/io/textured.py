@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._checks import DataError, check_choice
+from .._checks import DataError, UsageError, check_choice
 from .atomic import atomic_write, atomic_write_text
 
 __all__ = ["Material", "TexturedMesh", "read_textured_mesh", "write_textured_obj", "write_textured_gltf",
@@ -278,7 +278,7 @@ def write_textured_gltf(path: str | Path, mesh: TexturedMesh) -> Path:
         scene.add_geometry(trimesh.Trimesh(v, f, visual=vis, process=False), geom_name=f"part_{int(mid) + 1}")
     data = scene.export(file_type=path.suffix.lower().lstrip("."))
     if isinstance(data, dict):     # .gltf: JSON + side buffers; embed is the default in trimesh for .glb only
-        raise ValueError(f"{path}: write .glb (one self-contained file)")
+        raise UsageError(f"{path}: write .glb (one self-contained file)")
     with atomic_write(path) as tmp:
         tmp.write_bytes(data)
     return path

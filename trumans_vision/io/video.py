@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import DataError
+from trumans_vision._checks import DataError, UsageError
 
 __all__ = ["VideoReader"]
 
@@ -134,7 +134,7 @@ class VideoReader:
         After a seek the decoded frame's timestamp is checked; a mismatch falls back to sequential decoding.
         """
         if index < 0:
-            raise ValueError(f"index: expected >= 0, got {index}")
+            raise UsageError(f"index: expected >= 0, got {index}")
         if self._cap is None:
             self._open()
         seeked = self._seek(index) if index != self._pos else False

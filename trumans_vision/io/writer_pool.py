@@ -28,6 +28,8 @@ import queue
 import threading
 from collections.abc import Callable
 
+from trumans_vision._checks import UsageError
+
 __all__ = ["WriterPool"]
 
 _STOP = object()
@@ -38,9 +40,9 @@ class WriterPool:
 
     def __init__(self, workers: int = 2, max_pending: int = 16):
         if workers < 0:
-            raise ValueError(f"workers: expected a count >= 0, got {workers}")
+            raise UsageError(f"workers: expected a count >= 0, got {workers}")
         if max_pending < 1:
-            raise ValueError(f"max_pending: expected a positive queue size, got {max_pending}")
+            raise UsageError(f"max_pending: expected a positive queue size, got {max_pending}")
         self._error: BaseException | None = None
         self._lock = threading.Lock()
         self._closed = False

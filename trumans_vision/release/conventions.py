@@ -1,5 +1,5 @@
 """Conventions of the TRUMANS release: array names and shapes, segment names, the chair-matrix readings
-and the occupancy grid (``../shared/formats/trumans_release.md``). Metres, 30 fps, y-up world."""
+and the occupancy grid (``docs/FORMATS.md``). Metres, 30 fps, y-up world."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
 """Objects of a TRUMANS segment and the ONE path that poses them (used by the reader and the renderers).
 
-Two sources (``../shared/formats/trumans_release.md``): the sittable chairs of ``object_list``, present
+Two sources (``docs/FORMATS.md``): the sittable chairs of ``object_list``, present
 where ``object_flag >= 0`` (the flag is the slot into ``object_mat``, read by the release's rotation
 convention), and the ``Object_all`` objects, posed by their Euler tracks
 ``Object_all/Object_pose/<seg>.npy``, row ``frame_id``. Tracks exist for original segments only; an

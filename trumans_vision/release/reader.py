@@ -1,6 +1,6 @@
 """The reader of the public TRUMANS release as it lies on disk (``Data_release/``), read without Blender.
 
-Facts and conventions: ``../shared/formats/trumans_release.md``. Metres, 30 fps, y-up world. Frame arrays
+Facts and conventions: ``docs/FORMATS.md``. Metres, 30 fps, y-up world. Frame arrays
 are memory-mapped (numeric) or loaded (str/object, through the restricted unpickler); per-segment files
 open lazily on request, so a :class:`TrumansRelease` is cheap to build and safe to hand to DataLoader
 workers (no open handles are created in ``__init__`` and none survive pickling).

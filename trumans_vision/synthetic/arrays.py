@@ -1,5 +1,5 @@
 """The synthetic release's top-level frame arrays (``human_pose.npy`` ... ``norm.npy``), official names,
-shapes and dtypes (``../shared/formats/trumans_release.md``)."""
+shapes and dtypes (``docs/FORMATS.md``)."""
 
 from __future__ import annotations
 

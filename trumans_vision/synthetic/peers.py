@@ -4,7 +4,7 @@ the project's fake-data generator; used by the tests, ``make demo`` and ``bench/
 Bodies are posed with the mannequin body models, so every value a loader should return is known; each
 writer returns a ``truth`` dict with the world-frame parameters, cameras (as stored in the files) and
 the pixel (OpenCV index convention of the files) the pelvis projects to. Every image carries a white
-5x5 marker centred on that pixel. Layouts: ``shared/formats/peers.md``; the sizes are tiny (a few
+5x5 marker centred on that pixel. Layouts: ``docs/FORMATS.md``; the sizes are tiny (a few
 frames at ~160 x 96 px).
 
     write_pw3d(root, "train")                  # root/sequenceFiles/train/*.pkl + root/imageFiles/<seq>/*.jpg

@@ -1,5 +1,5 @@
 """A small synthetic TRUMANS release (like torchvision's FakeData, but files on disk) in the exact official
-layout (``../shared/formats/trumans_release.md``).
+layout (``docs/FORMATS.md``).
 
 Two procedural box rooms (watertight pieces: floor slab, four wall slabs, in the second room a table),
 two original segments and one augmented copy:
@@ -32,6 +32,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+
+from trumans_vision._checks import UsageError
 
 from . import shapes as sc
 from .arrays import write_frame_arrays
@@ -137,7 +139,7 @@ def _synth(out: str | Path, *, frames: int, seed: int, video: bool, progress: bo
     from trumans_vision.body import BodyModel, body_part_vertices
 
     if frames < 30:
-        raise ValueError(f"frames: expected at least 30 frames per segment, got {frames}")
+        raise UsageError(f"frames: expected at least 30 frames per segment, got {frames}")
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -1,11 +1,11 @@
-"""renderers.shards: balanced deal by frame counts and shard ids from torchrun / Slurm variables."""
+"""renderers.work_split: balanced deal by frame counts and shard ids from torchrun / Slurm variables."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from trumans_vision.renderers.shards import balanced_shards, parse_shard, shard_from_env
+from trumans_vision.renderers.work_split import balanced_shards, parse_shard, shard_from_env
 
 
 def test_hand_example():

@@ -1,4 +1,4 @@
-"""Sharding of the regeneration job: which segments one process renders.
+"""Dealing the regeneration job's work: which segments one process renders (its job shard).
 
 Segments are dealt by frame counts, not round-robin (real segments differ in length by 10x): longest
 first (ties: release order), each to the shard with the fewest frames so far (ties: the lowest shard
@@ -21,6 +21,8 @@ from __future__ import annotations
 import os
 from collections.abc import Mapping, Sequence
 
+from trumans_vision._checks import UsageError
+
 __all__ = ["parse_shard", "shard_from_env", "balanced_shards"]
 
 
@@ -31,9 +33,9 @@ def parse_shard(spec: str | None) -> tuple[int, int]:
     try:
         a, b = (int(x) for x in str(spec).split("/"))
     except ValueError:
-        raise ValueError(f"shard: expected i/N (e.g. 0/2), got {spec!r}") from None
+        raise UsageError(f"shard: expected i/N (e.g. 0/2), got {spec!r}") from None
     if not (b >= 1 and 0 <= a < b):
-        raise ValueError(f"shard: expected 0 <= i < N, got {spec!r}")
+        raise UsageError(f"shard: expected 0 <= i < N, got {spec!r}")
     return a, b
 
 
@@ -41,7 +43,7 @@ def _ints(env: Mapping[str, str], *names: str) -> list[int]:
     try:
         return [int(env[n]) for n in names]
     except ValueError:
-        raise ValueError(f"{'/'.join(names)}: expected integers, got "
+        raise UsageError(f"{'/'.join(names)}: expected integers, got "
                          f"{'/'.join(repr(env[n]) for n in names)}") from None
 
 
@@ -57,19 +59,19 @@ def shard_from_env(env: Mapping[str, str] | None = None) -> tuple[int, int]:
         if "SLURM_PROCID" in env and "SLURM_NTASKS" in env:
             proc, ntasks = _ints(env, "SLURM_PROCID", "SLURM_NTASKS")
             if not (ntasks >= 1 and 0 <= proc < ntasks):
-                raise ValueError(f"SLURM_PROCID/SLURM_NTASKS: expected 0 <= PROCID < NTASKS, got {proc}/{ntasks}")
+                raise UsageError(f"SLURM_PROCID/SLURM_NTASKS: expected 0 <= PROCID < NTASKS, got {proc}/{ntasks}")
         idx, count = 0, 1
         if "SLURM_ARRAY_TASK_ID" in env and "SLURM_ARRAY_TASK_COUNT" in env:
             tid, count = _ints(env, "SLURM_ARRAY_TASK_ID", "SLURM_ARRAY_TASK_COUNT")
             lo = _ints(env, "SLURM_ARRAY_TASK_MIN")[0] if "SLURM_ARRAY_TASK_MIN" in env else 0
             idx = tid - lo
             if not (count >= 1 and 0 <= idx < count):
-                raise ValueError(f"SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT: expected 0 <= ID - MIN < COUNT, "
+                raise UsageError(f"SLURM_ARRAY_TASK_ID/SLURM_ARRAY_TASK_COUNT: expected 0 <= ID - MIN < COUNT, "
                                  f"got {tid} - {lo} / {count} (use a contiguous array, e.g. --array=0-{count - 1})")
         rank, world = idx * ntasks + proc, count * ntasks
         names = "SLURM task ids"
     if not (world >= 1 and 0 <= rank < world):
-        raise ValueError(f"{names}: expected 0 <= rank < world size, got {rank}/{world}")
+        raise UsageError(f"{names}: expected 0 <= rank < world size, got {rank}/{world}")
     return rank, world
 
 
@@ -79,7 +81,7 @@ def balanced_shards(lengths: Sequence[int], n: int) -> list[list[int]]:
     Returns ``n`` lists of item indices, each in ascending (release) order.
     """
     if n < 1:
-        raise ValueError(f"n: expected at least one shard, got {n}")
+        raise UsageError(f"n: expected at least one shard, got {n}")
     order = sorted(range(len(lengths)), key=lambda i: (-int(lengths[i]), i))
     load = [0] * n
     out: list[list[int]] = [[] for _ in range(n)]
