@@ -1,11 +1,12 @@
 """Pure-PyTorch rendering: the rasterizer (:func:`rasterize`, :func:`interpolate`), shading helpers
 (:mod:`trumans_vision.renderers.shading`), scene assembly (:mod:`.scene`) and the regeneration job
-(:func:`render_release`: the loop in :mod:`.job`, file writers in :mod:`.outputs`, the manifest in
-:mod:`.manifest`). Camera rigs are core: :mod:`trumans_vision.cameras`."""
+(:func:`render_release`: the loop in :mod:`.job`, its settings :class:`RenderSettings` in :mod:`.settings`,
+file writers in :mod:`.outputs`, the manifest in :mod:`.manifest`). Camera rigs are core:
+:mod:`trumans_vision.cameras`."""
 
 from .raster import Fragments, interpolate, rasterize
 
-__all__ = ["Fragments", "rasterize", "interpolate", "render_release"]
+__all__ = ["Fragments", "rasterize", "interpolate", "render_release", "RenderSettings"]
 
 
 def __getattr__(name: str):
@@ -13,4 +14,8 @@ def __getattr__(name: str):
         from .job import render_release
 
         return render_release
+    if name == "RenderSettings":
+        from .settings import RenderSettings
+
+        return RenderSettings
     raise AttributeError(f"module 'trumans_vision.renderers' has no attribute {name!r}")

@@ -22,9 +22,11 @@ HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views"
 record's keys, :data:`trumans_vision.body.provenance.MODEL_KEYS`, compared apart for a clearer message)."""
 
 
-def job_header(release_root, *, rotation: str, view_names: list[str], view_spec: str, modalities, contact: bool,
-               threshold: float, clamp: float, every: int, scale: float, body_model) -> dict:
-    """The manifest header of one job (everything but the per-view intrinsics and image sizes).
+def job_header(release_root, settings, *, body_model) -> dict:
+    """The manifest header of one job (everything but the per-view intrinsics and image sizes), written from
+    its :class:`~trumans_vision.renderers.settings.RenderSettings`: the settings that change the outputs
+    (``rotation``, ``views`` names and ``view_spec``, ``modalities``, ``contact``, ``contact_threshold``,
+    ``contact_clamp``, ``every``, ``scale``; ``appearance`` only when it is not the default look).
 
     The body model is recorded by :func:`trumans_vision.body.provenance.model_record`: ``body_model``
     (type), ``gender``, ``num_vertices``, ``mannequin``, ``body_model_file`` (name),
@@ -32,13 +34,17 @@ def job_header(release_root, *, rotation: str, view_names: list[str], view_spec:
     """
     from trumans_vision.body.provenance import model_record
 
-    return {
+    s = settings
+    header = {
         "format": FORMAT, "format_version": FORMAT_VERSION, "source_release": str(Path(release_root).resolve()),
-        "rotation": rotation, "views": view_names, "view_spec": str(view_spec),
-        "modalities": list(modalities), "contact": bool(contact), "contact_threshold": float(threshold),
-        "contact_clamp": float(clamp), "every": int(every), "scale": float(scale),
+        "rotation": s.rotation, "views": s.view_names, "view_spec": s.views,
+        "modalities": list(s.modalities), "contact": s.contact, "contact_threshold": s.threshold,
+        "contact_clamp": s.clamp, "every": s.every, "scale": s.scale,
         **model_record(body_model),
     }
+    if s.active_appearance is not None:
+        header["appearance"] = s.active_appearance.header()
+    return header
 
 
 def write_json(path: Path, obj) -> None:

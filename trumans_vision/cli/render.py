@@ -71,22 +71,28 @@ def _bool(text: str) -> bool:
     raise argparse.ArgumentTypeError(f"expected true or false, got {text!r}")
 
 
+def settings_from_args(args: argparse.Namespace):
+    """The :class:`~trumans_vision.renderers.settings.RenderSettings` of parsed ``render`` arguments (checked
+    there: one UsageError line naming the setting)."""
+    from trumans_vision.renderers.appearance import AppearanceOptions
+    from trumans_vision.renderers.settings import RenderSettings
+
+    look = AppearanceOptions(args.scene_textures, body=args.body_look, lighting=args.lighting,
+                             seed=args.appearance_seed)
+    return RenderSettings(views=args.views, modalities=str(args.modalities), contact=args.contact,
+                          threshold=args.threshold, clamp=args.clamp, every=args.every, segments=args.segments,
+                          shard=args.shard or None, rotation=args.rotation, scale=args.scale,
+                          model_path=args.model_path, flat_hand_mean=args.flat_hand_mean, appearance=look,
+                          progress=not args.quiet, device=args.device, writers=args.writers)
+
+
 def run(args: argparse.Namespace) -> int:
     import torch
 
-    from trumans_vision.renderers.appearance import AppearanceOptions
-    from trumans_vision.renderers.job import parse_shard, render_release
+    from trumans_vision.renderers.job import render_release
 
     torch.set_num_threads(args.threads if args.threads > 0 else max(1, min(2, torch.get_num_threads())))
-    mods = [m.strip() for m in str(args.modalities).split(",") if m.strip()]
-    look = AppearanceOptions(args.scene_textures, body=args.body_look, lighting=args.lighting,
-                             seed=args.appearance_seed)
-    summary = render_release(args.release, args.out, views=args.views, modalities=mods, contact=args.contact,
-                             threshold=args.threshold, clamp=args.clamp, every=args.every,
-                             segments=args.segments, shard=parse_shard(args.shard) if args.shard else None,
-                             rotation=args.rotation, scale=args.scale, model_path=args.model_path,
-                             flat_hand_mean=args.flat_hand_mean, appearance=look, progress=not args.quiet,
-                             device=args.device, writers=args.writers)
+    summary = render_release(args.release, args.out, settings=settings_from_args(args))
     fps = summary.frames / summary.seconds if summary.seconds > 0 else 0.0
     print(f"rendered dataset: {summary.out}  ({len(summary.rendered)} segments rendered, "
           f"{len(summary.skipped)} already complete, {summary.frames} frames in {summary.seconds:.1f} s, "
