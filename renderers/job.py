@@ -1,7 +1,8 @@
 """The regeneration job: TRUMANS release -> rendered dataset (views, depth, segmentation, normals, contact).
 
-This module is the loop (selection, sharding, preflight, resume); the file writers are in
-:mod:`.outputs`, the manifest in :mod:`.manifest`, the per-frame geometry in :mod:`.scene`.
+This module is the loop (selection, sharding, preflight, resume); its settings (checked once) are
+:class:`~.settings.RenderSettings`, the file writers are in :mod:`.outputs`, the manifest in :mod:`.manifest`,
+the per-frame geometry in :mod:`.scene`.
 
 Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on disk")::
 
