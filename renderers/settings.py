@@ -24,9 +24,10 @@ Example::
 
 from __future__ import annotations
 
+import functools
 import numbers
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import torch
@@ -106,11 +107,8 @@ class RenderSettings:
     device: str | torch.device = "cpu"
     writers: int = 2
     body_chunk: int = 16
-    view_specs: tuple = field(init=False, repr=False, compare=False)
-    """The parsed ``views`` (``trumans_vision.cameras.ViewSpec``), set by the checks."""
 
     def __post_init__(self):
-        from trumans_vision.cameras import parse_views
         from trumans_vision.release.conventions import ROTATION_CONVENTIONS
 
         def put(name, value):  # frozen: the checks store the normalised value once
@@ -140,8 +138,8 @@ class RenderSettings:
         put("clamp", c)
         put("threshold", float(threshold))
         put("scale", float(scale))
-        put("view_specs", tuple(parse_views(self.views)))
         put("views", str(self.views))
+        _ = self.view_specs  # parse (and check) the views once; cached
         put("shard", _shard(self.shard))
         if self.segments is not None:
             put("segments", (self.segments,) if isinstance(self.segments, str) else tuple(self.segments))
@@ -162,6 +160,13 @@ class RenderSettings:
                 raise TypeError(f"appearance: expected AppearanceOptions or None, got {type(self.appearance).__name__}")
 
     # ------------------------------------------------------------------------------------- derived
+    @functools.cached_property
+    def view_specs(self) -> tuple:
+        """The parsed ``views``: ``trumans_vision.cameras.ViewSpec`` per comma item."""
+        from trumans_vision.cameras import parse_views
+
+        return tuple(parse_views(self.views))
+
     @property
     def view_names(self) -> list[str]:
         """Output view names in order (``follow``, ``ego``, ``orbit_0``, ..., ``file_<stem>``)."""

@@ -95,6 +95,7 @@ def test_values_are_normalised_once_and_frozen():
     with pytest.raises(UsageError, match="every: expected a positive frame step, got 0"):
         dataclasses.replace(s, every=0)
     assert RenderSettings() == RenderSettings(modalities="rgb,depth,seg")
+    assert RenderSettings(**{f.name: getattr(s, f.name) for f in dataclasses.fields(s)}) == s  # fields = settings
 
 
 def test_select_checks_segment_names_against_the_release(trumans_synth):
