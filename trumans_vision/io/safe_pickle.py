@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from .._checks import DataError
+from .npy_header import read_npy_header
 
 __all__ = ["UnsafePickleError", "safe_load_pickle", "safe_loads", "safe_load_npy", "safe_load_npz"]
 
@@ -96,16 +97,8 @@ def safe_load_pickle(path: str | Path, *, encoding: str = "ASCII",
 
 
 def _read_npy(f, source: str, encoding: str) -> np.ndarray:
-    try:
-        version = np.lib.format.read_magic(f)
-        if version == (1, 0):
-            shape, fortran, dtype = np.lib.format.read_array_header_1_0(f)
-        elif version == (2, 0):
-            shape, fortran, dtype = np.lib.format.read_array_header_2_0(f)
-        else:  # format 3.0 (utf-8 field names): only the private reader handles it
-            shape, fortran, dtype = np.lib.format._read_array_header(f, version)
-    except Exception as e:
-        raise DataError(f"{source}: not a .npy file ({e})") from None
+    h = read_npy_header(f, source)
+    shape, fortran, dtype = h.shape, h.fortran_order, h.dtype
     if dtype.hasobject:
         arr = safe_loads(f.read(), source=source, encoding=encoding)
         if not isinstance(arr, np.ndarray):

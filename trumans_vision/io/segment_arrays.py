@@ -40,6 +40,8 @@ import numpy as np
 
 from trumans_vision._checks import DataError, UsageError
 
+from .npy_header import read_npy_header_file
+
 __all__ = ["ARRAYS_VERSION", "NpyRows", "write_npy", "write_segment_arrays", "SegmentArrays"]
 
 ARRAYS_VERSION = 2
@@ -69,17 +71,10 @@ class NpyRows:
         if self._hdr is None:
             if not os.path.isfile(self.path):
                 raise FileNotFoundError(f"{self.path}: array file not found")
-            with open(self.path, "rb") as f:
-                try:
-                    major, _ = np.lib.format.read_magic(f)
-                    read = (np.lib.format.read_array_header_1_0 if major == 1 else
-                            np.lib.format.read_array_header_2_0)
-                    shape, fortran, dtype = read(f)
-                except ValueError as e:
-                    raise DataError(f"{self.path}: not a .npy file ({e})") from None
-                if fortran or dtype.hasobject:
-                    raise DataError(f"{self.path}: expected a C-order array without objects")
-                self._hdr = (f.tell(), tuple(shape), dtype)
+            h = read_npy_header_file(self.path)
+            if h.fortran_order or h.dtype.hasobject:
+                raise DataError(f"{self.path}: expected a C-order array without objects")
+            self._hdr = (h.data_offset, h.shape, h.dtype)
         return self._hdr
 
     @property

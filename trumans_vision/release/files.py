@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 
 from trumans_vision._checks import DataError
+from trumans_vision.io.npy_header import is_npy, read_npy_header_file
 
 from .conventions import PICKLE_PARAM_WIDTHS
 
@@ -55,18 +56,10 @@ def load_npy(path: Path, *, mmap: bool) -> np.ndarray:
 
     if not path.is_file():
         raise FileNotFoundError(f"{path}: file not found")
-    with open(path, "rb") as f:
-        try:
-            version = np.lib.format.read_magic(f)
-            hdr = (np.lib.format.read_array_header_1_0 if version == (1, 0)
-                   else np.lib.format.read_array_header_2_0)
-            shape, fortran, dtype = hdr(f)
-            offset = f.tell()
-        except Exception as e:
-            raise DataError(f"{path}: not a .npy file ({e})") from None
-    if dtype.hasobject or dtype.kind in "US" or not mmap:
+    h = read_npy_header_file(path)
+    if h.dtype.hasobject or h.dtype.kind in "US" or not mmap:
         return safe_load_npy(path)
-    need = offset + int(np.prod(shape)) * dtype.itemsize
+    need = h.data_offset + h.data_bytes
     if path.stat().st_size < need:
         raise DataError(f"{path}: truncated .npy ({path.stat().st_size} of {need} bytes)")
     return np.load(path, mmap_mode="r", allow_pickle=False)
@@ -86,7 +79,7 @@ def load_object_pose(path: Path) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     if not path.is_file():
         raise FileNotFoundError(f"{path}: object pose file not found")
     raw = path.read_bytes()
-    if raw[:6] == b"\x93NUMPY":
+    if is_npy(raw):
         x = load_npy(path, mmap=False)
         d = x.item() if isinstance(x, np.ndarray) and x.ndim == 0 else x
     else:

@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from trumans_vision._checks import DataError
+from trumans_vision.io.npy_header import read_npy_header_file
 
 from .conventions import FRAME_ARRAYS, GRID_SHAPE, NUM_CHAIR_NAMES, NUM_OBJECT_SLOTS, OTHER_ARRAYS
 from .reader import TrumansRelease
@@ -49,13 +50,9 @@ class ReleaseReport:
         return out
 
 
-def _header(path: Path):
-    with open(path, "rb") as f:
-        version = np.lib.format.read_magic(f)
-        rd = np.lib.format.read_array_header_1_0 if version == (1, 0) else np.lib.format.read_array_header_2_0
-        shape, _, dtype = rd(f)
-        off = f.tell()
-    return shape, dtype, off
+def _header_problem(path: Path, e: Exception) -> str:
+    """One report line for a header that could not be read (DataError already names the file)."""
+    return str(e) if isinstance(e, DataError) else f"{path}: not readable ({e})"
 
 
 def _count(rep: ReleaseReport, what: str, items: list[str], limit: int = 5) -> str:
@@ -87,12 +84,13 @@ def inspect_release(root: str | Path, *, deep: bool = False, quick: bool = False
             rep.errors.append(f"{p}: missing")
             continue
         try:
-            shape, dtype, off = _header(p)
-        except Exception as e:  # noqa: BLE001 - report, never raise
-            rep.errors.append(f"{p}: not a .npy file ({e})")
+            h = read_npy_header_file(p)
+        except (DataError, OSError) as e:  # report, never raise
+            rep.errors.append(_header_problem(p, e))
             continue
-        if not dtype.hasobject:
-            need = off + int(np.prod(shape)) * dtype.itemsize
+        shape = h.shape
+        if not h.dtype.hasobject:
+            need = h.data_offset + h.data_bytes
             if p.stat().st_size < need:
                 rep.errors.append(f"{p}: truncated ({p.stat().st_size} of {need} bytes)")
                 continue
@@ -147,11 +145,11 @@ def inspect_release(root: str | Path, *, deep: bool = False, quick: bool = False
                     f"{p}: {what} missing for scene_list[{i}]" + ("" if i in used else " (no frame uses it)"))
             elif folder == "Scene":
                 try:
-                    shape, _, _ = _header(p)
-                    if tuple(shape) != GRID_SHAPE:
+                    shape = read_npy_header_file(p).shape
+                    if shape != GRID_SHAPE:
                         rep.errors.append(f"{p}: expected occupancy shape {GRID_SHAPE}, got {shape}")
-                except Exception as e:  # noqa: BLE001
-                    rep.errors.append(f"{p}: not a .npy file ({e})")
+                except (DataError, OSError) as e:
+                    rep.errors.append(_header_problem(p, e))
     rep.present.append(f"{len(rel.scene_list)} scenes in scene_list")
 
     # ---- chairs ---------------------------------------------------------------------------------
