@@ -8,7 +8,6 @@ was annotated on agree in the project's continuous pixel coordinates.
 
 from __future__ import annotations
 
-import functools
 import os
 from collections.abc import Mapping
 from pathlib import Path
@@ -107,12 +106,11 @@ def keypoints_bbox(kp, image_hw, pad: float = 0.15) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------------
 # body models (created lazily, once per process / DataLoader worker)
 # ---------------------------------------------------------------------------------------------------
-@functools.lru_cache(maxsize=16)
 def body_model(kind: str, gender: str = "neutral", model_path: str | None = None):
-    """A CPU :class:`trumans_vision.body.BodyModel`, cached per (kind, gender, path)."""
-    from trumans_vision.body import BodyModel
+    """The process's shared, read-only CPU body model (:func:`trumans_vision.body.shared_body_model`)."""
+    from trumans_vision.body import shared_body_model
 
-    return BodyModel(kind, gender=gender, model_path=model_path)
+    return shared_body_model(kind, gender, model_path)
 
 
 def _batch(body: Mapping) -> dict:

@@ -108,24 +108,6 @@ def _maps(kind: str, device: str):
             torch.as_tensor(joint_flip_map(kind), dtype=torch.int64, device=device))
 
 
-@functools.lru_cache(maxsize=16)
-def _body_model(kind: str, gender: str, device: str, model_path: str | None):
-    from trumans_vision.body import BodyModel
-
-    return BodyModel(kind, gender=gender, model_path=model_path, device=device)
-
-
-def _rest_pelvis(kind: str, genders: Sequence[str], betas: torch.Tensor, model_path) -> torch.Tensor:
-    out = torch.empty(betas.shape[0], 3, dtype=betas.dtype, device=betas.device)
-    genders = list(genders)
-    for g in sorted(set(genders)):
-        idx = torch.tensor([i for i, x in enumerate(genders) if x == g], device=betas.device)
-        bm = _body_model(kind, g, str(betas.device), model_path)
-        with torch.no_grad():
-            out[idx] = bm.rest_joints(betas[idx].float())[:, 0].to(betas.dtype)
-    return out
-
-
 def flip_body(body: dict, *, model_path=None) -> dict:
     """Mirror a batched body dict (camera frame) across the camera's x = 0 plane.
 
@@ -156,7 +138,9 @@ def flip_body(body: dict, *, model_path=None) -> dict:
         out["left_hand_pose"] = full[:, 25:40].reshape(b, 45)
         out["right_hand_pose"] = full[:, 40:55].reshape(b, 45)
     genders = body["gender"] if isinstance(body["gender"], (list, tuple)) else [body["gender"]] * b
-    j0 = _rest_pelvis(kind, genders, body["betas"], model_path)
+    from trumans_vision.body import rest_pelvis
+
+    j0 = rest_pelvis(kind, genders, body["betas"], model_path)
     out["transl"] = (j0 + body["transl"]) * torch.tensor((-1.0, 1.0, 1.0), dtype=go.dtype, device=dev) - j0
     return out
 

@@ -51,7 +51,6 @@ Example::
 
 from __future__ import annotations
 
-import functools
 import zlib
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -67,14 +66,6 @@ from .trumans_store import SMPLX_BLOCKS, FileSource, FrameIndex, Row, open_sourc
 __all__ = ["TrumansFrames"]
 
 SPLITS = ("all", "train", "val")
-
-
-@functools.lru_cache(maxsize=4)
-def _smplx_model(gender: str, model_path: str | None, flat_hand_mean: bool):
-    """The SMPL-X posing model, once per process (DataLoader workers load it on first use)."""
-    from trumans_vision.body import BodyModel
-
-    return BodyModel("smplx", gender=gender, model_path=model_path, flat_hand_mean=flat_hand_mean)
 
 
 def _split_of(segment: str) -> str:
@@ -218,7 +209,11 @@ class TrumansFrames(Dataset):
         return self._cache["smpl_transfer"]
 
     def _body_model_x(self):
-        return _smplx_model(self.manifest.get("gender", "male"), self.model_path, self.flat_hand_mean)
+        """The SMPL-X posing model, shared by the process (DataLoader workers load it on first use)."""
+        from trumans_vision.body import shared_body_model
+
+        return shared_body_model("smplx", self.manifest.get("gender", "male"), self.model_path,
+                                 flat_hand_mean=self.flat_hand_mean)
 
     def _pose(self, params: dict):
         """Posed SMPL-X (vertices (V, 3), joints (J, 3), float64, camera frame) of camera-frame ``params``."""

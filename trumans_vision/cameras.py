@@ -28,7 +28,6 @@ Example::
 
 from __future__ import annotations
 
-import functools
 import logging
 import math
 from dataclasses import dataclass
@@ -182,20 +181,6 @@ def video_root_in_camera(orient_world, transl_world, world_to_cam, pelvis_rest) 
     return orient.numpy(), transl.numpy()
 
 
-@functools.lru_cache(maxsize=1)
-def _release_body_model():
-    """The release's body model (MALE SMPL-X, mannequin without licensed files), built once per process."""
-    from trumans_vision.body import BodyModel
-
-    return BodyModel("smplx", gender="male")
-
-
-def _release_pelvis() -> np.ndarray:
-    from trumans_vision.body import rest_pelvis
-
-    return rest_pelvis("smplx", "male")
-
-
 def _segment(release, segment):
     return release.segment(segment) if isinstance(segment, str) else segment
 
@@ -207,8 +192,10 @@ def follow_cameras(release, segment, *, pelvis_rest=None, K=None) -> Cameras:
     segment uses its base's pickles (the video shows the original). ``pelvis_rest`` (3,) defaults to the
     MALE SMPL-X rest pelvis; ``K`` defaults to DEFAULT_K.
     """
+    from trumans_vision.body import rest_pelvis
+
     seg = _segment(release, segment)
-    j0 = _release_pelvis() if pelvis_rest is None else np.asarray(pelvis_rest, dtype=np.float64)
+    j0 = rest_pelvis("smplx", "male") if pelvis_rest is None else np.asarray(pelvis_rest, dtype=np.float64)
     w = release.smplx_result(seg.name, in_cam=False)
     c = release.smplx_result(seg.name, in_cam=True)
     fid = np.asarray(release.array("frame_id")[seg.start:seg.stop], dtype=np.int64)
@@ -263,8 +250,10 @@ def ego_cameras(release, segment, *, body_model=None, K=None, offset=EGO_OFFSET)
     image up = head +y. Uses the world-frame frame arrays of the segment (right for augmented copies too).
     """
     seg = _segment(release, segment)
-    if body_model is None:
-        body_model = _release_body_model()
+    if body_model is None:  # the release's: MALE SMPL-X (mannequin without licensed files)
+        from trumans_vision.body import shared_body_model
+
+        body_model = shared_body_model("smplx", "male")
     rj = body_model.rest_joints()[0].detach().cpu().numpy()
     fr = np.arange(seg.start, seg.stop)
     p = release.body_params(fr)

@@ -1,4 +1,5 @@
-"""SMPL <-> SMPL-X body parameters, approximately (no fitting), and the rest pelvis they rotate about.
+"""SMPL <-> SMPL-X body parameters, approximately (no fitting), about the rest pelvis
+(:func:`trumans_vision.body.rest_pelvis`).
 
 Mixed batches need one topology. The two models share joints 0-21 (global orientation and 21 body
 joints), so :func:`convert_body` copies those; SMPL's hand joints 22-23 and SMPL-X's jaw, eyes,
@@ -10,39 +11,18 @@ datasets, not as ground truth for shape or hands.
 
 from __future__ import annotations
 
-import functools
 from collections.abc import Mapping
 
 import numpy as np
 import torch
 
 from .._checks import check_choice
+from .shared import rest_pelvis
 
-__all__ = ["rest_pelvis", "convert_body"]
+__all__ = ["convert_body"]
 
 _TOPOLOGIES = ("smplx", "smpl")
 _SMPLX_ZERO = (("left_hand_pose", 45), ("right_hand_pose", 45), ("jaw_pose", 3), ("expression", 10))
-
-
-@functools.lru_cache(maxsize=16)
-def _model(model_type: str, gender: str, model_path: str | None):
-    from .model import BodyModel
-
-    return BodyModel(model_type, gender=gender, model_path=model_path)
-
-
-@functools.lru_cache(maxsize=256)
-def _rest_pelvis(model_type: str, gender: str, betas: bytes, model_path: str | None) -> np.ndarray:
-    b = torch.from_numpy(np.frombuffer(betas, dtype=np.float32).copy()).reshape(1, -1)
-    with torch.no_grad():
-        return _model(model_type, gender, model_path).rest_joints(b)[0, 0].double().numpy()
-
-
-def rest_pelvis(model_type: str, gender: str = "neutral", betas=None, model_path: str | None = None) -> np.ndarray:
-    """Rest-pose pelvis (3,) float64 metres of ``model_type`` for ``betas`` (10,) (None: zeros); cached."""
-    check_choice("model_type", model_type, _TOPOLOGIES)
-    b = np.zeros(10, np.float32) if betas is None else np.asarray(betas, dtype=np.float32).reshape(-1)[:10]
-    return _rest_pelvis(model_type, gender, b.tobytes(), model_path).copy()
 
 
 def convert_body(body: Mapping, source: str, target: str, *, gender: str | None = None,

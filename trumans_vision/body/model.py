@@ -18,6 +18,7 @@ import contextlib
 import io
 import os
 import warnings
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,10 +28,11 @@ import torch
 from .._checks import UsageError, check_choice, check_shape
 from .mannequin import COUNTS, mannequin_dir, model_filename
 
-__all__ = ["BodyModel", "BodyOutput", "MannequinWarning", "resolve_model_file", "ENV_VAR"]
+__all__ = ["BodyModel", "BodyOutput", "MannequinWarning", "resolve_model_file", "ENV_VAR", "mark_shared"]
 
 ENV_VAR = "TRUMANS_VISION_BODY_MODELS"
 _ANNOUNCED = False
+_SHARED: weakref.WeakSet = weakref.WeakSet()  # models handed out by body.shared: read-only
 
 
 class MannequinWarning(UserWarning):
@@ -162,6 +164,21 @@ class BodyModel(torch.nn.Module):
     def device(self) -> torch.device:
         return self.smplx.v_template.device
 
+    def _refuse_if_shared(self, what: str) -> None:
+        if self in _SHARED:
+            raise UsageError(f"{what}: this {self.model_type} {self.gender} BodyModel is shared by the whole "
+                             "process (trumans_vision.body.shared_body_model) and read-only; ask "
+                             "shared_body_model(..., device=...) or build BodyModel(...) / copy.deepcopy it")
+
+    def _apply(self, fn, *args, **kwargs):  # .to(), .cuda(), .double(), ... all end here
+        self._refuse_if_shared("moving or casting")
+        return super()._apply(fn, *args, **kwargs)
+
+    def requires_grad_(self, requires_grad: bool = True):
+        if requires_grad:
+            self._refuse_if_shared("requires_grad_(True)")
+        return super().requires_grad_(requires_grad)
+
     def _widths(self) -> dict[str, int]:
         w = dict(_BLOCKS[self.model_type])
         w["betas"] = self.num_betas
@@ -253,17 +270,16 @@ class BodyModel(torch.nn.Module):
                 f"J={self.num_joints}, betas={self.num_betas}")
 
 
+def mark_shared(model: BodyModel) -> BodyModel:
+    """Mark ``model`` as handed out to several callers: moving, casting or ``requires_grad_(True)`` on it
+    then raise UsageError (copies made with ``copy.deepcopy`` are not marked). Returns ``model``."""
+    _SHARED.add(model)
+    return model
+
+
 def _template(path: Path, model_type: str) -> np.ndarray:
     """Rest template (V, 3) float64 of a model file (loaded through smplx, so licensed pickles work)."""
-    bm = _load_cached(str(path), model_type)
+    from .shared import shared_body_model
+
+    bm = shared_body_model(model_type, model_path=str(path))
     return bm.smplx.v_template.cpu().numpy().astype(np.float64)
-
-
-_LOADED: dict[tuple[str, str], BodyModel] = {}
-
-
-def _load_cached(path: str, model_type: str) -> BodyModel:
-    key = (path, model_type)
-    if key not in _LOADED:
-        _LOADED[key] = BodyModel(model_type, model_path=path)
-    return _LOADED[key]

@@ -32,9 +32,9 @@ def _normals(v: np.ndarray, f: np.ndarray) -> np.ndarray:
 
 @functools.lru_cache(maxsize=8)
 def _parts_cached(model_type: str, path: str) -> dict[str, np.ndarray]:
-    from .model import _load_cached
+    from .shared import shared_body_model
 
-    bm = _load_cached(path, model_type)
+    bm = shared_body_model(model_type, model_path=path)
     m = bm.smplx
     v = m.v_template.cpu().numpy().astype(np.float64)
     f = m.faces_tensor.cpu().numpy()

@@ -14,7 +14,6 @@ frames at ~160 x 96 px).
 
 from __future__ import annotations
 
-import functools
 import pickle
 import struct
 from pathlib import Path
@@ -44,15 +43,10 @@ def _T(axis_angle, t) -> np.ndarray:
     return T
 
 
-@functools.lru_cache(maxsize=8)
-def _model(kind: str, gender: str):
-    from trumans_vision.body import BodyModel
-
-    return BodyModel(kind, gender=gender)
-
-
 def _pose(kind: str, gender: str, body: dict):
-    bm = _model(kind, gender)
+    from trumans_vision.body import shared_body_model
+
+    bm = shared_body_model(kind, gender)
     with torch.no_grad():
         out = bm({k: torch.as_tensor(np.asarray(v), dtype=torch.float32).reshape(1, -1) for k, v in body.items()})
     return out.vertices[0].double().numpy(), out.joints[0].double().numpy()
@@ -274,7 +268,7 @@ def write_rich(root, split: str = "train", *, seed: int = 1) -> dict:
     image's index convention). Camera 1 of ``Gym`` has radial distortion (:data:`DISTORTION`): its
     markers sit where the lens images the pelvis, so only an undistorted image matches ``pelvis_cv``.
     """
-    from trumans_vision.body import body_part_vertices
+    from trumans_vision.body import body_part_vertices, shared_body_model
 
     root = Path(root)
     rng = np.random.default_rng(seed)
@@ -283,7 +277,7 @@ def write_rich(root, split: str = "train", *, seed: int = 1) -> dict:
     K = np.array([[4800.0, 0.0, 2056.0 - 20], [0.0, 4810.0, 1504.0 + 12], [0.0, 0.0, 1.0]])
     rig = {"Pavallion": {0: np.eye(4), 1: _T([0.0, -0.5, 0.05], [1.6, 0.05, 0.9])},
            "Gym": {0: np.eye(4), 1: _T([0.0, -0.72, 0.05], [1.6, 0.05, 0.9])}}  # body off-centre in cam 1
-    bm = _model("smplx", "neutral")
+    bm = shared_body_model("smplx", "neutral")
     smpl_parts, smplx_parts = body_part_vertices("smpl"), body_part_vertices("smplx")
     contact_smpl = np.zeros(6890, dtype=np.float32)
     contact_smplx = np.zeros(10475, dtype=np.float32)
