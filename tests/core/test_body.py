@@ -14,6 +14,7 @@ import torch
 from trumans_vision.body import (
     BodyModel,
     MannequinWarning,
+    _geometry,
     body_part_vertices,
     flip_map,
     joint_flip_map,
@@ -129,15 +130,37 @@ def test_flip_map_mirrors_exactly(mq_root, model_type):
 
 
 def test_generation_is_deterministic(mq_root):
-    mq._CACHE.pop("smpl", None)
+    _geometry._CACHE.pop("smpl", None)
     first = mq.generate("smpl", "female")
-    mq._CACHE.pop("smpl")
+    _geometry._CACHE.pop("smpl")
     second = mq.generate("smpl", "female")
     assert first.keys() == second.keys()
     for k in first:
         assert np.array_equal(np.asarray(first[k]), np.asarray(second[k])), k
     # and byte-identical to the cached file written by another process
     assert mq._pkl_bytes(second) == (mq_root / "smpl" / "SMPL_FEMALE.pkl").read_bytes()
+
+
+def test_cache_key_hashes_every_generator_module():
+    """The cache folder is named after a hash of GENERATOR_SOURCES: every body module the generator
+    imports (transitively) must be in it, or a change there would reuse files made by other code."""
+    import ast
+    from pathlib import Path
+
+    here = Path(mq.__file__).parent
+    seen, todo = set(), ["mannequin.py"]
+    while todo:
+        name = todo.pop()
+        if name in seen:
+            continue
+        seen.add(name)
+        for n in ast.walk(ast.parse((here / name).read_text())):
+            if isinstance(n, ast.ImportFrom) and n.level == 1:
+                mods = [a.name for a in n.names] if n.module is None else [n.module.split(".")[0]]
+                todo += [f"{m}.py" for m in mods if (here / f"{m}.py").is_file()]
+    generator = seen - {"model.py", "shared.py"}  # posing code imported lazily by helpers, not by generate()
+    assert {"_geometry.py", "_surface.py", "_rig.py", "_sdf.py", "_shape.py", "_mesh.py", "skeleton.py"} <= generator
+    assert generator <= set(mq.GENERATOR_SOURCES), sorted(generator - set(mq.GENERATOR_SOURCES))
 
 
 def test_meshes_are_closed(mq_root):

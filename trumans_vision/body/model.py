@@ -126,6 +126,10 @@ class BodyModel(torch.nn.Module):
         device: where buffers live and outputs are computed.
         flat_hand_mean: SMPL-X hand poses are relative to the flat hand (True) or to the file's mean.
         num_betas: shape coefficients expected in ``params["betas"]`` (mannequins have 10).
+
+    Code that only poses takes the process's shared copy, :func:`trumans_vision.body.shared_body_model`,
+    which is read-only (moving, casting or ``requires_grad_(True)`` raise UsageError); build one here to
+    own it.
     """
 
     def __init__(self, model_type: str = "smplx", gender: str = "neutral", model_path: str | Path | None = None,
