@@ -24,7 +24,7 @@ from dataclasses import dataclass
 
 import torch
 
-from trumans_vision._checks import UsageError, check_dtype, check_shape
+from trumans_vision._checks import UsageError, check_choice, check_dtype, check_shape
 
 from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, small_classes, take
 from ._clip import clip_planes, clip_triangles
@@ -388,41 +388,79 @@ def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, 
     return out
 
 
-def interpolate(attributes: torch.Tensor, faces: torch.Tensor, fragments: Fragments) -> torch.Tensor:
-    """Interpolate per-vertex attributes with the fragments' barycentrics.
+PER = ("vertex", "corner", "face")
+_BASE_DIMS = {"vertex": 2, "corner": 3, "face": 2}   # dims of unbatched attributes: (V, C), (F, 3, C), (F, C)
+_NAMES = {"vertex": "V, C", "corner": "F, 3, C", "face": "F, C"}
+
+
+def interpolate(attributes: torch.Tensor, faces: torch.Tensor | None, fragments: Fragments, *, per: str = "vertex",
+                pixels: torch.Tensor | None = None) -> torch.Tensor:
+    """Per-pixel values of per-vertex, per-face-corner or per-face attributes: the one face-to-pixel gather.
 
     Args:
-        attributes: (V, C) or (B, V, C) float per-vertex values (normals, colours, uv, ...).
-        faces: (F, 3) int64, the faces given to :func:`rasterize`.
+        attributes: what each face carries, by ``per``. ``"vertex"``: (V, C) or (B, V, C) per-vertex values
+            (normals, colours, positions, ...); ``"corner"``: (F, 3, C) or (B, F, 3, C) per face corner
+            (texture coordinates, ...); both interpolated with the fragments' perspective-correct
+            barycentrics. ``"face"``: (F, C) or (B, F, C) per-face values (colours, instance ids, face
+            normals, per-face forms), copied exactly to each pixel of the face (any dtype, no arithmetic).
+            Unbatched attributes serve every image of batched fragments.
+        faces: (F, 3) int64, the faces given to :func:`rasterize`, for ``per="vertex"``; None otherwise.
         fragments: result of :func:`rasterize`.
+        per: ``"vertex"`` (default), ``"corner"`` or ``"face"``.
+        pixels: optional (N,) int64 indices into ``fragments.face_id.reshape(-1)``: gather only those.
 
     Returns:
-        (..., H, W, C) float, 0 where no surface.
+        (..., H, W, C) (or (N, C) with ``pixels``) in the dtype of ``attributes``; 0 where no surface.
 
-    One gather per pixel: the three corners' attributes are laid out per face once, ``(F + 1, 3C)`` with
-    a zero background row, and each pixel takes its face's row; the weighted sum ``b0 a0 + b1 a1 + b2 a2``
-    is evaluated in that order (bit-identical to ``(bary[..., None] * attributes[faces[face_id]]).sum(-2)``).
+    One gather per pixel: the values are laid out once per face, ``(F + 1, 3C)`` (``(F + 1, C)`` per
+    face) with a zero background row, and each pixel takes its face's row (:meth:`Fragments.face_rows`);
+    the weighted sum ``b0 a0 + b1 a1 + b2 a2`` is evaluated in that order (bit-identical to
+    ``(bary[..., None] * attributes[faces[face_id]]).sum(-2)``).
     """
-    check_shape("attributes", attributes, ["...", "V", None])
-    check_shape("faces", faces, [None, 3])
+    check_choice("per", per, PER)
     fid = fragments.face_id
     batched = fid.dim() == 3
-    if attributes.dim() == 2:
-        attributes = attributes[None].expand(fid.shape[0], -1, -1) if batched else attributes
-    if batched != (attributes.dim() == 3):
-        raise UsageError(f"attributes: expected shape (B, V, C) for batched fragments, got {tuple(attributes.shape)}")
-    faces = faces.to(device=fid.device, dtype=torch.int64)
+    base = _BASE_DIMS[per]
+    if per == "vertex":
+        check_shape("faces", faces, [None, 3])
+    elif faces is not None:
+        raise UsageError(f"faces: expected None for per-{per} attributes (they are indexed by face already)")
+    if not isinstance(attributes, torch.Tensor) or attributes.dim() not in ((base, base + 1) if batched else (base,)) \
+            or (per == "corner" and attributes.shape[-2] != 3) \
+            or (attributes.dim() == base + 1 and attributes.shape[0] != fid.shape[0]):
+        want = f"({_NAMES[per]}) or ({fid.shape[0]}, {_NAMES[per]})" if batched else f"({_NAMES[per]})"
+        got = tuple(attributes.shape) if isinstance(attributes, torch.Tensor) else type(attributes).__name__
+        raise UsageError(f"attributes: expected shape {want} for per-{per} values of "
+                         f"{'batched' if batched else 'unbatched'} fragments, got {got}")
     attributes = attributes.to(fid.device)
-    nf, c = faces.shape[0], attributes.shape[-1]
-    lead = attributes.shape[:-2]
-    table = attributes.index_select(-2, faces.view(-1)).reshape(lead + (nf, 3 * c))
-    table = torch.cat([table, table.new_zeros(lead + (1, 3 * c))], -2)     # row F: background
+    c = attributes.shape[-1]
+    if per == "vertex":
+        faces = faces.to(device=fid.device, dtype=torch.int64)
+        nf = faces.shape[0]
+        table = attributes.index_select(-2, faces.view(-1)).reshape(attributes.shape[:-2] + (nf, 3 * c))
+    elif per == "corner":
+        nf = attributes.shape[-3]
+        table = attributes.reshape(attributes.shape[:-3] + (nf, 3 * c))
+    else:
+        nf, table = attributes.shape[-2], attributes
+    if batched and table.dim() == 2:
+        table = table[None].expand(fid.shape[0], -1, -1)
+    k = table.shape[-1]
+    table = torch.cat([table, table.new_zeros(table.shape[:-2] + (1, k))], -2)     # row F: background
     idx = fragments.face_rows(nf)
     if batched:
         idx = idx + (torch.arange(fid.shape[0], device=fid.device) * (nf + 1)).view(-1, 1, 1)
-    g = table.reshape(-1, 3 * c).index_select(0, idx.reshape(-1))          # (P, 3C)
-    b = fragments.bary.reshape(-1, 3).to(g.dtype)
+    idx, shape = idx.reshape(-1), tuple(fid.shape)
+    if pixels is not None:
+        idx, shape = idx.index_select(0, pixels), tuple(pixels.shape)
+    g = table.reshape(-1, k).index_select(0, idx)                          # (P, K)
+    if per == "face":
+        return g.view(shape + (c,))
+    b = fragments.bary.reshape(-1, 3)
+    if pixels is not None:
+        b = b.index_select(0, pixels)
+    b = b.to(g.dtype)
     out = g[:, 0:c] * b[:, 0:1]
     out += g[:, c:2 * c] * b[:, 1:2]
     out += g[:, 2 * c:] * b[:, 2:3]
-    return out.view(fid.shape + (c,))
+    return out.view(shape + (c,))

@@ -18,8 +18,12 @@ from trumans_vision._checks import UsageError, check_shape
 
 from .raster import Fragments, interpolate
 
-__all__ = ["face_normals", "vertex_normals", "pixel_normals", "shade_lambert", "segmentation_image", "normal_map",
-           "normal_image", "depth_image", "contact_colors", "instance_palette"]
+__all__ = ["AMBIENT", "HEADLIGHT", "face_normals", "vertex_normals", "pixel_normals", "facing_normals",
+           "lambert_intensity", "directional_intensity", "lit_rgb", "shade_lambert", "segmentation_image",
+           "normal_map", "normal_image", "depth_image", "contact_colors", "instance_palette"]
+
+AMBIENT = 0.3                   # ambient fraction of the Lambert shading (head light and flat RGB)
+HEADLIGHT = (0.0, 0.0, -1.0)    # direction TOWARDS the head light, camera frame: from the camera
 
 
 def face_normals(vertices: torch.Tensor, faces: torch.Tensor) -> torch.Tensor:
@@ -54,23 +58,7 @@ def pixel_normals(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Ten
     if smooth:
         return torch.nn.functional.normalize(interpolate(vertex_normals(vertices_cam, faces), faces, frags),
                                              dim=-1, eps=1e-20)
-    fn = face_normals(vertices_cam, faces)                               # (..., F, 3)
-    return _face_gather(fn, frags)
-
-
-def _face_gather(per_face: torch.Tensor, frags: Fragments) -> torch.Tensor:
-    """Per-face values (..., F, C) -> per-pixel (..., H, W, C) (one gather, a zero background row)."""
-    fid = frags.face_id
-    nf, c = per_face.shape[-2], per_face.shape[-1]
-    per_face = per_face.to(fid.device)
-    lead = per_face.shape[:-2]
-    table = torch.cat([per_face, per_face.new_zeros(lead + (1, c))], -2)
-    idx = frags.face_rows(nf)
-    if fid.dim() == 3:
-        if table.dim() == 2:
-            table = table[None].expand(fid.shape[0], -1, -1)
-        idx = idx + (torch.arange(fid.shape[0], device=fid.device) * (nf + 1)).view(-1, 1, 1)
-    return table.reshape(-1, c).index_select(0, idx.reshape(-1)).view(fid.shape + (c,))
+    return interpolate(face_normals(vertices_cam, faces), None, frags, per="face")
 
 
 def _normals(frags, vertices_cam, faces, smooth, normals):
@@ -80,18 +68,23 @@ def _normals(frags, vertices_cam, faces, smooth, normals):
     return normals
 
 
-def normal_map(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, *,
-               smooth: bool = True, normals: torch.Tensor | None = None) -> torch.Tensor:
-    """Camera-frame unit normals per pixel, (..., 3, H, W) float32, 0 on background; oriented towards the
+def facing_normals(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, *,
+                   smooth: bool = True, normals: torch.Tensor | None = None) -> torch.Tensor:
+    """Camera-frame unit normals per pixel (..., H, W, 3) float32, 0 on background, oriented towards the
     camera: flipped where ``n . p > 0`` with ``p`` the pixel's surface point in the camera frame (the view
     ray from the camera centre, the origin), so a face seen from its back, or a grazing wall near the edge
     of a wide view, gets the normal of its visible side. ``normals``: :func:`pixel_normals` of the same
-    fragments, to skip recomputing them."""
+    fragments (either orientation), to skip recomputing them."""
     n = _normals(frags, vertices_cam, faces, smooth, normals)
     p = interpolate(vertices_cam, faces, frags)                          # (..., H, W, 3) surface points
     flip = (n * p).sum(-1) > 0
-    n = torch.where(flip[..., None], -n, n)
-    return n.movedim(-1, -3).contiguous()
+    return torch.where(flip[..., None], -n, n)
+
+
+def normal_map(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, *,
+               smooth: bool = True, normals: torch.Tensor | None = None) -> torch.Tensor:
+    """:func:`facing_normals` as an image (..., 3, H, W) float32 (camera frame, 0 on background)."""
+    return facing_normals(frags, vertices_cam, faces, smooth=smooth, normals=normals).movedim(-1, -3).contiguous()
 
 
 def normal_image(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, *,
@@ -114,11 +107,47 @@ def instance_palette(n: int, *, seed: int = 0) -> torch.Tensor:
     return rgb.to(torch.float32)
 
 
+def lambert_intensity(normals: torch.Tensor, light_dir=HEADLIGHT, ambient: float = AMBIENT) -> torch.Tensor:
+    """Two-sided Lambert + ambient light ``ambient + (1 - ambient) |n . l|`` (..., H, W) float32 of pixel
+    normals (..., H, W, 3) (either orientation); ``light_dir``: direction TOWARDS the light, camera frame
+    (normalised here); the default is a head light."""
+    if not 0.0 <= ambient <= 1.0:
+        raise UsageError(f"ambient: expected a value in [0, 1], got {ambient}")
+    n = normals
+    light = torch.nn.functional.normalize(torch.as_tensor(light_dir, dtype=n.dtype, device=n.device), dim=0)
+    axis = torch.nonzero(light).view(-1).tolist()
+    if len(axis) == 1:  # an axis light (the default head light): the other terms are exact zeros
+        lam = (n[..., axis[0]] * light[axis[0]]).abs()
+    else:
+        lam = (n * light).sum(-1).abs()
+    return ambient + (1.0 - ambient) * lam
+
+
+def directional_intensity(normals: torch.Tensor, directions: torch.Tensor, intensities: torch.Tensor,
+                          ambient: float) -> torch.Tensor:
+    """One-sided Lambert + ambient light ``ambient + sum_l w_l max(0, n . d_l)`` (..., H, W) float32 of
+    camera-facing pixel normals (..., H, W, 3) (:func:`facing_normals`); ``directions`` (L, 3) unit vectors
+    TOWARDS the lights in the camera frame, ``intensities`` (L,) the weights ``w_l``."""
+    check_shape("directions", directions, ["L", 3])
+    check_shape("intensities", intensities, ["L"])
+    return ambient + ((normals @ directions.T).clamp(min=0) * intensities).sum(-1)
+
+
+def lit_rgb(color: torch.Tensor, intensity: torch.Tensor, mask: torch.Tensor, background=(0, 0, 0)) -> torch.Tensor:
+    """RGB uint8 (..., 3, H, W) ``round(color * intensity * 255)`` of per-pixel colours (..., H, W, 3) in
+    [0, 1] and light (..., H, W); ``background`` (RGB uint8) where ``mask`` (..., H, W) is False."""
+    rgb = (color * intensity[..., None] * 255.0).round().clamp(0, 255).to(torch.uint8)
+    bg = torch.as_tensor(background, dtype=torch.uint8, device=rgb.device)
+    rgb = torch.where(mask[..., None], rgb, bg)
+    return rgb.movedim(-1, -3).contiguous()
+
+
 def shade_lambert(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Tensor, *,
                   vertex_colors: torch.Tensor | None = None, face_colors: torch.Tensor | None = None,
-                  light_dir=(0.0, 0.0, -1.0), ambient: float = 0.3, smooth: bool = True,
+                  light_dir=HEADLIGHT, ambient: float = AMBIENT, smooth: bool = True,
                   background=(0, 0, 0), normals: torch.Tensor | None = None) -> torch.Tensor:
-    """Lambert + ambient shading: ``colour * (ambient + (1 - ambient) * |n . l|)`` -> (..., 3, H, W) uint8.
+    """Lambert + ambient shading: ``colour * (ambient + (1 - ambient) * |n . l|)`` -> (..., 3, H, W) uint8
+    (:func:`lambert_intensity`, :func:`lit_rgb`).
 
     Args:
         frags: fragments of ``vertices_cam`` / ``faces``.
@@ -134,28 +163,17 @@ def shade_lambert(frags: Fragments, vertices_cam: torch.Tensor, faces: torch.Ten
     """
     if vertex_colors is not None and face_colors is not None:
         raise UsageError("vertex_colors, face_colors: give at most one")
-    if not 0.0 <= ambient <= 1.0:
-        raise UsageError(f"ambient: expected a value in [0, 1], got {ambient}")
     n = _normals(frags, vertices_cam, faces, smooth, normals)
-    light = torch.nn.functional.normalize(torch.as_tensor(light_dir, dtype=n.dtype, device=n.device), dim=0)
-    axis = torch.nonzero(light).view(-1).tolist()
-    if len(axis) == 1:  # an axis light (the default head light): the other terms are exact zeros
-        lam = (n[..., axis[0]] * light[axis[0]]).abs()
-    else:
-        lam = (n * light).sum(-1).abs()
-    inten = ambient + (1.0 - ambient) * lam                               # (..., H, W)
+    inten = lambert_intensity(n, light_dir, ambient)                      # (..., H, W)
     if vertex_colors is not None:
         check_shape("vertex_colors", vertex_colors, ["...", vertices_cam.shape[-2], 3])
         col = interpolate(vertex_colors.to(n.device, torch.float32), faces, frags)
     elif face_colors is not None:
         check_shape("face_colors", face_colors, [faces.shape[0], 3])
-        col = _face_gather(face_colors.to(n.device, torch.float32), frags)
+        col = interpolate(face_colors.to(n.device, torch.float32), None, frags, per="face")
     else:
         col = torch.full(n.shape, 0.75, dtype=n.dtype, device=n.device)
-    rgb = (col * inten[..., None] * 255.0).round().clamp(0, 255).to(torch.uint8)
-    bg = torch.as_tensor(background, dtype=torch.uint8, device=n.device)
-    rgb = torch.where(frags.mask[..., None], rgb, bg)
-    return rgb.movedim(-1, -3).contiguous()
+    return lit_rgb(col, inten, frags.mask, background)
 
 
 def segmentation_image(face_instance: torch.Tensor, frags: Fragments) -> torch.Tensor:
@@ -166,7 +184,7 @@ def segmentation_image(face_instance: torch.Tensor, frags: Fragments) -> torch.T
     if frags.face_id.numel() and int(frags.face_id.max()) >= ids.shape[0]:
         raise UsageError(f"face_instance: expected one id per face (at least {int(frags.face_id.max()) + 1}), "
                          f"got {ids.shape[0]}")
-    return _face_gather(ids[:, None], frags)[..., 0]                    # background row: 0
+    return interpolate(ids[:, None], None, frags, per="face")[..., 0]  # background row: 0
 
 
 def depth_image(depth: torch.Tensor, *, near: float | None = None, far: float | None = None) -> torch.Tensor:

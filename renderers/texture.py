@@ -34,10 +34,9 @@ import torch.nn.functional as F
 
 from trumans_vision._checks import UsageError, check_shape
 
-from .raster import Fragments
+from .raster import Fragments, interpolate
 
-__all__ = ["MipTexture", "TextureSet", "sample_bilinear", "sample_texture", "interpolate_corners", "uv_derivatives",
-           "uv_derivative_table",
+__all__ = ["MipTexture", "TextureSet", "sample_bilinear", "sample_texture", "uv_derivatives", "uv_derivative_table",
            "shade_albedo"]
 
 
@@ -215,16 +214,6 @@ def sample_texture(tex: MipTexture, uv: torch.Tensor, lod: torch.Tensor | None =
     return ts.sample(torch.zeros(uv.shape[0], dtype=torch.int64, device=uv.device), uv, lod, trilinear=trilinear)
 
 
-def interpolate_corners(corner_attr: torch.Tensor, frags: Fragments) -> torch.Tensor:
-    """Per-face-corner attributes (F, 3, C) -> per pixel (H, W, C) with the fragments' (perspective-correct)
-    barycentrics; 0 where no surface."""
-    check_shape("corner_attr", corner_attr, [None, 3, None])
-    fid = frags.face_id
-    vals = corner_attr.to(fid.device)[fid.clamp(min=0)]                # (H, W, 3, C)
-    out = (frags.bary[..., None].to(vals.dtype) * vals).sum(-2)
-    return torch.where((fid >= 0)[..., None], out, torch.zeros((), dtype=out.dtype, device=out.device))
-
-
 def uv_derivative_table(vertices_cam: torch.Tensor, faces: torch.Tensor, corner_uv: torch.Tensor,
                         K: torch.Tensor) -> torch.Tensor:
     """Per-face forms (F, 6) of the exact screen-space UV derivatives of a perspective view.
@@ -233,7 +222,8 @@ def uv_derivative_table(vertices_cam: torch.Tensor, faces: torch.Tensor, corner_
     with ``n = (B - A) x (C - A)`` and ``M d = (uv_B - uv_A) (d . ((C - A) x A)) + (uv_C - uv_A) (d . (A x
     (B - A)))``; so, with ``n . d = (A . n) / depth`` and ``k_x``, ``k_y`` the first two columns of ``K^-1``,
     ``d uv / dx = (G_x - (uv - uv_A) h_x) * depth`` where ``G_x = M k_x / (A . n)`` and ``h_x = n . k_x /
-    (A . n)`` (likewise for y). Columns: G_x (2), G_y (2), h_x, h_y. Rows of degenerate faces are 0.
+    (A . n)`` (likewise for y). Columns: G_x (2), G_y (2), h_x, h_y, uv_A (2) (NaN UVs read as 0). Rows of
+    degenerate faces are 0 but for uv_A.
     """
     kinv = torch.linalg.inv(K.to(torch.float64)).to(torch.float32)
     dev = corner_uv.device
@@ -250,17 +240,16 @@ def uv_derivative_table(vertices_cam: torch.Tensor, faces: torch.Tensor, corner_
     du1, du2 = cu[:, 1] - cu[:, 0], cu[:, 2] - cu[:, 0]
     gx = (du1 * qk[:, 0, 0:1] + du2 * qk[:, 1, 0:1]) * inv_an
     gy = (du1 * qk[:, 0, 1:2] + du2 * qk[:, 1, 1:2]) * inv_an
-    return torch.cat([gx, gy, qk[:, 2] * inv_an], 1)
+    return torch.cat([gx, gy, qk[:, 2] * inv_an, cu[:, 0]], 1)
 
 
-def uv_derivatives(table: torch.Tensor, face: torch.Tensor, uv: torch.Tensor, depth: torch.Tensor,
-                   uv_a: torch.Tensor) -> torch.Tensor:
-    """Per-pixel UV derivatives (N, 4) = (du/dx, dv/dx, du/dy, dv/dy) from :func:`uv_derivative_table`:
-    ``face`` (N,) ids, ``uv`` (N, 2), ``depth`` (N,) m, ``uv_a`` (N, 2) UV of each face's first corner."""
-    t = table.index_select(0, face)
-    rel = uv - uv_a
+def uv_derivatives(rows: torch.Tensor, uv: torch.Tensor, depth: torch.Tensor) -> torch.Tensor:
+    """Per-pixel UV derivatives (N, 4) = (du/dx, dv/dx, du/dy, dv/dy) from each pixel's row (N, 8) of
+    :func:`uv_derivative_table` (``interpolate(table, None, frags, per="face")``), its ``uv`` (N, 2) and
+    ``depth`` (N,) m."""
+    rel = uv - rows[:, 6:8]
     z = depth[:, None]
-    return torch.cat([(t[:, 0:2] - rel * t[:, 4:5]) * z, (t[:, 2:4] - rel * t[:, 5:6]) * z], 1)
+    return torch.cat([(rows[:, 0:2] - rel * rows[:, 4:5]) * z, (rows[:, 2:4] - rel * rows[:, 5:6]) * z], 1)
 
 
 def _lod(deriv: torch.Tensor, h: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
@@ -306,10 +295,7 @@ def shade_albedo(frags: Fragments, corner_uv: torch.Tensor, face_material: torch
     check_shape("face_color", face_color, [corner_uv.shape[0], 3])
     ts = textures if isinstance(textures, TextureSet) else TextureSet.pack(list(textures))
     ts = ts.on(dev)
-    hit = fid >= 0
-    f = fid.clamp(min=0).reshape(-1)
-    fc = face_color.to(dev, torch.float32)
-    albedo = torch.where(hit[..., None], fc.index_select(0, f).view(fid.shape + (3,)), 0.0)
+    albedo = interpolate(face_color.to(dev, torch.float32), None, frags, per="face")   # (H, W, 3), 0 = none
     cuv = corner_uv.to(dev, torch.float32)
     fm = face_material.to(dev, torch.int64)
     if ts.base.numel() == 0 or not fm.numel() or int(fm.max()) < 0:
@@ -319,19 +305,18 @@ def shade_albedo(frags: Fragments, corner_uv: torch.Tensor, face_material: torch
     textured = (fm >= 0) & ~torch.isnan(cuv).any(2).any(1)
     textured &= ts.base.index_select(0, fm.clamp(min=0)) >= 0
     fm = torch.where(textured, fm, -1)
-    pm = torch.where(hit.reshape(-1), fm.index_select(0, f), -1)          # material per pixel
+    pm = interpolate(fm[:, None] + 1, None, frags, per="face").reshape(-1) - 1   # material per pixel, -1 = none
     pix = torch.nonzero(pm >= 0).squeeze(1)
     if pix.numel() == 0:
         return albedo
-    fp = f.index_select(0, pix)
     mats = pm.index_select(0, pix)
-    cu = torch.nan_to_num(cuv).index_select(0, fp)                        # (N, 3, 2)
-    uv = torch.bmm(frags.bary.reshape(-1, 3).index_select(0, pix)[:, None, :], cu).squeeze(1)
+    cu = torch.nan_to_num(cuv)
+    uv = interpolate(cu, None, frags, per="corner", pixels=pix)            # (N, 2)
     lod = None
     if mip:
-        table = uv_derivative_table(vertices_cam, faces, cuv, K)
+        rows = interpolate(uv_derivative_table(vertices_cam, faces, cu, K), None, frags, per="face", pixels=pix)
         depth = frags.depth.reshape(-1).index_select(0, pix)
-        lod = _lod(uv_derivatives(table, fp, uv, depth, cu[:, 0]), *ts.level0_size(mats))
+        lod = _lod(uv_derivatives(rows, uv, depth), *ts.level0_size(mats))
     out = albedo.reshape(-1, 3)
     out.index_copy_(0, pix, out.index_select(0, pix) * ts.sample(mats, uv, lod, trilinear=trilinear))
     return out.reshape(albedo.shape)

@@ -323,3 +323,54 @@ def test_interpolate_bit_identical_to_per_pixel_corner_sum(dtype, device):
         got = interpolate(a, f, fr)
         assert got.dtype == dtype and torch.equal(got, ref)
         assert fr.mask.any() and not fr.mask.all() and (got[~fr.mask] == 0).all()
+
+
+def test_interpolate_per_face_and_per_corner_paths(device):
+    """The face-id path copies each pixel's face row exactly (any dtype, background 0), the corner path equals
+    the vertex path on corners taken from the vertices (bit for bit), and ``pixels`` picks the same values;
+    unbatched and batched, with tables per image or shared."""
+    g = torch.Generator().manual_seed(5)
+    v, f = uv_sphere(10, 0.7, (0.0, 0.0, 2.0))
+    vb = torch.stack([v, v + torch.tensor([0.15, 0.0, 0.3])])
+    frb = rasterize(vb.to(device), f, K64.to(device), (48, 64))
+    nf = len(f)
+    ids = torch.randint(1, 1 << 30, (2, nf, 1), generator=g, dtype=torch.int32).to(device)
+    vals = torch.randn(2, nf, 3, generator=g, dtype=torch.float64).to(device)
+    attr = torch.randn(2, len(v), 4, generator=g).to(device)
+    one = Fragments(frb.depth[1], frb.face_id[1], frb.bary[1])
+    for fr, i_, v_, a_ in ((one, ids[1], vals[1], attr[1]), (frb, ids, vals, attr), (frb, ids[0], vals[0], attr[0])):
+        fid = fr.face_id
+        for table in (i_, v_):
+            got = interpolate(table, None, fr, per="face")
+            rows = table if table.dim() == 3 else table[None].expand(2, -1, -1)
+            if fid.dim() == 2:
+                want = table[fid.clamp(min=0)]
+            else:
+                want = torch.stack([rows[b][fid[b].clamp(min=0)] for b in range(2)])
+            want = torch.where(fr.mask[..., None], want, torch.zeros((), dtype=table.dtype, device=device))
+            assert got.dtype == table.dtype and torch.equal(got, want)
+        corner = a_[..., f.to(device), :]                                  # (..., F, 3, C)
+        assert torch.equal(interpolate(corner, None, fr, per="corner"), interpolate(a_, f, fr))
+        pix = torch.nonzero(fr.mask.reshape(-1)).squeeze(1)[::7]
+        assert pix.numel() > 50
+        assert torch.equal(interpolate(corner, None, fr, per="corner", pixels=pix),
+                           interpolate(a_, f, fr).reshape(-1, 4)[pix])
+        assert torch.equal(interpolate(v_, None, fr, per="face", pixels=pix),
+                           interpolate(v_, None, fr, per="face").reshape(-1, 3)[pix])
+    assert one.mask.any() and not one.mask.all()
+
+
+def test_interpolate_input_errors():
+    v, f = uv_sphere(6, 0.7, (0.0, 0.0, 2.0))
+    fr = rasterize(v, f, K64, (48, 64))
+    with pytest.raises(ValueError, match="per: expected one of vertex, corner, face"):
+        interpolate(v, f, fr, per="pixel")
+    with pytest.raises(ValueError, match="faces: expected None for per-face"):
+        interpolate(torch.zeros(len(f), 3), f, fr, per="face")
+    with pytest.raises(ValueError, match=r"attributes: expected shape \(F, 3, C\)"):
+        interpolate(torch.zeros(len(f), 2, 2), None, fr, per="corner")
+    with pytest.raises(ValueError, match=r"attributes: expected shape \(V, C\) for per-vertex values of unbatched"):
+        interpolate(v[None], f, fr)
+    frb = rasterize(torch.stack([v, v]), f, K64, (48, 64))
+    with pytest.raises(ValueError, match=r"\(2, F, C\)"):
+        interpolate(torch.zeros(3, len(f), 1), None, frb, per="face")

@@ -7,10 +7,9 @@ import pytest
 import torch
 
 from tests.renderers.texref import bilinear_repeat, checker, ray_cast_bary, uv_cube
-from trumans_vision.renderers import rasterize
+from trumans_vision.renderers import interpolate, rasterize
 from trumans_vision.renderers.texture import (
     MipTexture,
-    interpolate_corners,
     sample_bilinear,
     sample_texture,
     shade_albedo,
@@ -180,7 +179,7 @@ def test_uv_derivatives_match_numpy_finite_differences(device):
     uv = (frags.bary.reshape(-1, 3)[pix][:, :, None] * cu).sum(1)
     table = uv_derivative_table(torch.as_tensor(v, device=device), torch.as_tensor(f, device=device),
                                 torch.as_tensor(cuv, device=device), torch.as_tensor(K64))
-    got = uv_derivatives(table, fp, uv, frags.depth.reshape(-1)[pix], cu[:, 0]).cpu().numpy()
+    got = uv_derivatives(table[fp], uv, frags.depth.reshape(-1)[pix]).cpu().numpy()
     assert inner.sum() > 800
     scale = np.abs(want).max(1, keepdims=True)
     assert np.abs(got - want).max() / scale.min() < 0.02
@@ -202,4 +201,5 @@ def test_untextured_faces_keep_their_colour_and_nan_uv_means_none(device):
     np.testing.assert_allclose(a[fid == 1].numpy(), np.broadcast_to([0.2, 0.4, 0.6], a[fid == 1].shape), atol=1e-7)
     np.testing.assert_allclose(a[fid == 0].numpy(), np.broadcast_to(np.array([1.0, 0.5, 0.25]) * 128 / 255,
                                                                    a[fid == 0].shape), atol=1e-6)
-    assert interpolate_corners(cuv, frags).shape == (64, 64, 2)
+    per_corner = interpolate(cuv, None, frags, per="corner").cpu()          # NaN corners: NaN on that face only
+    assert torch.isnan(per_corner[fid == 1]).all() and bool(torch.isfinite(per_corner[fid == 0]).all())

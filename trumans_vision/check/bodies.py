@@ -132,8 +132,7 @@ def body_views(posed: PosedBody, contact: np.ndarray | None, size: int = 240):
         centre_f = vc[posed.faces].mean(1)
         lam = np.abs((n * centre_f).sum(1) / (np.linalg.norm(centre_f, axis=1) + 1e-12))
         col = interpolate(torch.as_tensor(colours, dtype=torch.float32), faces, frags)[..., :3].numpy()
-        fid = frags.face_id.numpy()
-        shade = np.where(fid >= 0, lam[np.maximum(fid, 0)], 0.0)
-        img = np.where((fid >= 0)[..., None], col * (0.35 + 0.65 * shade[..., None]), 1.0)
+        shade = interpolate(torch.as_tensor(lam)[:, None], None, frags, per="face")[..., 0].numpy()
+        img = np.where(frags.mask.numpy()[..., None], col * (0.35 + 0.65 * shade[..., None]), 1.0)
         out.append((np.clip(img, 0, 1) * 255).astype(np.uint8))
     return out[0], out[1]

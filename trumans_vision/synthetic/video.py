@@ -23,7 +23,7 @@ def render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static_
     import torch
 
     from trumans_vision.io import atomic_write
-    from trumans_vision.renderers import rasterize
+    from trumans_vision.renderers import interpolate, rasterize
 
     H, W = VIDEO_SIZE
     nb = len(body_f)
@@ -49,8 +49,7 @@ def render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static_
                 view = view / view.norm(dim=1, keepdim=True).clamp_min(1e-12)
                 shade = 0.25 + 0.75 * (n * view).sum(1).abs()
                 fc = colors * shade[:, None]
-                fid = fr.face_id
-                img = torch.where((fid >= 0)[..., None], fc[fid.clamp_min(0)], bg)
+                img = torch.where(fr.mask[..., None], interpolate(fc, None, fr, per="face"), bg)
                 rgb = (img.clamp(0, 1) * 255 + 0.5).to(torch.uint8).numpy()
                 writer.write(np.ascontiguousarray(rgb[..., ::-1]))
                 if bar is not None:
