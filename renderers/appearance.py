@@ -348,15 +348,15 @@ class SegmentAppearance:
         return dict(self.info)
 
     def frame(self, sc, k: int) -> FrameAppearance:
-        """The appearance of rendered frame ``k`` of ``sc`` (its present objects)."""
-        return FrameAppearance(self, tuple(bool(o.present[k]) for o in sc.objects))
+        """The appearance of rendered frame ``k`` of ``sc`` (its :class:`~.scene.SoupLayout`)."""
+        return FrameAppearance(self, sc.layout(k))
 
-    def face_arrays(self, present: tuple[bool, ...], device: torch.device):
-        """(corner_uv (F, 3, 2), material (F,), colour (F, 3)) tensors of a frame's soup: scene, the present
-        objects in order, the body (the order of ``SegmentScene.geometry``); cached per presence pattern."""
-        key = (present, str(device))
+    def face_arrays(self, layout, device: torch.device):
+        """(corner_uv (F, 3, 2), material (F,), colour (F, 3)) tensors of a frame's soup in the order of its
+        :class:`~trumans_vision.renderers.scene.SoupLayout` ``layout``; cached per layout."""
+        key = (layout, str(device))
         if key not in self._cache:
-            parts = [self.scene] + [o for o, p in zip(self.objects, present) if p] + [self.body]
+            parts = layout.arrange(self.scene, self.objects, self.body)
             self._cache[key] = tuple(torch.from_numpy(np.concatenate([getattr(p, a) for p in parts])).to(device)
                                      for a in ("corner_uv", "material", "color"))
             if len(self._cache) > 8:
@@ -369,18 +369,18 @@ class FrameAppearance:
     """A segment's appearance for one frame's soup (which objects are present); see :func:`shade_appearance`."""
 
     segment: SegmentAppearance
-    present: tuple[bool, ...]
+    layout: object
 
     def shade(self, frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor,
               world_to_cam_R: torch.Tensor, *, normals: torch.Tensor | None = None) -> torch.Tensor:
         """RGB (3, H, W) uint8 of one view of this frame (``normals``: see :func:`shade_appearance`)."""
-        return shade_appearance(frags, vertices_cam, faces, K, self.segment, self.present, world_to_cam_R,
+        return shade_appearance(frags, vertices_cam, faces, K, self.segment, self.layout, world_to_cam_R,
                                 normals=normals)
 
 
 
 def _body_part(options, rng, body_model, body_faces, textures, info, cache) -> _Part:
-    from .scene import _COLORS
+    from .scene import CLASS_COLORS
 
     nf = len(body_faces)
     none_uv, none_mat = np.full((nf, 3, 2), np.nan, np.float32), np.full(nf, -1, np.int32)
@@ -408,11 +408,11 @@ def _body_part(options, rng, body_model, body_faces, textures, info, cache) -> _
         vcol, rec = body_palette(rng, parts, int(body_model.num_vertices))
         info["body"] = {"look": "palette", **rec}
         return _Part(none_uv, none_mat, vcol[np.asarray(body_faces, np.int64)].mean(1).astype(np.float32))
-    return _Part(none_uv, none_mat, np.tile(np.asarray(_COLORS["human"], np.float32), (nf, 1)))
+    return _Part(none_uv, none_mat, np.tile(np.asarray(CLASS_COLORS["human"], np.float32), (nf, 1)))
 
 
 def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor,
-                     app: SegmentAppearance, present: tuple[bool, ...],
+                     app: SegmentAppearance, layout,
                      world_to_cam_R: torch.Tensor | None = None, *, normals: torch.Tensor | None = None
                      ) -> torch.Tensor:
     """RGB (3, H, W) uint8 of one view: albedo from :func:`shade_albedo`, lit by the head light (``colour *
@@ -421,7 +421,7 @@ def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: 
     normals in the camera frame (either orientation) when the caller has them already; else smooth
     vertex normals are interpolated here."""
     dev = frags.face_id.device
-    cuv, mat, col = app.face_arrays(present, dev)
+    cuv, mat, col = app.face_arrays(layout, dev)
     if len(col) != faces.shape[0]:
         raise UsageError(f"app: appearance has {len(col)} faces, the frame's soup {faces.shape[0]}")
     albedo = shade_albedo(frags, cuv, mat, col, app.textures, vertices_cam=vertices_cam, faces=faces, K=K)

@@ -56,24 +56,31 @@ class SegmentRenderer:
         self.pool = pool
         self._soups: dict = {}
         self._K = {n: torch.from_numpy(np.asarray(c.K, np.float32)).to(self.device) for n, c in views.items()}
+        self._scene_v = torch.from_numpy(sc.scene_vertices32()).to(self.device)
         self._dirs: set = set()
 
     # ------------------------------------------------------------------------------------ geometry
-    def _soup(self, k: int):
-        """(faces (F, 3) int64, face_instance (F,) int32, face_colors (F, 3) float32) on the device for the
-        objects present in frame ``k`` (cached per set of present objects)."""
-        key = tuple(bool(o.present[k]) for o in self.sc.objects)
-        hit = self._soups.get(key)
+    def _soup(self, layout):
+        """(faces (F, 3) int64, face_instance (F,) int32, face_colors (F, 3) float32) on the device of a
+        frame's soup (``layout``: its :class:`~trumans_vision.renderers.scene.SoupLayout`, the cache key)."""
+        hit = self._soups.get(layout)
         if hit is None:
-            geo = self.sc.geometry(k, np.zeros((0, 3), np.float32))      # the body's faces come last
-            faces, inst, cols = geo.faces, geo.face_instance, geo.face_colors
+            faces, inst, cols = self.sc.soup_faces(layout)
             faces_t = torch.from_numpy(faces)
             hit = (faces_t if self.device.type == "cpu" else faces_t.to(self.device),
                    torch.from_numpy(inst).to(self.device), torch.from_numpy(cols).to(self.device))
             if len(self._soups) >= 8:
                 self._soups.pop(next(iter(self._soups)))
-            self._soups[key] = hit
+            self._soups[layout] = hit
         return hit
+
+    def _vertices(self, layout, k: int, body_vertices: torch.Tensor) -> torch.Tensor:
+        """(N, 3) float32 world m on the device: the soup's vertices of frame ``k`` in ``layout`` order (the
+        objects posed in float64 numpy as :meth:`SegmentScene.geometry`, the body as given)."""
+        dev = self.device
+        return torch.cat(layout.arrange(self._scene_v,
+                                        lambda i: torch.from_numpy(self.sc.posed_object_vertices(i, k)).to(dev),
+                                        body_vertices.to(device=dev, dtype=torch.float32)))
 
     # --------------------------------------------------------------------------------------- views
     def render(self, k: int, fid: int, body_vertices: torch.Tensor, rgb_video=None, appearance=None) -> None:
@@ -87,10 +94,9 @@ class SegmentRenderer:
         from .raster import rasterize
         from .shading import normal_map, pixel_normals, segmentation_image, shade_lambert
 
-        faces, inst, cols = self._soup(k)
-        static = torch.from_numpy(self.sc.static_vertices(k))
-        bv = body_vertices.to(torch.float32)
-        v_world = torch.cat([static.to(bv.device), bv]).to(self.device)
+        layout = self.sc.layout(k)
+        faces, inst, cols = self._soup(layout)
+        v_world = self._vertices(layout, k, body_vertices)
         seg = self.sc.segment
         for name, cam in self.views.items():
             todo = [m for m in self.modalities if not frame_file(self.out, seg, name, m, fid).is_file()]

@@ -26,12 +26,13 @@ from trumans_vision.contact.sdf import MeshPiece, scene_pieces, signed_distances
 from trumans_vision.io import read_mesh
 from trumans_vision.release.objects import object_class, segment_object_poses
 
-__all__ = ["HUMAN_ID", "SCENE_ID", "SceneObject", "SegmentScene", "FrameGeometry", "load_segment_scene",
-           "object_class"]
+__all__ = ["HUMAN_ID", "SCENE_ID", "CLASS_COLORS", "SceneObject", "SegmentScene", "SoupLayout", "FrameGeometry",
+           "load_segment_scene", "object_class"]
 
 HUMAN_ID = 1
 SCENE_ID = 2
-_COLORS = {"human": (0.85, 0.62, 0.5), "scene": (0.75, 0.75, 0.72), "chair": (0.35, 0.45, 0.7)}
+CLASS_COLORS = {"human": (0.85, 0.62, 0.5), "scene": (0.75, 0.75, 0.72), "chair": (0.35, 0.45, 0.7)}
+OTHER_OBJECT_COLOR = (0.6, 0.5, 0.4)     # an ``Object_all`` object without vertex colours
 
 
 @dataclass
@@ -51,14 +52,63 @@ class SceneObject:
 
     def face_colors(self) -> np.ndarray:
         """(F, 3) float32 in [0, 1]: the mean vertex colour of each face, else the class colour."""
-        return _face_colors(self.colors, self.faces, _COLORS["chair"] if self.cls == "chair" else (0.6, 0.5, 0.4))
+        return _face_colors(self.colors, self.faces,
+                            CLASS_COLORS["chair"] if self.cls == "chair" else OTHER_OBJECT_COLOR)
+
+
+@dataclass(frozen=True)
+class SoupLayout:
+    """The order of one frame's triangle soup, written here and nowhere else: the scene, then the objects
+    present in the frame (in the segment's object order), then the body.
+
+    ``objects``: indices into ``SegmentScene.objects`` of the present objects, in soup order;
+    ``vertex_starts`` (P,): first vertex of each part (scene, objects..., body; the body's vertices run to
+    the end); ``face_starts`` (P + 1,): first face of each part, then the number of faces. Hashable: a
+    frame's layout is the cache key of everything that depends only on which objects are present.
+    """
+
+    objects: tuple[int, ...]
+    vertex_starts: tuple[int, ...]
+    face_starts: tuple[int, ...]
+
+    @classmethod
+    def build(cls, scene: tuple[int, int], objects: list[tuple[int, int]], present, body_faces: int) -> SoupLayout:
+        """From the (vertex, face) counts of the scene and of each of the segment's objects, which objects
+        are ``present`` (one bool per object) and the body's face count."""
+        idx = tuple(i for i, p in enumerate(present) if p)
+        vs, fs = [0], [0]
+        for nv, nf in [scene] + [objects[i] for i in idx]:
+            vs.append(vs[-1] + int(nv))
+            fs.append(fs[-1] + int(nf))
+        fs.append(fs[-1] + int(body_faces))
+        return cls(idx, tuple(vs), tuple(fs))
+
+    def arrange(self, scene, objects, body=None) -> list:
+        """The items of each part in soup order: ``scene``, ``objects[i]`` (or ``objects(i)`` when a callable)
+        for each present object ``i``, then ``body`` (left out when None)."""
+        pick = objects if callable(objects) else objects.__getitem__
+        return [scene, *(pick(i) for i in self.objects)] + ([] if body is None else [body])
+
+    @property
+    def body_start(self) -> int:
+        """First vertex of the body (the number of vertices of the scene and the present objects)."""
+        return self.vertex_starts[-1]
+
+    @property
+    def num_faces(self) -> int:
+        return self.face_starts[-1]
+
+    def faces_of(self, part: int) -> slice:
+        """The face range of part ``part`` (0 = scene, 1.. the present objects, -1 = the body)."""
+        part = part % (len(self.face_starts) - 1)
+        return slice(self.face_starts[part], self.face_starts[part + 1])
 
 
 @dataclass
 class FrameGeometry:
-    """One frame's triangle soup: ``vertices`` (N, 3) float32 world m, ``faces`` (F, 3) int64,
-    ``face_instance`` (F,) int32 ids, ``face_colors`` (F, 3) float32 in [0, 1], and the body's vertex
-    range ``body`` (slice into vertices)."""
+    """One frame's triangle soup (:class:`SoupLayout` order): ``vertices`` (N, 3) float32 world m, ``faces``
+    (F, 3) int64, ``face_instance`` (F,) int32 ids, ``face_colors`` (F, 3) float32 in [0, 1], and the body's
+    vertex range ``body`` (slice into vertices)."""
 
     vertices: np.ndarray
     faces: np.ndarray
@@ -89,39 +139,48 @@ class SegmentScene:
             out[o.instance] = {"name": o.name, "class": o.cls}
         return out
 
-    def static_vertices(self, k: int) -> np.ndarray:
-        """(N, 3) float32 world m: the scene's vertices, then those of each object present in rendered frame
-        ``k`` posed (in ``objects`` order): the soup of :meth:`geometry` without the body."""
-        if "_scene_v32" not in self.__dict__:  # converted once per segment, not per frame
+    def layout(self, k: int) -> SoupLayout:
+        """The :class:`SoupLayout` of rendered frame ``k`` (index into ``frames``), cached per set of present
+        objects."""
+        present = tuple(bool(o.present[k]) for o in self.objects)
+        cache = self.__dict__.setdefault("_layouts", {})
+        hit = cache.get(present)
+        if hit is None:
+            hit = cache[present] = SoupLayout.build((len(self.scene_vertices), len(self.scene_faces)),
+                                                    [(len(o.vertices), len(o.faces)) for o in self.objects],
+                                                    present, len(self.body_faces))
+        return hit
+
+    def posed_object_vertices(self, i: int, k: int) -> np.ndarray:
+        """(n, 3) float32 world m: object ``i`` posed in rendered frame ``k``."""
+        o, T = self.objects[i], self.objects[i].poses[k]
+        return (o.vertices @ T[:3, :3].T + T[:3, 3]).astype(np.float32)
+
+    def scene_vertices32(self) -> np.ndarray:
+        """(n, 3) float32 world m: the scene's vertices (converted once per segment, not per frame)."""
+        if "_scene_v32" not in self.__dict__:
             self.__dict__["_scene_v32"] = self.scene_vertices.astype(np.float32)
-        verts = [self.__dict__["_scene_v32"]]
-        for o in self.objects:
-            if o.present[k]:
-                T = o.poses[k]
-                verts.append((o.vertices @ T[:3, :3].T + T[:3, 3]).astype(np.float32))
-        return np.concatenate(verts) if len(verts) > 1 else verts[0]
+        return self.__dict__["_scene_v32"]
+
+    def soup_faces(self, layout: SoupLayout) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The soup's faces (F, 3) int64 (into its vertices), ``face_instance`` (F,) int32 and ``face_colors``
+        (F, 3) float32 for a frame's ``layout``: all of :meth:`geometry` but the vertices."""
+        faces = layout.arrange(self.scene_faces, lambda i: self.objects[i].faces, self.body_faces)
+        faces = [faces[0]] + [f + n for f, n in zip(faces[1:], layout.vertex_starts[1:])]
+        inst = layout.arrange(np.full(len(self.scene_faces), SCENE_ID, np.int32),
+                              lambda i: np.full(len(self.objects[i].faces), self.objects[i].instance, np.int32),
+                              np.full(len(self.body_faces), HUMAN_ID, np.int32))
+        cols = layout.arrange(self.scene_face_colors, lambda i: self.objects[i].face_colors(),
+                              np.tile(np.asarray(CLASS_COLORS["human"], np.float32), (len(self.body_faces), 1)))
+        return np.concatenate(faces), np.concatenate(inst), np.concatenate(cols)
 
     def geometry(self, k: int, body_vertices: np.ndarray) -> FrameGeometry:
         """The soup of rendered frame ``k`` (index into ``frames``) with the posed body (10475, 3) world m."""
-        static = self.static_vertices(k)
-        faces = [self.scene_faces]
-        inst = [np.full(len(self.scene_faces), SCENE_ID, np.int32)]
-        cols = [self.scene_face_colors]
-        n = len(self.scene_vertices)
-        for o in self.objects:
-            if not o.present[k]:
-                continue
-            faces.append(o.faces + n)
-            inst.append(np.full(len(o.faces), o.instance, np.int32))
-            cols.append(o.face_colors())
-            n += len(o.vertices)
+        lay = self.layout(k)
         bv = np.asarray(body_vertices, dtype=np.float32)
-        verts = [static, bv]
-        faces.append(self.body_faces + n)
-        inst.append(np.full(len(self.body_faces), HUMAN_ID, np.int32))
-        cols.append(np.tile(np.asarray(_COLORS["human"], np.float32), (len(self.body_faces), 1)))
-        return FrameGeometry(np.concatenate(verts), np.concatenate(faces), np.concatenate(inst),
-                             np.concatenate(cols), slice(n, n + len(bv)))
+        verts = lay.arrange(self.scene_vertices32(), lambda i: self.posed_object_vertices(i, k), bv)
+        return FrameGeometry(np.concatenate(verts), *self.soup_faces(lay),
+                             slice(lay.body_start, lay.body_start + len(bv)))
 
     def signed_distances(self, k: int, body_vertices: np.ndarray, *, clamp: float) -> np.ndarray:
         """Clamped signed distances (V,) float32 m of the body vertices of frame ``k`` to the scene
@@ -132,12 +191,9 @@ class SegmentScene:
     def contact_pieces(self, k: int) -> tuple[list[MeshPiece], list]:
         """The contact pieces of rendered frame ``k`` and their poses: the scene components (pose None),
         then each present object's piece with its object-to-world (4, 4)."""
-        pieces = list(self.pieces)
-        poses: list = [None] * len(pieces)
-        for o in self.objects:
-            if o.present[k]:
-                pieces.append(o.piece)
-                poses.append(o.poses[k])
+        objects = self.layout(k).objects
+        pieces = list(self.pieces) + [self.objects[i].piece for i in objects]
+        poses = [None] * len(self.pieces) + [self.objects[i].poses[k] for i in objects]
         return pieces, poses
 
 
@@ -178,6 +234,6 @@ def load_segment_scene(release, segment, frames, body_faces, *, contact: bool = 
             cache[mk] = (om, piece)
         out.append(SceneObject(o.name, o.cls, SCENE_ID + 1 + i, om.vertices.astype(np.float64), om.faces,
                                om.colors, o.poses, o.present, piece))
-    face_cols = _face_colors(m.colors, m.faces, _COLORS["scene"])
+    face_cols = _face_colors(m.colors, m.faces, CLASS_COLORS["scene"])
     return SegmentScene(segment.name, scene, frames, m.vertices, m.faces, face_cols, out,
                         np.asarray(body_faces, dtype=np.int64), list(pieces))

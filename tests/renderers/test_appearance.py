@@ -22,6 +22,7 @@ from trumans_vision.renderers.appearance import (
     shade_appearance,
     transfer_uvs,
 )
+from trumans_vision.renderers.scene import SoupLayout
 from trumans_vision.renderers.shading import shade_lambert
 from trumans_vision.renderers.texture import MipTexture, TextureSet
 
@@ -99,19 +100,24 @@ def _flat_app(colors: np.ndarray, lighting=None) -> SegmentAppearance:
     return SegmentAppearance(TextureSet.pack([]), part, [], empty, lighting)
 
 
+def _scene_only(v, f) -> SoupLayout:
+    """The layout of a soup that is all scene (no objects, no body faces)."""
+    return SoupLayout.build((len(v), len(f)), [], (), 0)
+
+
 def test_flat_headlight_appearance_equals_shade_lambert():
     v, f = _soup()
     K = torch.tensor([[80.0, 0, 40], [0, 80.0, 30], [0, 0, 1]])
     frags = rasterize(v, f, K, (60, 80))
     cols = np.random.default_rng(0).uniform(0, 1, (len(f), 3)).astype(np.float32)
     want = shade_lambert(frags, v, f, face_colors=torch.from_numpy(cols))
-    got = shade_appearance(frags, v, f, K, _flat_app(cols), ())
+    got = shade_appearance(frags, v, f, K, _flat_app(cols), _scene_only(v, f))
     assert int((want.int() - got.int()).abs().max()) <= 1                 # rounding of |n . l| vs |n_z|
     assert float((want != got).float().mean()) < 0.01
     from trumans_vision.renderers.shading import normal_map
 
     n = -normal_map(frags, v, f).permute(1, 2, 0)                           # given normals, other orientation
-    assert torch.equal(shade_appearance(frags, v, f, K, _flat_app(cols), (), normals=n), got)
+    assert torch.equal(shade_appearance(frags, v, f, K, _flat_app(cols), _scene_only(v, f), normals=n), got)
 
 
 def test_room_light_on_a_floor_matches_hand_computed_lambert():
@@ -127,11 +133,12 @@ def test_room_light_on_a_floor_matches_hand_computed_lambert():
     assert bool(frags.mask.all())
     el = np.radians(60.0)
     light = Lighting(0.3, np.array([[np.cos(el), np.sin(el), 0.0]]), np.array([0.6]))
-    rgb = shade_appearance(frags, vc, f, K, _flat_app(np.full((2, 3), 0.5, np.float32), light), (), R)
+    rgb = shade_appearance(frags, vc, f, K, _flat_app(np.full((2, 3), 0.5, np.float32), light), _scene_only(vc, f), R)
     want = round(0.5 * (0.3 + 0.6 * np.sin(el)) * 255)
     assert set(rgb.unique().tolist()) == {want}
     light_below = Lighting(0.3, np.array([[0.0, -1.0, 0.0]]), np.array([0.6]))   # one-sided: no light from below
-    rgb2 = shade_appearance(frags, vc, f, K, _flat_app(np.full((2, 3), 0.5, np.float32), light_below), (), R)
+    rgb2 = shade_appearance(frags, vc, f, K, _flat_app(np.full((2, 3), 0.5, np.float32), light_below),
+                            _scene_only(vc, f), R)
     assert set(rgb2.unique().tolist()) == {round(0.5 * 0.3 * 255)}
 
 
@@ -217,8 +224,8 @@ def test_segment_appearance_textures_scene_and_objects(segment_scene, trumans_sy
     assert all(v == 1.0 for v in rec["textured"].values()) and len(rec["textured"]) == 1 + len(sc.objects)
     assert {"skin", "top", "bottom", "shoes"} <= set(rec["body"]) and "lighting" in rec
     assert (app.scene.material >= 0).mean() > 0.5                            # floor + walls textured
-    present = tuple(bool(p) for p in np.ones(len(sc.objects), bool))
-    cuv, mat, col = app.face_arrays(present, torch.device("cpu"))
+    cuv, mat, col = app.face_arrays(sc.layout(0), torch.device("cpu"))
+    assert len(sc.layout(0).objects) == len(sc.objects)                     # every object present
     assert len(mat) == len(sc.scene_faces) + sum(len(o.faces) for o in sc.objects) + len(sc.body_faces)
     # a missing twin keeps flat colours and is listed
     (out / "Scene_mesh" / f"{sc.scene}.glb").unlink()
