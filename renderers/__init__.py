@@ -1,7 +1,9 @@
-"""Pure-PyTorch rendering: the rasterizer (:func:`rasterize`, :func:`interpolate`), shading helpers
-(:mod:`trumans_vision.renderers.shading`), scene assembly (:mod:`.scene`) and the regeneration job
-(:func:`render_release`: the loop in :mod:`.job`, file writers in :mod:`.outputs`, the manifest in
-:mod:`.manifest`). Camera rigs are core: :mod:`trumans_vision.cameras`."""
+"""Pure-PyTorch rendering: the rasterizer (:func:`rasterize`; :func:`interpolate`, the one face-to-pixel
+gather of per-vertex, per-corner and per-face values), shading helpers (:mod:`trumans_vision.renderers.shading`),
+textures (:mod:`.texture`), scene assembly and the soup layout (:mod:`.scene`), the appearance of regenerated
+RGB (:mod:`.appearance`, :mod:`.looks`, :mod:`.uv_transfer`) and the regeneration job (:func:`render_release`:
+the loop in :mod:`.job`, file writers in :mod:`.outputs`, the manifest in :mod:`.manifest`). Camera rigs are
+core: :mod:`trumans_vision.cameras`."""
 
 from .raster import Fragments, interpolate, rasterize
 

@@ -1,53 +1,52 @@
-"""Appearance of regenerated RGB views: textured scenes and objects, body palettes or textures, room light.
+"""Appearance of regenerated RGB views: what each face of a segment's soup looks like, and one view shaded
+with it (textured scenes and objects, body palettes or textures, room light).
 
 Only the RGB of the rendered views changes; depth, segmentation, normals and contact always come from the
 release's own meshes (``Scene_mesh`` / ``Object_*/Object_mesh`` OBJs), exactly as without appearance.
 
-* **Textured scenes and objects** (``scene_textures=DIR``): a textured twin of a release mesh lies at the
-  same relative path under ``DIR`` with the suffix ``.glb``, ``.gltf`` or ``.obj`` (+ ``.mtl``), e.g.
-  ``DIR/Scene_mesh/<scene>.glb``, ``DIR/Object_chairs/Object_mesh/<name>.glb``,
-  ``DIR/Object_all/Object_mesh/<name>.glb`` (``tools/blender_export_gltf.py`` writes them from the
-  ``.blend`` files; y-up). Its UVs and materials are moved onto the release mesh face by face: a release
-  face takes the UVs of the textured face with the same three corner positions (within ``tol``); faces
-  with no such twin keep their flat colour, and a mesh with less than 99 % matched faces is reported.
-* **Body**: ``"flat"`` (one colour, as before), ``"palette"`` (seeded per segment: skin tone, top,
-  bottom, shoes by body part, sleeve and trouser length) or ``"texture"``: the body-model folder (the one
-  holding ``SMPLX_*.npz``) has ``smplx_uv.obj`` (the SMPL-X UV layout: ``f v/vt`` with the model's faces)
-  and ``textures/*.png|jpg`` (one picked per segment); without them it falls back to the palette.
-* **Lighting**: ``"headlight"`` (the Lambert head light of :func:`shade_lambert`, default) or ``"room"``:
-  ambient + one or two directional lights from above, seeded per segment, one-sided on camera-facing
-  normals.
+* **Textured scenes and objects** (``scene_textures=DIR``): the textured twin of each release mesh
+  (``DIR/Scene_mesh/<scene>.glb``, ``DIR/Object_chairs/Object_mesh/<name>.glb``,
+  ``DIR/Object_all/Object_mesh/<name>.glb``; ``tools/blender_export_gltf.py`` writes them from the
+  ``.blend`` files; y-up) lends its UVs and materials face by face (:mod:`.uv_transfer`); faces with no
+  twin keep their flat colour, and a mesh with less than 99 % matched faces is reported.
+* **Body**: ``"flat"`` (one colour, as before), ``"palette"`` or ``"texture"`` (:mod:`.looks`; without a
+  UV layout and textures beside the body model it falls back to the palette).
+* **Lighting**: ``"headlight"`` (:func:`~.shading.lambert_intensity`, the light of :func:`shade_lambert`,
+  default) or ``"room"``: the segment's :func:`~.looks.room_lighting`, one-sided
+  (:func:`~.shading.directional_intensity`) on the normals turned towards the camera along the view ray
+  (:func:`~.shading.facing_normals`, as the normal maps).
 
-Every random choice comes from ``numpy.random.default_rng([seed, crc32(segment name)])``, so a segment
-looks the same in every view and every run; :meth:`SegmentAppearance.record` is what the manifest stores.
+Every random choice comes from :func:`~.looks.segment_rng`, so a segment looks the same in every view and
+every run; :meth:`SegmentAppearance.record` is what the manifest stores.
 """
 
 from __future__ import annotations
 
-import colorsys
 import logging
-import zlib
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
 import torch
 
-from trumans_vision._checks import DataError, UsageError, check_choice
+from trumans_vision._checks import UsageError, check_choice
 
+from .looks import Lighting, body_palette, body_texture, room_lighting, segment_rng
+from .shading import directional_intensity, facing_normals, lambert_intensity, lit_rgb, pixel_normals
 from .texture import MipTexture, TextureSet, shade_albedo
+from .uv_transfer import find_textured_twin, transfer_uvs
 
-__all__ = ["BODY_LOOKS", "LIGHTINGS", "AppearanceOptions", "SegmentAppearance", "FrameAppearance", "Lighting",
-           "transfer_uvs",
-           "body_palette", "room_lighting", "find_textured_twin", "segment_rng", "shade_appearance"]
+if TYPE_CHECKING:
+    from .scene import SoupLayout
+
+__all__ = ["BODY_LOOKS", "LIGHTINGS", "AppearanceOptions", "PartAppearance", "SegmentAppearance", "FrameAppearance",
+           "shade_appearance"]
 
 log = logging.getLogger(__name__)
 
 BODY_LOOKS = ("flat", "palette", "texture")
 LIGHTINGS = ("headlight", "room")
-SKIN_TONES = ((0.96, 0.80, 0.69), (0.93, 0.73, 0.60), (0.85, 0.64, 0.50), (0.74, 0.54, 0.40),
-              (0.60, 0.42, 0.30), (0.45, 0.31, 0.21), (0.33, 0.22, 0.15))
-SUFFIXES = (".glb", ".gltf", ".obj")
 
 
 @dataclass
@@ -78,193 +77,12 @@ class AppearanceOptions:
                 "body": self.body, "lighting": self.lighting, "seed": int(self.seed)}
 
 
-def segment_rng(seed: int, segment: str) -> np.random.Generator:
-    """The per-segment generator of every appearance choice."""
-    return np.random.default_rng([int(seed) & 0xFFFFFFFF, zlib.crc32(segment.encode())])
-
-
-# --------------------------------------------------------------------------------------------- lighting
 @dataclass
-class Lighting:
-    """``ambient`` in [0, 1]; ``directions`` (L, 3) unit vectors TOWARDS the lights, world frame (y-up);
-    ``intensities`` (L,)."""
+class PartAppearance:
+    """Per-face appearance of one part of the soup (the scene, an object, the body): ``corner_uv`` (F, 3, 2)
+    float32 (NaN = none), ``material`` (F,) int32 index into the segment's textures (-1 = untextured),
+    ``color`` (F, 3) float32 in [0, 1] (multiplies the texture)."""
 
-    ambient: float
-    directions: np.ndarray
-    intensities: np.ndarray
-
-    def record(self) -> dict:
-        return {"ambient": round(float(self.ambient), 6), "directions": np.round(self.directions, 6).tolist(),
-                "intensities": np.round(self.intensities, 6).tolist()}
-
-
-def room_lighting(rng: np.random.Generator) -> Lighting:
-    """Ambient 0.3-0.45 plus one or two directional lights 35-80 degrees above the horizon."""
-    n = int(rng.integers(1, 3))
-    az = rng.uniform(0, 2 * np.pi, n)
-    el = np.radians(rng.uniform(35, 80, n))
-    d = np.stack([np.cos(el) * np.cos(az), np.sin(el), np.cos(el) * np.sin(az)], 1)
-    ambient = float(rng.uniform(0.3, 0.45))
-    inten = rng.uniform(0.5, 1.0, n)
-    inten *= (1.0 - ambient) / inten.sum() * rng.uniform(0.85, 1.1)
-    return Lighting(ambient, d, inten)
-
-
-# ----------------------------------------------------------------------------------------------- body
-def _hsv(h, s, v) -> tuple[float, float, float]:
-    return tuple(float(x) for x in colorsys.hsv_to_rgb(h % 1.0, s, v))
-
-
-def body_palette(rng: np.random.Generator, parts: dict[str, np.ndarray], num_vertices: int
-                 ) -> tuple[np.ndarray, dict]:
-    """Per-vertex colours (V, 3) float32 by body part and the choices made (for the manifest).
-
-    ``parts``: :func:`trumans_vision.body.parts.body_part_vertices` of the body model.
-    """
-    skin = np.clip(np.asarray(SKIN_TONES[int(rng.integers(len(SKIN_TONES)))]) * rng.uniform(0.95, 1.05), 0, 1)
-    top = _hsv(rng.uniform(), rng.uniform(0.15, 0.8), rng.uniform(0.25, 0.9))
-    bottom = (_hsv(rng.uniform(0.55, 0.65), rng.uniform(0.3, 0.7), rng.uniform(0.2, 0.55)) if rng.uniform() < 0.5
-              else _hsv(rng.uniform(), rng.uniform(0.0, 0.5), rng.uniform(0.15, 0.7)))
-    shoes = _hsv(rng.uniform(), rng.uniform(0.0, 0.3), float(rng.choice([0.12, 0.25, 0.9])))
-    long_sleeves, trousers = bool(rng.uniform() < 0.6), bool(rng.uniform() < 0.7)
-    col = np.tile(np.asarray(skin, np.float32), (num_vertices, 1))
-
-    def paint(names, c):
-        for n in names:
-            col[parts[n]] = c
-
-    paint(["torso"] + (["left_arm", "right_arm"] if long_sleeves else []), top)
-    paint(["buttocks", "left_thigh", "right_thigh"] + (["left_leg", "right_leg"] if trousers else []), bottom)
-    paint(["left_foot", "right_foot"], shoes)
-    rec = {"skin": np.round(skin, 4).tolist(), "top": np.round(top, 4).tolist(),
-           "bottom": np.round(bottom, 4).tolist(), "shoes": np.round(shoes, 4).tolist(),
-           "long_sleeves": long_sleeves, "trousers": trousers}
-    return col, rec
-
-
-def _body_texture(body_model, rng, faces: np.ndarray):
-    """(corner_uv (F, 3, 2), texture path) from the body-model folder, or None when it has none."""
-    from trumans_vision.io.textured import read_textured_mesh
-
-    folder = Path(body_model.model_file).parent
-    uv_obj = folder / "smplx_uv.obj"
-    texs = sorted(p for p in (folder / "textures").glob("*") if p.suffix.lower() in (".png", ".jpg", ".jpeg"))
-    if not uv_obj.is_file() or not texs:
-        return None
-    m = read_textured_mesh(uv_obj)
-    if m.faces.shape != faces.shape or not np.array_equal(m.faces, faces):
-        raise DataError(f"{uv_obj}: UV layout faces differ from the body model's {len(faces)} faces")
-    if np.isnan(m.corner_uv).any():
-        raise DataError(f"{uv_obj}: some faces have no texture coordinates")
-    return m.corner_uv, texs[int(rng.integers(len(texs)))]
-
-
-# ---------------------------------------------------------------------------------------- UV transfer
-def find_textured_twin(folder: Path, rel_path: str) -> Path | None:
-    """``folder/<rel_path with .glb | .gltf | .obj>`` if one exists (first in that order)."""
-    stem = Path(rel_path).with_suffix("")
-    for s in SUFFIXES:
-        p = Path(folder) / stem.with_suffix(s)
-        if p.is_file():
-            return p
-    return None
-
-
-def transfer_uvs(vertices: np.ndarray, faces: np.ndarray, textured, *, tol: float = 1e-4, plane_tol: float = 1e-3):
-    """Move a textured mesh's UVs and materials onto faces of an untextured mesh with the same triangles.
-
-    A face matches when a textured face has the same three corner positions (each within ``tol`` m,
-    in any order); its corners take that face's UVs. A face without such a twin (e.g. the other diagonal
-    of a quad) takes the UV map of a textured face it lies on: coplanar within ``plane_tol`` m with its
-    centroid inside that face, corners mapped by the face's affine UV map (exact where the surface's UVs
-    are affine across both triangulations, as for planar projections). Returns ``corner_uv (F, 3, 2)``
-    float32 (NaN where unmatched), ``material (F,)`` int32 (-1 unmatched) and the matched fraction.
-    """
-    from scipy.spatial import cKDTree
-
-    tv = np.asarray(textured.vertices, np.float32)
-    _, cls = np.unique(tv, axis=0, return_inverse=True)                   # seam copies share a class
-    cls = cls.reshape(-1).astype(np.int64)
-    dist, near = cKDTree(tv.astype(np.float64)).query(np.asarray(vertices, np.float64), distance_upper_bound=tol)
-    ok_v = np.isfinite(dist)
-    vcls = np.where(ok_v, cls[np.minimum(near, len(tv) - 1)], -1)
-    cg = cls[textured.faces]                                              # (G, 3)
-    cf = vcls[np.asarray(faces, np.int64)]                                # (F, 3)
-    n = int(cls.max()) + 2
-    sg, sf = np.sort(cg, 1), np.sort(cf, 1)
-    if n ** 3 < 2 ** 62:
-        kg = (sg[:, 0] * n + sg[:, 1]) * n + sg[:, 2]
-        kf = (sf[:, 0] * n + sf[:, 1]) * n + sf[:, 2]
-        order = np.argsort(kg, kind="stable")
-        pos = np.searchsorted(kg[order], kf).clip(max=len(kg) - 1)
-        g = order[pos]
-        hit = (kg[g] == kf) & (cf >= 0).all(1)
-    else:  # huge meshes: a dictionary
-        first: dict = {}
-        for i, key in enumerate(map(tuple, sg)):
-            first.setdefault(key, i)
-        g = np.array([first.get(tuple(k), -1) for k in sf], np.int64)
-        hit = (g >= 0) & (cf >= 0).all(1)
-        g = g.clip(min=0)
-    corner = np.full((len(faces), 3, 2), np.nan, np.float32)
-    mat = np.full(len(faces), -1, np.int32)
-    if hit.any():
-        fi, gi = np.flatnonzero(hit), g[hit]
-        j = (cf[fi][:, :, None] == cg[gi][:, None, :]).argmax(2)          # corner k of f = corner j of g
-        corner[fi] = textured.corner_uv[gi[:, None], j]
-        mat[fi] = textured.face_material[gi]
-    if not hit.all():
-        v64, f64, rest = np.asarray(vertices, np.float64), np.asarray(faces, np.int64), np.flatnonzero(~hit)
-        for c in range(0, len(rest), 1 << 16):                             # bounded memory on big scenes
-            todo = np.zeros(len(faces), bool)
-            todo[rest[c:c + (1 << 16)]] = True
-            _cover(v64, f64, textured, todo, corner, mat, plane_tol)
-    frac = float((mat >= 0).mean()) if len(faces) else 1.0
-    return corner, mat, frac
-
-
-def _cover(v: np.ndarray, f: np.ndarray, textured, todo: np.ndarray, corner, mat, plane_tol: float, k: int = 8):
-    """Fill ``corner`` / ``mat`` of faces ``todo`` from a coplanar textured face holding their centroid."""
-    from scipy.spatial import cKDTree
-
-    tv = np.asarray(textured.vertices, np.float64)
-    tri = tv[textured.faces]                                             # (G, 3, 3)
-    fi = np.flatnonzero(todo)
-    pts = v[f[fi]]                                                       # (M, 3, 3)
-    cen = pts.mean(1)
-    _, cand = cKDTree(tri.mean(1)).query(cen, k=min(k, len(tri)))
-    cand = cand.reshape(len(fi), -1)
-    a, e1, e2 = tri[cand, 0], tri[cand, 1] - tri[cand, 0], tri[cand, 2] - tri[cand, 0]   # (M, k, 3)
-    n = np.cross(e1, e2)
-    nn = np.linalg.norm(n, axis=-1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        un = n / nn[..., None]
-        off = np.abs(((pts[:, None, :, :] - a[:, :, None, :]) * un[:, :, None, :]).sum(-1)).max(-1)  # (M, k)
-        # barycentrics of the centroid and of the corners in each candidate (least squares on the plane)
-        g = np.stack([e1, e2], -1)                                        # (M, k, 3, 2)
-        gtg_inv = np.linalg.pinv(g)                                       # (M, k, 2, 3)
-        bc = np.einsum("mkij,mkj->mki", gtg_inv, cen[:, None] - a)
-        bp = np.einsum("mkij,mkcj->mkci", gtg_inv, pts[:, None] - a[:, :, None])   # (M, k, 3 corners, 2)
-    inside = (bc >= -1e-6).all(-1) & (bc.sum(-1) <= 1 + 1e-6) & (off <= plane_tol) & (nn > 1e-12)
-    ok = inside.any(1)
-    if not ok.any():
-        return
-    best = inside.argmax(1)
-    rows = np.flatnonzero(ok)
-    gsel = cand[rows, best[rows]]
-    b = bp[rows, best[rows]]                                              # (R, 3, 2)
-    uvt = np.nan_to_num(textured.corner_uv[gsel].astype(np.float64))      # (R, 3, 2)
-    du1, du2 = uvt[:, 1] - uvt[:, 0], uvt[:, 2] - uvt[:, 0]
-    uv = uvt[:, None, 0] + b[..., :1] * du1[:, None] + b[..., 1:] * du2[:, None]
-    has_uv = ~np.isnan(textured.corner_uv[gsel]).any((1, 2))
-    dst = fi[rows]
-    corner[dst] = np.where(has_uv[:, None, None], uv, np.nan).astype(np.float32)
-    mat[dst] = textured.face_material[gsel]
-
-
-# ------------------------------------------------------------------------------------ segment appearance
-@dataclass
-class _Part:
     corner_uv: np.ndarray
     material: np.ndarray
     color: np.ndarray
@@ -275,9 +93,9 @@ class SegmentAppearance:
     """Per-face appearance of one segment's scene, objects and body, and its lighting."""
 
     textures: TextureSet
-    scene: _Part
-    objects: list[_Part]
-    body: _Part
+    scene: PartAppearance
+    objects: list[PartAppearance]
+    body: PartAppearance
     lighting: Lighting | None
     info: dict = field(default_factory=dict)
     _cache: dict = field(default_factory=dict, repr=False)
@@ -291,9 +109,9 @@ class SegmentAppearance:
         textures: list[MipTexture | None] = []
         info: dict = {}
 
-        def textured(part_colors, vertices, faces, rel: str, what: str) -> _Part:
-            flat = _Part(np.full((len(faces), 3, 2), np.nan, np.float32), np.full(len(faces), -1, np.int32),
-                         np.asarray(part_colors, np.float32))
+        def textured(part_colors, vertices, faces, rel: str, what: str) -> PartAppearance:
+            flat = PartAppearance(np.full((len(faces), 3, 2), np.nan, np.float32),
+                                  np.full(len(faces), -1, np.int32), np.asarray(part_colors, np.float32))
             if options.scene_textures is None:
                 return flat
             twin = find_textured_twin(options.scene_textures, rel)
@@ -322,7 +140,7 @@ class SegmentAppearance:
             has_tex = np.array([t is not None for t in mips] + [False], bool)
             gmat = np.where(ok & has_tex[np.where(ok, mat, -1)], mat + base, -1).astype(np.int32)
             info.setdefault("textured", {})[rel] = round(frac, 4)
-            return _Part(cuv, gmat, col)
+            return PartAppearance(cuv, gmat, col)
 
         scene = textured(sc.scene_face_colors, sc.scene_vertices, sc.scene_faces,
                          f"Scene_mesh/{sc.scene}.obj", "scene")
@@ -351,7 +169,7 @@ class SegmentAppearance:
         """The appearance of rendered frame ``k`` of ``sc`` (its :class:`~.scene.SoupLayout`)."""
         return FrameAppearance(self, sc.layout(k))
 
-    def face_arrays(self, layout, device: torch.device):
+    def face_arrays(self, layout: SoupLayout, device: torch.device):
         """(corner_uv (F, 3, 2), material (F,), colour (F, 3)) tensors of a frame's soup in the order of its
         :class:`~trumans_vision.renderers.scene.SoupLayout` ``layout``; cached per layout."""
         key = (layout, str(device))
@@ -366,10 +184,11 @@ class SegmentAppearance:
 
 @dataclass
 class FrameAppearance:
-    """A segment's appearance for one frame's soup (which objects are present); see :func:`shade_appearance`."""
+    """A segment's appearance for one frame's soup (its layout: which objects are present); see
+    :func:`shade_appearance`."""
 
     segment: SegmentAppearance
-    layout: object
+    layout: SoupLayout
 
     def shade(self, frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor,
               world_to_cam_R: torch.Tensor, *, normals: torch.Tensor | None = None) -> torch.Tensor:
@@ -378,15 +197,14 @@ class FrameAppearance:
                                 normals=normals)
 
 
-
-def _body_part(options, rng, body_model, body_faces, textures, info, cache) -> _Part:
+def _body_part(options, rng, body_model, body_faces, textures, info, cache) -> PartAppearance:
     from .scene import CLASS_COLORS
 
     nf = len(body_faces)
     none_uv, none_mat = np.full((nf, 3, 2), np.nan, np.float32), np.full(nf, -1, np.int32)
     look = options.body
     if look == "texture":
-        found = _body_texture(body_model, rng, np.asarray(body_faces, np.int64))
+        found = body_texture(body_model, rng, np.asarray(body_faces, np.int64))
         if found is None:
             log.warning("%s: no smplx_uv.obj + textures/ beside the body model; using a body palette",
                         Path(body_model.model_file).parent)
@@ -400,45 +218,40 @@ def _body_part(options, rng, body_model, body_faces, textures, info, cache) -> _
                 cache[key] = MipTexture.from_image(_read_image(tex_path, tex_path))
             textures.append(cache[key])
             info["body"] = {"look": "texture", "texture": tex_path.name}
-            return _Part(cuv, np.full(nf, len(textures) - 1, np.int32), np.ones((nf, 3), np.float32))
+            return PartAppearance(cuv, np.full(nf, len(textures) - 1, np.int32), np.ones((nf, 3), np.float32))
     if look == "palette":
         from trumans_vision.body.parts import body_part_vertices
 
         parts = body_part_vertices("smplx", body_model.model_file)
         vcol, rec = body_palette(rng, parts, int(body_model.num_vertices))
         info["body"] = {"look": "palette", **rec}
-        return _Part(none_uv, none_mat, vcol[np.asarray(body_faces, np.int64)].mean(1).astype(np.float32))
-    return _Part(none_uv, none_mat, np.tile(np.asarray(CLASS_COLORS["human"], np.float32), (nf, 1)))
+        return PartAppearance(none_uv, none_mat, vcol[np.asarray(body_faces, np.int64)].mean(1).astype(np.float32))
+    return PartAppearance(none_uv, none_mat, np.tile(np.asarray(CLASS_COLORS["human"], np.float32), (nf, 1)))
 
 
 def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor,
-                     app: SegmentAppearance, layout,
-                     world_to_cam_R: torch.Tensor | None = None, *, normals: torch.Tensor | None = None
-                     ) -> torch.Tensor:
-    """RGB (3, H, W) uint8 of one view: albedo from :func:`shade_albedo`, lit by the head light (``colour *
-    (0.3 + 0.7 |n . l|)``, as :func:`shade_lambert`) or the segment's room lights (world-to-camera
-    rotation ``world_to_cam_R`` (3, 3) needed). Background black. ``normals``: (H, W, 3) unit pixel
-    normals in the camera frame (either orientation) when the caller has them already; else smooth
-    vertex normals are interpolated here."""
+                     app: SegmentAppearance, layout: SoupLayout, world_to_cam_R: torch.Tensor | None = None, *,
+                     normals: torch.Tensor | None = None) -> torch.Tensor:
+    """RGB (3, H, W) uint8 of one view: albedo from :func:`shade_albedo` of the face arrays in ``layout``
+    order (the frame's :class:`~.scene.SoupLayout`), lit by the head light (:func:`~.shading.lambert_intensity`
+    with its defaults, as :func:`~.shading.shade_lambert`) or the segment's room lights (world-to-camera
+    rotation ``world_to_cam_R`` (3, 3) needed; one-sided on :func:`~.shading.facing_normals`). Background
+    black. ``normals``: (H, W, 3) :func:`~.shading.pixel_normals` of the view (either orientation) when the
+    caller has them already; else computed here."""
     dev = frags.face_id.device
     cuv, mat, col = app.face_arrays(layout, dev)
     if len(col) != faces.shape[0]:
         raise UsageError(f"app: appearance has {len(col)} faces, the frame's soup {faces.shape[0]}")
+    if app.lighting is not None and world_to_cam_R is None:
+        raise UsageError("world_to_cam_R: needed for room lighting")
     albedo = shade_albedo(frags, cuv, mat, col, app.textures, vertices_cam=vertices_cam, faces=faces, K=K)
-    if normals is None:                                                      # as shade_lambert's smooth normals
-        from .shading import pixel_normals
-
+    if normals is None:
         normals = pixel_normals(frags, vertices_cam, faces)
-    n = normals
     if app.lighting is None:
-        inten = 0.3 + 0.7 * n[..., 2].abs()
+        inten = lambert_intensity(normals)
     else:
-        n = torch.where((n[..., 2] > 0)[..., None], -n, n)                    # facing the camera
-        if world_to_cam_R is None:
-            raise UsageError("world_to_cam_R: needed for room lighting")
+        n = facing_normals(frags, vertices_cam, faces, normals=normals)
         L = torch.as_tensor(app.lighting.directions, dtype=torch.float32, device=dev) @ world_to_cam_R.to(dev).T
         w = torch.as_tensor(app.lighting.intensities, dtype=torch.float32, device=dev)
-        inten = app.lighting.ambient + ((n @ L.T).clamp(min=0) * w).sum(-1)
-    rgb = (albedo * inten[..., None] * 255.0).round().clamp(0, 255).to(torch.uint8)
-    rgb = torch.where(frags.mask[..., None], rgb, 0)
-    return rgb.permute(2, 0, 1).contiguous()
+        inten = directional_intensity(n, L, w, app.lighting.ambient)
+    return lit_rgb(albedo, inten, frags.mask)

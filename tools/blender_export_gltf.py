@@ -23,7 +23,7 @@ glTF is y-up: the exporter's ``export_yup`` maps Blender's z-up ``(x, y, z)`` to
 release's convention, so the files load with ``read_textured_mesh(path)`` as they are (``up="y"``).
 Materials: Principled BSDF base colour textures and factors (what glTF keeps); procedural node
 setups do not survive an export and come out as their base colour. The job moves the UVs onto the
-release meshes face by face (``renderers.appearance.transfer_uvs``) and reports a mesh whose faces
+release meshes face by face (``renderers.uv_transfer.transfer_uvs``) and reports a mesh whose faces
 do not match; check that report (``manifest.json`` -> segment -> ``appearance.textured``) after the
 first scene.
 

@@ -12,19 +12,12 @@ from tests.renderers.texref import checker, uv_cube
 from trumans_vision._checks import DataError
 from trumans_vision.io.textured import Material, TexturedMesh, write_textured_obj
 from trumans_vision.renderers import rasterize
-from trumans_vision.renderers.appearance import (
-    AppearanceOptions,
-    SegmentAppearance,
-    _Part,
-    body_palette,
-    room_lighting,
-    segment_rng,
-    shade_appearance,
-    transfer_uvs,
-)
+from trumans_vision.renderers.appearance import AppearanceOptions, PartAppearance, SegmentAppearance, shade_appearance
+from trumans_vision.renderers.looks import Lighting, body_palette, room_lighting, segment_rng
 from trumans_vision.renderers.scene import SoupLayout
 from trumans_vision.renderers.shading import shade_lambert
 from trumans_vision.renderers.texture import MipTexture, TextureSet
+from trumans_vision.renderers.uv_transfer import transfer_uvs
 
 
 def test_transfer_uvs_finds_each_face_twin_in_any_order():
@@ -95,8 +88,8 @@ def _soup():
 
 def _flat_app(colors: np.ndarray, lighting=None) -> SegmentAppearance:
     nf = len(colors)
-    part = _Part(np.full((nf, 3, 2), np.nan, np.float32), np.full(nf, -1, np.int32), colors.astype(np.float32))
-    empty = _Part(np.zeros((0, 3, 2), np.float32), np.zeros(0, np.int32), np.zeros((0, 3), np.float32))
+    part = PartAppearance(np.full((nf, 3, 2), np.nan, np.float32), np.full(nf, -1, np.int32), colors.astype(np.float32))
+    empty = PartAppearance(np.zeros((0, 3, 2), np.float32), np.zeros(0, np.int32), np.zeros((0, 3), np.float32))
     return SegmentAppearance(TextureSet.pack([]), part, [], empty, lighting)
 
 
@@ -112,8 +105,7 @@ def test_flat_headlight_appearance_equals_shade_lambert():
     cols = np.random.default_rng(0).uniform(0, 1, (len(f), 3)).astype(np.float32)
     want = shade_lambert(frags, v, f, face_colors=torch.from_numpy(cols))
     got = shade_appearance(frags, v, f, K, _flat_app(cols), _scene_only(v, f))
-    assert int((want.int() - got.int()).abs().max()) <= 1                 # rounding of |n . l| vs |n_z|
-    assert float((want != got).float().mean()) < 0.01
+    assert torch.equal(want, got)                                          # one Lambert: shading.lambert_intensity
     from trumans_vision.renderers.shading import normal_map
 
     n = -normal_map(frags, v, f).permute(1, 2, 0)                           # given normals, other orientation
@@ -121,8 +113,6 @@ def test_flat_headlight_appearance_equals_shade_lambert():
 
 
 def test_room_light_on_a_floor_matches_hand_computed_lambert():
-    from trumans_vision.renderers.appearance import Lighting
-
     # a floor (world y = 0, normal +y) seen from 2 m above looking straight down
     v = torch.tensor([[-2.0, 0, -2], [2, 0, -2], [2, 0, 2], [-2, 0, 2]])
     f = torch.tensor([[0, 2, 1], [0, 3, 2]])
@@ -140,6 +130,34 @@ def test_room_light_on_a_floor_matches_hand_computed_lambert():
     rgb2 = shade_appearance(frags, vc, f, K, _flat_app(np.full((2, 3), 0.5, np.float32), light_below),
                             _scene_only(vc, f), R)
     assert set(rgb2.unique().tolist()) == {round(0.5 * 0.3 * 255)}
+
+
+def test_room_light_on_a_grazing_wall_lights_its_visible_side():
+    """A wall near the edge of a wide view, tilted so that its visible side's normal has n_z > 0: turned
+    towards the camera along the view ray (as the normal maps), not by the sign of n_z, it is lit by a
+    light on its visible side and dark (ambient only) for a light behind it."""
+    from trumans_vision.renderers.shading import normal_map
+
+    a = np.radians(10.0)
+    zs, ys = (0.3, 3.0), (-1.0, 1.0)
+    v = torch.tensor([[1.0 + z * np.tan(a), y, z] for z in zs for y in ys], dtype=torch.float32)
+    f = torch.tensor([[0, 1, 3], [0, 3, 2]])
+    K = torch.tensor([[10.0, 0, 20], [0, 10.0, 20], [0, 0, 1]])
+    frags = rasterize(v, f, K, (40, 40))
+    hit = frags.mask
+    assert int(hit.sum()) > 100
+    visible = torch.tensor([-np.cos(a), 0.0, np.sin(a)], dtype=torch.float32)   # n . p < 0 on the whole wall
+    n = normal_map(frags, v, f).permute(1, 2, 0)[hit]
+    assert float((n - visible).abs().max()) < 1e-5 and float(visible[2]) > 0.1
+    R = torch.eye(3)
+    front = Lighting(0.3, np.array([[-1.0, 0.0, 0.0]]), np.array([0.6]))           # on the visible side
+    back = Lighting(0.3, np.array([[1.0, 0.0, 0.0]]), np.array([0.6]))
+    lit = shade_appearance(frags, v, f, K, _flat_app(np.full((2, 3), 0.5, np.float32), front), _scene_only(v, f), R)
+    dark = shade_appearance(frags, v, f, K, _flat_app(np.full((2, 3), 0.5, np.float32), back), _scene_only(v, f), R)
+    want = 0.5 * (0.3 + 0.6 * np.cos(a)) * 255
+    assert np.abs(lit.permute(1, 2, 0)[hit].numpy() - want).max() <= 0.5 + 1e-3
+    assert set(dark.permute(1, 2, 0)[hit].unique().tolist()) == {round(0.5 * 0.3 * 255)}
+    assert (lit.permute(1, 2, 0)[~hit] == 0).all()
 
 
 @pytest.fixture(scope="module")
