@@ -33,3 +33,114 @@ def test_package_raises_no_plain_value_error():
     bad = [f"{p.relative_to(REPO)}:{i + 1}" for p, s in _sources() for i, line in enumerate(s.splitlines())
            if re.search(r"\braise ValueError\b|\breturn ValueError\(", line)]
     assert not bad, bad
+
+
+# ------------------------------------------------------------------------------- one face-to-pixel gather
+_GATHER_HOME = REPO / "renderers" / "raster.py"          # renderers.interpolate and Fragments.face_rows
+_SHAPE_ONLY = {"device", "shape", "dtype", "ndim", "dim", "numel", "max", "min", "any", "all"}
+
+
+def _mentions_face_ids(node, tainted: set[str]) -> bool:
+    """Does ``node`` compute with per-pixel face ids (``.face_id``, ``.face_rows``, a name bound to them)?
+    Comparisons (masks such as ``face_id >= 0``) and shape / device queries do not count."""
+    import ast
+
+    if isinstance(node, ast.Compare):
+        return False
+    if isinstance(node, ast.Attribute):
+        if node.attr in ("face_id", "face_rows"):
+            return True
+        if node.attr in _SHAPE_ONLY:
+            return False
+    if isinstance(node, ast.Name) and (node.id in tainted or node.id == "face_id"):
+        return True
+    return any(_mentions_face_ids(c, tainted) for c in ast.iter_child_nodes(node))
+
+
+def _face_gathers(source: str) -> list[int]:
+    """Lines where a function indexes something with per-pixel face ids by itself (a subscript, an
+    ``index_select`` / ``gather`` / ``take*`` argument, or a ``face_rows`` call)."""
+    import ast
+
+    tree = ast.parse(source)
+    hits = []
+    for fn in ast.walk(tree):
+        if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef, ast.Lambda)):
+            continue
+        tainted: set[str] = set()
+        for _ in range(4):                                   # names bound to face ids, transitively
+            for node in ast.walk(fn):
+                if isinstance(node, (ast.Assign, ast.AnnAssign, ast.AugAssign)) and node.value is not None \
+                        and _mentions_face_ids(node.value, tainted):
+                    targets = node.targets if isinstance(node, ast.Assign) else [node.target]
+                    tainted |= {n.id for t in targets for n in ast.walk(t) if isinstance(n, ast.Name)}
+        for node in ast.walk(fn):
+            if isinstance(node, ast.Subscript) and _mentions_face_ids(node.slice, tainted):
+                hits.append(node.lineno)
+            elif isinstance(node, ast.Call) and isinstance(node.func, ast.Attribute):
+                name = node.func.attr
+                if name == "face_rows" or (name in ("index_select", "gather", "take", "take_along_dim",
+                                                    "take_along_axis", "index_copy_", "scatter")
+                                           and any(_mentions_face_ids(a, tainted) for a in node.args)):
+                    hits.append(node.lineno)
+    return sorted(set(hits))
+
+
+def test_the_face_gather_checker_finds_the_old_copies():
+    """The checker below is not vacuous: the four copies the issue found are each flagged."""
+    old = {
+        "shading._face_gather": "def g(per_face, frags):\n    fid = frags.face_id\n"
+                                "    idx = frags.face_rows(3)\n    return per_face.index_select(0, idx)\n",
+        "texture.interpolate_corners": "def g(corner_attr, frags):\n    fid = frags.face_id\n"
+                                       "    return corner_attr.to(fid.device)[fid.clamp(min=0)]\n",
+        "texture.shade_albedo": "def g(frags, fc):\n    fid = frags.face_id\n    hit = fid >= 0\n"
+                                "    f = fid.clamp(min=0).reshape(-1)\n    return fc.index_select(0, f)\n",
+        "synthetic video": "def g(fr, fc, bg):\n    fid = fr.face_id\n"
+                           "    return torch.where((fid >= 0)[..., None], fc[fid.clamp_min(0)], bg)\n",
+        "check body views": "def g(frags, lam):\n    fid = frags.face_id.numpy()\n"
+                            "    return np.where(fid >= 0, lam[np.maximum(fid, 0)], 0.0)\n",
+    }
+    for name, src in old.items():
+        assert _face_gathers(src), name
+    masks = ("def g(frags, a, b):\n    fid = frags.face_id\n    dev = fid.device\n"
+             "    return a[fid >= 0], b[frags.mask], a.to(dev)\n")
+    assert not _face_gathers(masks)
+
+
+def test_one_face_to_pixel_gather():
+    """Per-pixel values of per-face (or per-vertex, per-corner) data come from ``renderers.interpolate``
+    only: no other module of the package indexes ``face_id`` into per-face values by itself."""
+    bad = [f"{p.relative_to(REPO)}:{line}" for p, s in _sources() if p != _GATHER_HOME for line in _face_gathers(s)]
+    assert not bad, f"use trumans_vision.renderers.interpolate(..., per='face'|'corner'|'vertex'): {bad}"
+    from trumans_vision.renderers import interpolate
+    from trumans_vision.renderers.raster import interpolate as home
+
+    assert interpolate is home
+
+
+def test_the_soup_order_is_written_once():
+    """The order of a frame's triangle soup (scene, present objects, body) is written in
+    ``renderers/scene.py``'s ``SoupLayout`` only: reading which objects are present (``.present[``,
+    ``zip(..., present)``) happens in one function of the renderers, ``SegmentScene.layout``."""
+    import ast
+
+    readers = []
+    for p in sorted((REPO / "renderers").rglob("*.py")):
+        tree = ast.parse(p.read_text())
+        for fn in ast.walk(tree):
+            if not isinstance(fn, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            body = [n for n in ast.walk(fn) if n is not fn]
+            nested = {id(m) for n in body if isinstance(n, (ast.FunctionDef, ast.AsyncFunctionDef))
+                      for m in ast.walk(n)}
+            for n in body:
+                if id(n) in nested:
+                    continue
+                if isinstance(n, ast.Subscript) and isinstance(n.value, ast.Attribute) and n.value.attr == "present":
+                    readers.append(f"{p.name}:{fn.name}")
+                    break
+                if isinstance(n, ast.Call) and isinstance(n.func, ast.Name) and n.func.id == "zip" and any(
+                        isinstance(a, ast.Name) and a.id == "present" for a in n.args):
+                    readers.append(f"{p.name}:{fn.name}")
+                    break
+    assert readers == ["scene.py:layout"], readers

@@ -14,8 +14,11 @@ from trumans_vision.renderers import rasterize
 from trumans_vision.renderers.shading import (
     contact_colors,
     depth_image,
+    directional_intensity,
     face_normals,
     instance_palette,
+    lambert_intensity,
+    lit_rgb,
     normal_image,
     normal_map,
     segmentation_image,
@@ -184,3 +187,24 @@ def test_normals_face_the_camera_along_the_view_ray_at_a_wide_views_edge():
     v, f = _plane()
     fr = rasterize(v, f, K64, (48, 64))
     assert torch.allclose(normal_map(fr, v, f)[:, fr.mask].T, torch.tensor([0.0, 0.0, -1.0]), atol=1e-6)
+
+
+def test_light_intensities_and_lit_rgb_match_hand_computed_values():
+    """Two-sided head light, one-sided directional lights (clamped per light, summed), and the uint8
+    encoding, on normals chosen by hand."""
+    s2 = math.sqrt(0.5)
+    n = torch.tensor([[[0.0, 0.0, -1.0], [0.0, 0.0, 1.0], [s2, 0.0, -s2], [0.0, -1.0, 0.0]]])   # (1, 4, 3)
+    head = lambert_intensity(n)
+    np.testing.assert_allclose(head.numpy(), [[1.0, 1.0, 0.3 + 0.7 * s2, 0.3]], atol=1e-6)
+    np.testing.assert_allclose(lambert_intensity(n, (1.0, 0.0, 0.0), 0.5).numpy(), [[0.5, 0.5, 0.5 + 0.5 * s2, 0.5]],
+                               atol=1e-6)
+    d = torch.tensor([[0.0, 0.0, -1.0], [1.0, 0.0, 0.0]])                 # towards the lights
+    w = torch.tensor([0.4, 0.2])
+    got = directional_intensity(n, d, w, 0.25)
+    want = [0.25 + 0.4, 0.25, 0.25 + 0.4 * s2 + 0.2 * s2, 0.25]           # a light behind adds nothing
+    np.testing.assert_allclose(got.numpy(), [want], atol=1e-6)
+    rgb = lit_rgb(torch.full((1, 4, 3), 0.5), got, torch.tensor([[True, True, False, True]]), (1, 2, 3))
+    assert rgb.shape == (3, 1, 4) and rgb.dtype == torch.uint8
+    assert rgb[:, 0, 0].tolist() == [round(0.5 * 0.65 * 255)] * 3 and rgb[:, 0, 2].tolist() == [1, 2, 3]
+    with pytest.raises(ValueError, match="ambient"):
+        lambert_intensity(n, ambient=1.5)
