@@ -1,8 +1,10 @@
-"""Signed distances and contact labels (trumans_vision.contact.sdf / winding) against hand-computed cases."""
+"""Signed distances and contact labels (trumans_vision.contact.sdf / torch_sdf, the arithmetic of contact.kernels)
+against hand-computed cases and the brute force of tests/fixtures/brute_contact.py."""
 
 import numpy as np
 import pytest
 
+from tests.fixtures.brute_contact import point_triangle_distance, winding_number
 from trumans_vision.contact.sdf import (
     MeshPiece,
     box_mesh,
@@ -14,7 +16,6 @@ from trumans_vision.contact.sdf import (
     split_components,
     unpack_labels,
 )
-from trumans_vision.contact.winding import point_triangle_distance, winding_number
 
 
 @pytest.fixture(scope="module")
@@ -174,8 +175,9 @@ _DEVICES = ["cpu", pytest.param("cuda", marks=[pytest.mark.cuda, pytest.mark.ski
 @pytest.mark.parametrize("device", _DEVICES)
 def test_torch_signed_distances_match_brute_force_and_numpy(device):
     """Torch signed distances / winding numbers on ``device``: the exact brute-force values (independent
-    point-triangle distances and solid-angle sums of contact.winding), and the numpy path to 1e-6 m, for a
-    dense sphere (tree walk), an overlapping small box (brute path), an inward room shell and a posed box."""
+    point-triangle distances and solid-angle sums of tests/fixtures/brute_contact.py), and the numpy path to
+    1e-6 m, for a dense sphere (tree walk), an overlapping small box (brute path), an inward room shell and a
+    posed box."""
     import torch
 
     from trumans_vision.contact.torch_sdf import device_piece, signed_distances_torch
