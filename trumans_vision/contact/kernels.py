@@ -4,12 +4,13 @@
 Every function here takes a :class:`~trumans_vision.contact.tree.PieceTree` (host arrays or device
 tensors, see :meth:`~trumans_vision.contact.tree.PieceTree.to`) and query points of the same kind, and
 runs the same float64 arithmetic on either; the handful of operations whose spelling differs between
-the two libraries (scatter-min, bincount, nonzero, unique-first, gathers) go through :func:`ops`.
+the two libraries (scatter-min, bincount, nonzero, unique-first, gathers) go through
+:func:`~trumans_vision.contact.array_ops.ops`.
 
-* distance: a breadth-first walk down the tree keeps, per point, an upper bound (``clamp``, a caller's
-  start bound, and the distance to one surface point of every visited node) and drops nodes whose box
-  is farther; exact point-triangle distances are computed only in the surviving leaves. Points farther
-  than ``clamp`` from every surface get exactly ``clamp``.
+* distance: a breadth-first walk down the tree keeps, per point, an upper bound (``clamp``, then a
+  caller's start bound when given, else the distance to one surface point of every visited node) and
+  drops nodes whose box is farther; exact point-triangle distances are computed only in the surviving
+  leaves. Points farther than ``clamp`` from every surface get exactly ``clamp``.
 * winding number: exact van Oosterom-Strackee solid angles in leaves near the point, the dipole
   (first-order) far-field term of a node when the point is more than ``beta`` node radii away
   (Barill et al. 2018, "Fast winding numbers"); 0 outside the piece's box. The winding number is
@@ -20,6 +21,19 @@ the two libraries (scatter-min, bincount, nonzero, unique-first, gathers) go thr
 
 On CUDA the scatter sums use atomic adds, so winding numbers may differ in the last bits run to run
 (the inside decision only where the winding number is 0.5 to rounding, i.e. on the surface).
+
+Example (the same call on host arrays and on a tree moved to a torch device)::
+
+    >>> import numpy as np, torch
+    >>> from trumans_vision.contact.meshes import box_mesh
+    >>> from trumans_vision.contact.tree import PieceTree
+    >>> v, f = box_mesh([0, 0, 0], [1, 1, 1])
+    >>> tree = PieceTree.build(v[f])
+    >>> p = np.array([[0.5, 0.5, 1.05], [0.5, 0.5, 0.97]])
+    >>> distance(tree, p, 0.1).round(6), winding(tree, p).round(6)
+    (array([0.05, 0.03]), array([0., 1.]))
+    >>> signed(torch.as_tensor(p), [tree.to("cpu")], [None], 0.1).numpy().round(6)
+    array([ 0.05, -0.03])
 """
 
 from __future__ import annotations
@@ -28,154 +42,43 @@ import math
 
 import numpy as np
 
-__all__ = ["BRUTE_PAIRS", "KEY_OFFSET", "ops", "cell_keys", "tri_dist2", "tri_solid", "near", "distance", "winding",
-           "signed"]
+from .array_ops import ops
+
+__all__ = ["BRUTE_PAIRS", "KEY_OFFSET", "TRI_FIELDS", "triangle_fields", "cell_keys", "tri_dist2", "tri_solid",
+           "near", "distance", "winding", "signed"]
 
 BRUTE_PAIRS = 60_000  # point-triangle pairs up to which a piece is evaluated without its tree
 KEY_OFFSET = 1 << 20  # cell coordinates are shifted by this to stay non-negative in 21 bits
 _FOUR_PI = 4.0 * math.pi
 
-
-class _NumpyOps:
-    """The library-dependent spellings, numpy side (arrays (N,) / (N, k), int64 indices)."""
-
-    sqrt, atan2, where, minimum, maximum, searchsorted = (
-        staticmethod(f) for f in (np.sqrt, np.arctan2, np.where, np.minimum, np.maximum, np.searchsorted))
-
-    @staticmethod
-    def clip(x, lo, hi):
-        return np.minimum(np.maximum(x, lo), hi) if hi is not None else np.maximum(x, lo)
-
-    @staticmethod
-    def clip_max(x, hi):
-        return np.minimum(x, hi)
-
-    @staticmethod
-    def full(n, value, like):
-        return np.full(n, value, dtype=np.float64)
-
-    @staticmethod
-    def arange(n, like):
-        return np.arange(n)
-
-    @staticmethod
-    def nonzero(mask):
-        return np.nonzero(mask)[0]
-
-    @staticmethod
-    def cat(parts):
-        return np.concatenate(parts)
-
-    @staticmethod
-    def take(a, idx):
-        return a[idx]
-
-    @staticmethod
-    def amin(x, axis):
-        return x.min(axis)
-
-    @staticmethod
-    def dot3(a, b):
-        return np.einsum("ij,ij->i", a, b)
-
-    @staticmethod
-    def floor_int(x):
-        return np.floor(x).astype(np.int64)
-
-    @staticmethod
-    def scatter_min_(out, idx, val):
-        np.minimum.at(out, idx, val)
-
-    @staticmethod
-    def scatter_sum(idx, val, n):
-        return np.bincount(idx, val, minlength=n)
-
-    @staticmethod
-    def repeat_rows(pi, shape):
-        return np.broadcast_to(pi[:, None], shape)
-
-    @staticmethod
-    def unique_first(keys):
-        return np.unique(keys, return_index=True)
-
-    @staticmethod
-    def copy(x):
-        return np.array(x, dtype=np.float64)
+TRI_FIELDS = ("x00", "x01", "x02", "x10", "x11", "x12", "x20", "x21", "x22", "e00", "e01", "e02", "e10", "e11",
+              "e12", "a", "b", "c", "ff", "inv_a", "inv_c", "inv_ff", "inv_det", "ok")
+"""Per-triangle fields of :attr:`~trumans_vision.contact.tree.PieceTree.tris`: corner ``k`` coordinate
+``j`` (``xkj``), edges ``e0 = v1 - v0``, ``e1 = v2 - v0`` (``e0j``, ``e1j``), ``a = e0.e0``, ``b = e0.e1``,
+``c = e1.e1``, ``ff = a - 2b + c`` (the third edge squared), their clamped reciprocals, ``inv_det = 1 /
+(ac - b^2)`` (0 for a degenerate triangle) and ``ok`` (bool: not degenerate)."""
 
 
-class _TorchOps:
-    """The same operations for torch tensors (on the points' device)."""
-
-    def __init__(self):
-        import torch
-
-        self.torch = torch
-        self.sqrt, self.atan2, self.where = torch.sqrt, torch.atan2, torch.where
-        self.minimum, self.maximum = torch.minimum, torch.maximum
-        self.searchsorted, self.cat, self.clip = torch.searchsorted, torch.cat, torch.clamp
-
-    def clip_max(self, x, hi):
-        return self.torch.clamp(x, max=hi)
-
-    def full(self, n, value, like):
-        return self.torch.full((n,), float(value), dtype=self.torch.float64, device=like.device)
-
-    def arange(self, n, like):
-        return self.torch.arange(n, device=like.device)
-
-    @staticmethod
-    def nonzero(mask):
-        return mask.nonzero().view(-1)
-
-    @staticmethod
-    def take(a, idx):
-        if idx.dim() == 1:
-            return a.index_select(0, idx)
-        return a.index_select(0, idx.reshape(-1)).view(idx.shape + a.shape[1:])
-
-    @staticmethod
-    def amin(x, axis):
-        return x.amin(axis)
-
-    @staticmethod
-    def dot3(a, b):
-        return (a * b).sum(1)
-
-    def floor_int(self, x):
-        return self.torch.floor(x).to(self.torch.int64)
-
-    @staticmethod
-    def scatter_min_(out, idx, val):
-        out.scatter_reduce_(0, idx, val, "amin")
-
-    def scatter_sum(self, idx, val, n):
-        return self.torch.zeros(n, dtype=val.dtype, device=val.device).index_add_(0, idx, val)
-
-    @staticmethod
-    def repeat_rows(pi, shape):
-        return pi[:, None].expand(shape)
-
-    def unique_first(self, keys):
-        uniq, inv = self.torch.unique(keys, sorted=True, return_inverse=True)
-        first = self.torch.full((uniq.numel(),), keys.numel(), dtype=self.torch.int64, device=keys.device)
-        return uniq, first.scatter_reduce_(0, inv, self.torch.arange(keys.numel(), device=keys.device), "amin")
-
-    def copy(self, x):
-        return x.to(self.torch.float64, copy=True)
-
-
-_NUMPY = _NumpyOps()
-_TORCH = None
-
-
-def ops(x):
-    """The operations for ``x``'s library: numpy for an ``ndarray``, torch (imported then) otherwise."""
-    global _TORCH
-    if isinstance(x, np.ndarray):
-        return _NUMPY
-    if _TORCH is None:
-        _TORCH = _TorchOps()
-    return _TORCH
+def triangle_fields(tri: np.ndarray) -> dict:
+    """The :data:`TRI_FIELDS` arrays (F + 1,) float64 (``ok`` bool) of the triangles ``tri`` (F, 3, 3) float64
+    metres (numpy), with a far degenerate padding row F."""
+    padded = np.concatenate([tri, np.full((1, 3, 3), 1e6)], 0)
+    v0 = padded[:, 0]
+    e0 = padded[:, 1] - v0
+    e1 = padded[:, 2] - v0
+    a = (e0 * e0).sum(-1)
+    b = (e0 * e1).sum(-1)
+    c = (e1 * e1).sum(-1)
+    det = a * c - b * b
+    ok = det > 1e-30 * np.maximum(a * c, 1e-300)
+    out = {f"x{k}{j}": np.ascontiguousarray(padded[:, k, j]) for k in range(3) for j in range(3)}
+    out.update({f"e0{j}": np.ascontiguousarray(e0[:, j]) for j in range(3)})
+    out.update({f"e1{j}": np.ascontiguousarray(e1[:, j]) for j in range(3)})
+    ff = a - 2 * b + c
+    inv = lambda x: 1.0 / np.maximum(x, 1e-30)  # noqa: E731
+    out.update(a=a, b=b, c=c, ff=ff, inv_a=inv(a), inv_c=inv(c), inv_ff=inv(ff),
+               inv_det=np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0), ok=ok)
+    return {k: out[k] for k in TRI_FIELDS}
 
 
 def cell_keys(p, size: float):
@@ -194,7 +97,7 @@ def _fields(tris: dict, idx):
 
 def tri_dist2(tris: dict, p, idx):
     """Squared exact distances (P, S) from points ``p`` (P, 3) to the triangles ``idx`` (P, S) of ``tris``
-    (``idx=None``: every triangle, (P, F)); ``tris`` holds the fields of :data:`~.tree.TRI_FIELDS`.
+    (``idx=None``: every triangle, (P, F)); ``tris`` holds the fields of :data:`TRI_FIELDS`.
 
     From the scalar products of ``w = p - v0`` with ``e0 = v1 - v0``, ``e1 = v2 - v0``: the plane
     projection when it falls inside the triangle, else the nearest of the three edges."""
@@ -240,6 +143,11 @@ def tri_solid(tris: dict, p, idx):
     return 2.0 * o.atan2(det, den)
 
 
+def _dot3(a, b):
+    """Row-wise dot products (N,) of (N, 3) arrays, summed left to right (the same bits on either library)."""
+    return a[:, 0] * b[:, 0] + a[:, 1] * b[:, 1] + a[:, 2] * b[:, 2]
+
+
 def _expand(o, pi, ni, kids):
     """(point, node) pairs -> (point, grandchild) pairs (``kids`` (M, 4), -1 padded)."""
     k = o.take(kids, ni)
@@ -257,7 +165,7 @@ def near(tree, p, clamp: float):
     """Indices of the points of ``p`` (N, 3) that may lie within ``clamp`` of the surface (a superset)."""
     o = ops(p)
     gap = o.clip(o.maximum(tree.lo[0] - p, p - tree.hi[0]), 0.0, None)
-    idx = o.nonzero(o.dot3(gap, gap) <= clamp * clamp)
+    idx = o.nonzero(_dot3(gap, gap) <= clamp * clamp)
     if clamp <= tree.cell_clamp and len(idx):
         idx = idx[_in_cells(o, cell_keys(p[idx], 1.5 * tree.cell_clamp), tree.near_keys)]
     return idx
@@ -287,10 +195,10 @@ def distance(tree, p, clamp: float, bound=None):
         q = o.take(p, pi)
         if bound is None:  # a surface point of the node bounds the distance from above
             dr = q - o.take(rep, ni)
-            o.scatter_min_(ub, pi, o.sqrt(o.dot3(dr, dr)))
+            o.scatter_min_(ub, pi, o.sqrt(_dot3(dr, dr)))
         gap = o.clip(o.maximum(o.take(lo, ni) - q, q - o.take(hi, ni)), 0.0, None)
         bnd = o.take(ub, pi)
-        keep = o.dot3(gap, gap) < bnd * bnd
+        keep = _dot3(gap, gap) < bnd * bnd
         pi, ni = pi[keep], ni[keep]
         lf = o.take(leaf, ni)
         at_leaf = lf >= 0
@@ -361,11 +269,11 @@ def _winding_eval(o, tree, p, beta: float):
     leaf_p, leaf_l = [], []
     while len(pi):
         d = o.take(tree.center, ni) - o.take(p, pi)
-        r2 = o.dot3(d, d)
+        r2 = _dot3(d, d)
         far = r2 > (beta * o.take(tree.radius, ni)) ** 2
         if bool(far.any()):
             fr2 = r2[far]
-            w = w + o.scatter_sum(pi[far], o.dot3(o.take(tree.area_vec, ni[far]), d[far]) / (fr2 * o.sqrt(fr2)), n)
+            w = w + o.scatter_sum(pi[far], _dot3(o.take(tree.area_vec, ni[far]), d[far]) / (fr2 * o.sqrt(fr2)), n)
         lf = o.take(tree.leaf, ni)
         at_leaf = (~far) & (lf >= 0)
         leaf_p.append(pi[at_leaf])
@@ -388,12 +296,14 @@ def signed(p, pieces, poses, clamp: float, beta: float = 2.0):
     piece exceeds 0.5 (only points not yet inside an earlier piece are evaluated)."""
     o = ops(p)
     dist = o.full(len(p), clamp, p)
-    inside = dist < 0
+    inside = dist < 0  # all False
     for piece, T in zip(pieces, poses):
         q = p if T is None else (p - T[:3, 3]) @ T[:3, :3]  # R^T (p - t) for row vectors
         dk = piece.distance(q, clamp)
         dist = o.minimum(dist, dk)
         out = o.nonzero(~inside)
-        if len(out):
+        if len(out) == len(p):
+            inside = piece.winding(q, beta, dk, clamp) > 0.5
+        elif len(out):
             inside[out] = piece.winding(o.take(q, out), beta, o.take(dk, out), clamp) > 0.5
     return o.where(inside, -dist, dist)

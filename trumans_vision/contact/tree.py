@@ -4,6 +4,16 @@ host (numpy) and moved to a torch device as the same fields (:meth:`PieceTree.to
 The queries on it (:mod:`trumans_vision.contact.kernels`) read exactly these fields, on either library.
 Nodes split at the centroid median of their longest axis; children are stored after their parent, so a
 reverse sweep over the rows is a bottom-up pass.
+
+Example::
+
+    >>> from trumans_vision.contact.meshes import box_mesh
+    >>> v, f = box_mesh([0, 0, 0], [1, 1, 1])
+    >>> tree = PieceTree.build(v[f])
+    >>> tree.num_triangles, tree.lo[0].tolist(), tree.hi[0].tolist(), tree.leaf_tris.shape
+    (12, [0.0, 0.0, 0.0], [1.0, 1.0, 1.0], (12, 1))
+    >>> tree.to("cpu").kids.dtype
+    torch.int64
 """
 
 from __future__ import annotations
@@ -13,16 +23,10 @@ from dataclasses import dataclass, fields
 import numpy as np
 
 from . import kernels
-from .kernels import cell_keys
+from .kernels import cell_keys, triangle_fields
 
-__all__ = ["TRI_FIELDS", "PieceTree"]
+__all__ = ["PieceTree"]
 
-TRI_FIELDS = ("x00", "x01", "x02", "x10", "x11", "x12", "x20", "x21", "x22", "e00", "e01", "e02", "e10", "e11",
-              "e12", "a", "b", "c", "ff", "inv_a", "inv_c", "inv_ff", "inv_det", "ok")
-"""Per-triangle fields of :attr:`PieceTree.tris`: corner ``k`` coordinate ``j`` (``xkj``), edges
-``e0 = v1 - v0``, ``e1 = v2 - v0`` (``e0j``, ``e1j``), ``a = e0.e0``, ``b = e0.e1``, ``c = e1.e1``,
-``ff = a - 2b + c`` (the third edge squared), their clamped reciprocals, ``inv_det = 1 / (ac - b^2)``
-(0 for a degenerate triangle) and ``ok`` (bool: not degenerate)."""
 
 
 @dataclass
@@ -36,7 +40,7 @@ class PieceTree:
     down (a leaf child stands for itself; -1 padded), ``leaf`` (M,) leaf row or -1, ``rep`` (M, 3) one
     surface point of each node (corner 0 of the first triangle of its leftmost leaf).
     Leaves: ``leaf_tris`` (L, S) triangle rows per leaf, padded with row F. Triangles: ``tris``, a dict
-    of the :data:`TRI_FIELDS` arrays (F + 1,), row F a far degenerate padding triangle.
+    of the :data:`~trumans_vision.contact.kernels.TRI_FIELDS` arrays (F + 1,), row F a far degenerate padding triangle.
     Cells: ``near_keys`` the sorted keys (:func:`~trumans_vision.contact.kernels.cell_keys`) of the grid
     cells of edge ``1.5 * cell_clamp`` within one cell of the surface; ``far_keys`` [(radius, keys)] the
     same for the radii ``cell_clamp * 2, 4, 8`` (a point outside such a set is at least that far away).
@@ -68,7 +72,7 @@ class PieceTree:
         ``max_leaf_extent`` metres, so a few big room triangles still get tight leaf boxes.
         ``cell_clamp`` is the largest clamp for which the near-surface cell filter is used."""
         nodes, leaf_tris = _build_nodes(tri, leaf_size, max_leaf_extent)
-        tris = _tri_arrays(tri)
+        tris = triangle_fields(tri)
         rep_tri = np.zeros(len(nodes["leaf"]), np.int64)
         is_leaf = nodes["leaf"] >= 0
         rep_tri[is_leaf] = leaf_tris[nodes["leaf"][is_leaf], 0]
@@ -178,27 +182,6 @@ def _grandchildren(left: np.ndarray, right: np.ndarray) -> np.ndarray:
         kids[:, 2 * j] = np.where(inner, np.where(c_leaf, cc, left[cc]), -1)
         kids[:, 2 * j + 1] = np.where(inner & ~c_leaf, right[cc], -1)
     return kids
-
-
-def _tri_arrays(tri: np.ndarray) -> dict:
-    """The :data:`TRI_FIELDS` arrays (F + 1,) with a far degenerate padding row F."""
-    padded = np.concatenate([tri, np.full((1, 3, 3), 1e6)], 0)
-    v0 = padded[:, 0]
-    e0 = padded[:, 1] - v0
-    e1 = padded[:, 2] - v0
-    a = (e0 * e0).sum(-1)
-    b = (e0 * e1).sum(-1)
-    c = (e1 * e1).sum(-1)
-    det = a * c - b * b
-    ok = det > 1e-30 * np.maximum(a * c, 1e-300)
-    out = {f"x{k}{j}": np.ascontiguousarray(padded[:, k, j]) for k in range(3) for j in range(3)}
-    out.update({f"e0{j}": np.ascontiguousarray(e0[:, j]) for j in range(3)})
-    out.update({f"e1{j}": np.ascontiguousarray(e1[:, j]) for j in range(3)})
-    ff = a - 2 * b + c
-    inv = lambda x: 1.0 / np.maximum(x, 1e-30)  # noqa: E731
-    out.update(a=a, b=b, c=c, ff=ff, inv_a=inv(a), inv_c=inv(c), inv_ff=inv(ff),
-               inv_det=np.where(ok, 1.0 / np.where(ok, det, 1.0), 0.0), ok=ok)
-    return {k: out[k] for k in TRI_FIELDS}
 
 
 def _near_cells(tri: np.ndarray, size: float) -> np.ndarray:
