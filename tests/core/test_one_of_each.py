@@ -33,3 +33,56 @@ def test_package_raises_no_plain_value_error():
     bad = [f"{p.relative_to(REPO)}:{i + 1}" for p, s in _sources() for i, line in enumerate(s.splitlines())
            if re.search(r"\braise ValueError\b|\breturn ValueError\(", line)]
     assert not bad, bad
+
+
+# ------------------------------------------------------------------------- signed distance / winding number
+CONTACT_KERNEL = REPO / "trumans_vision" / "contact" / "kernels.py"
+# fingerprints of the arithmetic: the solid angle as atan2 of a triple product (van Oosterom-Strackee), the
+# barycentric inside-the-triangle test and the edge clamps of a point-triangle distance, the dipole term
+_ARITHMETIC = {
+    "solid angle": re.compile(r"\b(?:arctan2|atan2)\(\s*det\b"),
+    "point-triangle inside test": re.compile(r"\bs\s*\+\s*u\s*<=\s*1\b"),
+    "point-triangle edge clamp": re.compile(r"\bt[0-2]\s*=.*(?:clip|clamp)\("),
+    "winding far field": re.compile(r"/\s*\(\s*fr2\s*\*"),
+}
+_NAMES = re.compile(r"(?:solid_angle|winding|tri_dist|tri_solid|point_triangle)", re.I)
+
+
+def test_signed_distance_and_winding_arithmetic_lives_in_one_module():
+    """The arithmetic is in ``contact/kernels.py`` only (numpy and torch run that one copy); a function of
+    the package named for it elsewhere only delegates to ``kernels``; the brute-force reference is a test
+    fixture, not a package module."""
+    import ast
+
+    bad = [f"{p.relative_to(REPO)}: {what}" for p, s in _sources() if p != CONTACT_KERNEL
+           for what, pat in _ARITHMETIC.items() if pat.search(s)]
+    assert not bad, f"a second copy of the contact arithmetic (keep it in contact/kernels.py): {bad}"
+    assert all(pat.search(CONTACT_KERNEL.read_text()) for pat in _ARITHMETIC.values())  # the fingerprints bite
+    for p, s in _sources():
+        if p == CONTACT_KERNEL:
+            continue
+        for node in ast.walk(ast.parse(s)):
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)) and _NAMES.search(node.name):
+                calls = [n for n in ast.walk(node) if isinstance(n, ast.Attribute)
+                         and isinstance(n.value, ast.Name) and n.value.id == "kernels"]
+                assert calls, f"{p.relative_to(REPO)}:{node.lineno} {node.name}() must delegate to contact.kernels"
+    assert not (REPO / "trumans_vision" / "contact" / "winding.py").exists()
+
+
+def test_no_module_imports_private_contact_names():
+    """No module reaches into a ``trumans_vision.contact`` module's private names (``from .sdf import
+    _BRUTE_PAIRS`` was how the torch copy shared the numpy copy's constants): shared values are public."""
+    import ast
+
+    bad = []
+    for p, s in _sources():
+        in_contact = p.parent == REPO / "trumans_vision" / "contact"
+        for node in ast.walk(ast.parse(s)):
+            if not isinstance(node, ast.ImportFrom):
+                continue
+            mod = node.module or ""
+            target_contact = mod.startswith("trumans_vision.contact") or (in_contact and node.level == 1)
+            private = [a.name for a in node.names if a.name.startswith("_")]
+            if target_contact and private:
+                bad.append(f"{p.relative_to(REPO)}:{node.lineno} from {'.' * node.level}{mod} import {private}")
+    assert not bad, bad

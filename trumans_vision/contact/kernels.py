@@ -293,7 +293,7 @@ def signed(p, pieces, poses, clamp: float, beta: float = 2.0):
     :class:`~trumans_vision.contact.tree.PieceTree`), ``poses`` one checked (4, 4) piece-to-world rigid
     transform of ``p``'s library or None per piece. The contact definition (ARCHITECTURE.md, "Contact
     labels"): distance to the nearest surface of all pieces, negative where the winding number of one
-    piece exceeds 0.5 (only points not yet inside an earlier piece are evaluated)."""
+    piece exceeds 0.5."""
     o = ops(p)
     dist = o.full(len(p), clamp, p)
     inside = dist < 0  # all False
@@ -301,9 +301,5 @@ def signed(p, pieces, poses, clamp: float, beta: float = 2.0):
         q = p if T is None else (p - T[:3, 3]) @ T[:3, :3]  # R^T (p - t) for row vectors
         dk = piece.distance(q, clamp)
         dist = o.minimum(dist, dk)
-        out = o.nonzero(~inside)
-        if len(out) == len(p):
-            inside = piece.winding(q, beta, dk, clamp) > 0.5
-        elif len(out):
-            inside[out] = piece.winding(o.take(q, out), beta, o.take(dk, out), clamp) > 0.5
+        inside |= piece.winding(q, beta, dk, clamp) > 0.5  # cheap where q is outside the piece's box
     return o.where(inside, -dist, dist)
