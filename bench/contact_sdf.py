@@ -7,8 +7,8 @@ first frame's pieces + a 20480-triangle sphere near the pelvis). The baseline's 
 (``trumans_vision/contact/*.py`` and ``trumans_vision/_checks.py`` at ``--baseline``, read with ``git
 show``) is imported under another package name; both versions build their pieces from the same meshes
 and get the same points. Prints, per case and path (numpy on the CPU, torch on ``--device``), the median
-wall ms over ``--repeats`` interleaved calls, the ratio new / old, and whether the float32 and the stored
-float16 signed distances are byte-identical.
+wall and process-CPU ms over ``--repeats`` calls (old and new of a path interleaved, order alternating),
+the ratios new / old, and whether the float32 and the stored float16 signed distances are byte-identical.
 
     python bench/contact_sdf.py [--baseline t21-errors] [--repeats 10] [--segments 3] [--device cpu]
 """
@@ -128,7 +128,11 @@ def bench_case(case, old, new, device: str, repeats: int) -> None:
         fns[f"{label} torch"] = (lambda tsdf=tsdf, tpieces=tpieces:
                                  tsdf.signed_distances_torch(pts, tpieces, poses).cpu().numpy())
     out = {k: f() for k, f in fns.items()}
-    wall, cpu = median_ms(fns, repeats)
+    wall, cpu = {}, {}
+    for path in ("numpy", "torch"):  # old and new of one path interleaved, the paths one after the other
+        w, c = median_ms({k: f for k, f in fns.items() if k.endswith(path)}, repeats)
+        wall.update(w)
+        cpu.update(c)
     print(f"[{name}] {len(verts)} vertices vs {sum(len(f) for _, f in meshes)} triangles in {len(meshes)} pieces")
     for k in ("numpy", "torch"):
         a, b = out[f"old {k}"], out[f"new {k}"]
