@@ -287,13 +287,13 @@ def _winding_eval(o, tree, p, beta: float):
 
 
 def signed(p, pieces, poses, clamp: float, beta: float = 2.0):
-    """Signed distances (N,) float64 in [-clamp, clamp] metres of ``p`` (N, 3) float64 (world
-    frame) to ``pieces`` (anything with this module's ``distance(q, clamp)`` / ``winding(q, beta,
-    free_radius, clamp)``: a host :class:`~trumans_vision.contact.sdf.MeshPiece` or a
-    :class:`~trumans_vision.contact.tree.PieceTree`), ``poses`` one checked (4, 4) piece-to-world rigid
-    transform of ``p``'s library or None per piece. The contact definition (ARCHITECTURE.md, "Contact
-    labels"): distance to the nearest surface of all pieces, negative where the winding number of one
-    piece exceeds 0.5."""
+    """Signed distances (N,) float64 in [-clamp, clamp] metres of ``p`` (N, 3) float64 (world frame) to
+    ``pieces``: objects with the methods ``distance(q, clamp)`` and ``winding(q, beta, free_radius,
+    clamp)`` over this module (host :class:`~trumans_vision.contact.sdf.MeshPiece`, or
+    :class:`~trumans_vision.contact.tree.PieceTree` of ``p``'s library). ``poses``: one checked (4, 4)
+    piece-to-world rigid transform of ``p``'s library, or None, per piece. The contact definition
+    (ARCHITECTURE.md, "Contact labels"): distance to the nearest surface of all pieces, negative where
+    the winding number of one piece exceeds 0.5."""
     o = ops(p)
     dist = o.full(len(p), clamp, p)
     inside = dist < 0  # all False

@@ -5,7 +5,8 @@ The same definition, the same trees and the same arithmetic as :mod:`trumans_vis
 to a device once (:func:`device_piece`) and queried by :mod:`trumans_vision.contact.kernels` on tensors.
 The one difference: without the host KD-tree, the distance walk's upper bound comes from one surface
 point of every visited node, so the walk visits more nodes; the exact minimum is the same triangle
-distance, so values agree with the numpy path to rounding (bit-identical on the CPU in practice).
+distance, so values agree with the numpy path to rounding (on the CPU to one float64 ulp: torch's CPU
+``sqrt`` is not correctly rounded for about 1% of inputs; float32 results identical in practice).
 
 Tolerance against :func:`~trumans_vision.contact.sdf.signed_distances`: equal to 1e-6 m wherever the sign
 agrees; the sign can only differ where the winding number is 0.5 to rounding, i.e. on the surface (|d| <

@@ -28,7 +28,6 @@ from .kernels import cell_keys, triangle_fields
 __all__ = ["PieceTree"]
 
 
-
 @dataclass
 class PieceTree:
     """One closed mesh's tree, in the piece's own frame (float64 metres, int64 indices; numpy arrays on
@@ -39,8 +38,9 @@ class PieceTree:
     moments), ``left``/``right`` (M,) children (-1 at leaves), ``kids`` (M, 4) the descendants two levels
     down (a leaf child stands for itself; -1 padded), ``leaf`` (M,) leaf row or -1, ``rep`` (M, 3) one
     surface point of each node (corner 0 of the first triangle of its leftmost leaf).
-    Leaves: ``leaf_tris`` (L, S) triangle rows per leaf, padded with row F. Triangles: ``tris``, a dict
-    of the :data:`~trumans_vision.contact.kernels.TRI_FIELDS` arrays (F + 1,), row F a far degenerate padding triangle.
+    Leaves: ``leaf_tris`` (L, S) triangle rows per leaf, padded with row F. Triangles: ``tris``, a dict of
+    the :data:`~trumans_vision.contact.kernels.TRI_FIELDS` arrays (F + 1,), row F a far degenerate padding
+    triangle.
     Cells: ``near_keys`` the sorted keys (:func:`~trumans_vision.contact.kernels.cell_keys`) of the grid
     cells of edge ``1.5 * cell_clamp`` within one cell of the surface; ``far_keys`` [(radius, keys)] the
     same for the radii ``cell_clamp * 2, 4, 8`` (a point outside such a set is at least that far away).
