@@ -275,11 +275,13 @@ def _project(p: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
 def rasterize_batch(verts: torch.Tensor, faces: torch.Tensor, faces_t: torch.Tensor, Ks: torch.Tensor, height: int,
                     width: int, near: float, cull_backfaces: bool):
     """Rasterize B views of one mesh: verts (B, V, 3) float32 camera frame, faces (F, 3) / faces_t (3, F)
-    int64, Ks (B, 3, 3) float32 (arguments checked by ``raster.rasterize``). Returns depth (B, H, W), face id
-    (B, H, W), barycentrics (B, H, W, 3), equal to ``raster.rasterize`` view by view."""
+    int64 (F >= 1), Ks (B, 3, 3) float32 or float64 on the device of ``verts`` (arguments checked by
+    ``raster.rasterize``). Returns depth (B, H, W), face id (B, H, W), barycentrics (B, H, W, 3), equal to
+    ``raster.rasterize`` view by view."""
     dev = verts.device
     nb, nf = verts.shape[0], faces.shape[0]
-    Kinv = torch.stack([torch.linalg.inv(K.to(torch.float64)).to(torch.float32) for K in Ks])
+    Kinv = torch.stack([torch.linalg.inv(K.to(torch.float64)).to(torch.float32) for K in Ks])   # as eager
+    Ks = Ks.to(torch.float32)
     table, zplane, X, Y, box, small, large, slow = _K_FRONT(verts, faces_t, Ks, Kinv, float(near), height, width,
                                                            bool(cull_backfaces))
     zimg = _Buffers.get(nb, height, width, dev)
@@ -317,7 +319,8 @@ def rasterize_batch(verts: torch.Tensor, faces: torch.Tensor, faces_t: torch.Ten
         occ = torch.zeros(nb * nt, dtype=zmin.dtype, device=dev)
         occ.scatter_reduce_(0, tid[full], zmin[full], "amax")
         vis = live & (zmax >= occ[tid] * (1.0 - 1e-6))
-        for sel, edges in ((torch.nonzero(vis & full).squeeze(1), False), (torch.nonzero(vis & ~full).squeeze(1), True)):
+        for which, edges in ((vis & full, False), (vis & ~full, True)):
+            sel = torch.nonzero(which).squeeze(1)
             if sel.numel():
                 key, idx = _K_TILES(sel, a, b, ec, z0, za, zb, fk, tid, edges, ntx, nt, pw, plane)
                 zflat.scatter_reduce_(0, idx, key, "amax")

@@ -191,10 +191,12 @@ class FrameAppearance:
     layout: SoupLayout
 
     def shade(self, frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor,
-              world_to_cam_R: torch.Tensor, *, normals: torch.Tensor | None = None) -> torch.Tensor:
-        """RGB (3, H, W) uint8 of one view of this frame (``normals``: see :func:`shade_appearance`)."""
+              world_to_cam_R: torch.Tensor, *, normals: torch.Tensor | None = None,
+              compiled: bool = False) -> torch.Tensor:
+        """RGB (3, H, W) uint8 of one view of this frame (``normals``, ``compiled``: see
+        :func:`shade_appearance`)."""
         return shade_appearance(frags, vertices_cam, faces, K, self.segment, self.layout, world_to_cam_R,
-                                normals=normals)
+                                normals=normals, compiled=compiled)
 
 
 def _body_part(options, rng, body_model, body_faces, textures, info, cache) -> PartAppearance:
@@ -231,19 +233,25 @@ def _body_part(options, rng, body_model, body_faces, textures, info, cache) -> P
 
 def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor,
                      app: SegmentAppearance, layout: SoupLayout, world_to_cam_R: torch.Tensor | None = None, *,
-                     normals: torch.Tensor | None = None) -> torch.Tensor:
+                     normals: torch.Tensor | None = None, compiled: bool = False) -> torch.Tensor:
     """RGB (3, H, W) uint8 of one view: albedo from :func:`shade_albedo` of the face arrays in ``layout``
     order (the frame's :class:`~.scene.SoupLayout`), lit by the head light (:func:`~.shading.lambert_intensity`
     with its defaults, as :func:`~.shading.shade_lambert`) or the segment's room lights (world-to-camera
     rotation ``world_to_cam_R`` (3, 3) needed; one-sided on :func:`~.shading.facing_normals`). Background
     black. ``normals``: (H, W, 3) :func:`~.shading.pixel_normals` of the view (either orientation) when the
-    caller has them already; else computed here."""
+    caller has them already; else computed here. ``compiled``: the whole view in one ``torch.compile``
+    kernel (:func:`~._shading_compiled.textured_view`; equal within 1/255, ``normals`` not needed), the
+    eager path where no compiler works."""
     dev = frags.face_id.device
     cuv, mat, col = app.face_arrays(layout, dev)
     if len(col) != faces.shape[0]:
         raise UsageError(f"app: appearance has {len(col)} faces, the frame's soup {faces.shape[0]}")
     if app.lighting is not None and world_to_cam_R is None:
         raise UsageError("world_to_cam_R: needed for room lighting")
+    if compiled and frags.face_id.dim() == 2:
+        rgb = _shade_compiled(frags, vertices_cam, faces, K, app, cuv, mat, col, world_to_cam_R)
+        if rgb is not None:
+            return rgb
     albedo = shade_albedo(frags, cuv, mat, col, app.textures, vertices_cam=vertices_cam, faces=faces, K=K)
     if normals is None:
         normals = pixel_normals(frags, vertices_cam, faces)
@@ -255,3 +263,30 @@ def shade_appearance(frags, vertices_cam: torch.Tensor, faces: torch.Tensor, K: 
         w = torch.as_tensor(app.lighting.intensities, dtype=torch.float32, device=dev)
         inten = directional_intensity(n, L, w, app.lighting.ambient)
     return lit_rgb(albedo, inten, frags.mask)
+
+
+def _shade_compiled(frags, vertices_cam, faces, K, app, cuv, mat, col, world_to_cam_R):
+    """:func:`shade_appearance` through :func:`~._shading_compiled.textured_view` -> (3, H, W) uint8, or None
+    when no compiler works here."""
+    from . import compiling
+
+    dev = frags.face_id.device
+    if not compiling.available(dev):
+        return None
+    from ._shading_compiled import textured_view
+    from .texture import uv_derivative_table
+
+    ts = app.textures.on(dev)
+    if mat.numel() and int(mat.max()) >= ts.base.numel():
+        raise UsageError(f"face_material: index {int(mat.max())} but only {ts.base.numel()} textures")
+    cu = cuv.to(dev, torch.float32)
+    deriv = uv_derivative_table(vertices_cam, faces, torch.nan_to_num(cu), K)
+    lights = None
+    if app.lighting is not None:
+        L = torch.as_tensor(app.lighting.directions, dtype=torch.float32, device=dev) @ world_to_cam_R.to(dev).T
+        lights = (L, torch.as_tensor(app.lighting.intensities, dtype=torch.float32, device=dev), app.lighting.ambient)
+    try:
+        rgb = textured_view(frags, vertices_cam, faces, cu, mat.to(dev), col.to(dev, torch.float32), deriv, ts, lights)
+    except compiling.CompileUnavailable:
+        return None
+    return rgb.permute(2, 0, 1).contiguous()

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 
 from .outputs import JPEG_QUALITY, frame_file
+from .raster import Fragments
 from .scene import SegmentScene
 
 __all__ = ["SegmentRenderer"]
@@ -45,13 +46,21 @@ class SegmentRenderer:
     ``views``: name -> cameras (``K`` (3, 3), ``world_to_cam`` (T, 4, 4) float64, ``image_size`` (H, W)) of
     the segment's rendered frames; ``out``: the rendered dataset's folder; ``pool``: where file writes go;
     ``torch_contact``: signed distances through :mod:`~trumans_vision.contact.torch_sdf` (default: on any
-    device but the CPU, where the numpy path is faster).
+    device but the CPU, where the numpy path is faster); ``compiled``: rasterize the frame's views of one
+    image size in one batched call of the compiled rasterizer (the same fragments bit for bit) and shade each
+    view with one compiled kernel (:mod:`._shading_compiled`, equal within 1/255); the eager path where no
+    compiler works (one logged warning).
     """
 
     def __init__(self, sc: SegmentScene, views: dict, modalities, out: Path, *, device="cpu", pool=None,
-                 torch_contact: bool | None = None):
+                 torch_contact: bool | None = None, compiled: bool = False):
         self.sc, self.views, self.modalities, self.out = sc, views, tuple(modalities), Path(out)
         self.device = torch.device(device)
+        self.compiled = bool(compiled)
+        if self.compiled:
+            from . import compiling
+
+            self.compiled = compiling.available(self.device)
         self.torch_contact = self.device.type != "cpu" if torch_contact is None else bool(torch_contact)
         self.pool = pool
         self._soups: dict = {}
@@ -88,55 +97,114 @@ class SegmentRenderer:
         posed body ``body_vertices`` (V, 3) float32 world m, writing the missing modality files;
         ``rgb_video``: a callable giving the follow view's video frame (H, W, 3) uint8 RGB, or None;
         ``appearance``: a :class:`~trumans_vision.renderers.appearance.FrameAppearance` for the non-follow
-        RGB (None: flat Lambert); depth, seg and normals never depend on it."""
-        from trumans_vision.io import write_exr, write_png16
-
+        RGB (None: flat Lambert); depth, seg and normals never depend on it. A view whose missing files the
+        video supplies (the follow view's RGB) is not rasterized."""
         from .raster import rasterize
-        from .shading import normal_map, pixel_normals, segmentation_image, shade_lambert
 
         layout = self.sc.layout(k)
         faces, inst, cols = self._soup(layout)
         v_world = self._vertices(layout, k, body_vertices)
         seg = self.sc.segment
+        plans = []
         for name, cam in self.views.items():
             todo = [m for m in self.modalities if not frame_file(self.out, seg, name, m, fid).is_file()]
             if not todo:
                 continue
-            T = torch.from_numpy(cam.world_to_cam[k].astype(np.float32)).to(self.device)
-            v_cam = v_world @ T[:3, :3].T + T[:3, 3]
-            size = tuple(int(x) for x in cam.image_size)
-            frags = rasterize(v_cam, faces, self._K[name], image_size=size)
             shaded = "rgb" in todo and not (name == "follow" and rgb_video is not None)
-            lambert = shaded and appearance is None
-            normals = pixel_normals(frags, v_cam, faces) if (shaded or "normal" in todo) else None
+            T = torch.from_numpy(cam.world_to_cam[k].astype(np.float32)).to(self.device)
+            size = tuple(int(x) for x in cam.image_size)
+            need = shaded or any(m != "rgb" for m in todo)
+            v_cam = v_world @ T[:3, :3].T + T[:3, 3] if need else None
+            plans.append((name, todo, shaded, T, size, v_cam))
+        frags = self._rasterize_batched(plans, faces) if self.compiled else {}
+        for name, todo, shaded, T, size, v_cam in plans:
+            fr = frags.get(name)
+            if fr is None and v_cam is not None:
+                fr = rasterize(v_cam, faces, self._K[name], image_size=size)
+            images = None
+            if self.compiled and fr is not None:
+                images = self._images_compiled(name, todo, shaded, T, fr, v_cam, faces, inst, cols, appearance)
+            if images is None:
+                images = self._images(name, todo, shaded, T, fr, v_cam, faces, inst, cols, appearance)
             for m in todo:
                 path = frame_file(self.out, seg, name, m, fid)
                 if path.parent not in self._dirs:
                     path.parent.mkdir(parents=True, exist_ok=True)
                     self._dirs.add(path.parent)
-                if m == "rgb":
-                    if lambert:
-                        rgb = shade_lambert(frags, v_cam, faces, face_colors=cols, normals=normals)
-                        rgb = rgb.permute(1, 2, 0).cpu().numpy()
-                    elif shaded:
-                        rgb = appearance.shade(frags, v_cam, faces, self._K[name], T[:3, :3],
-                                               normals=normals).permute(1, 2, 0)
-                        rgb = rgb.cpu().numpy()
-                    else:
-                        rgb = rgb_video()
-                        h, w = size
-                        if rgb.shape[:2] != (h, w):
-                            import cv2
+                self._write_modality(m, path, images, fr, size, rgb_video)
 
-                            rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
-                    self._write(_write_jpeg, path, rgb)
-                elif m == "depth":
-                    self._write(write_exr, path, frags.depth.cpu().numpy().astype(np.float32))
-                elif m == "seg":
-                    self._write(write_png16, path, segmentation_image(inst, frags).cpu().numpy().astype(np.uint16))
-                elif m == "normal":
-                    n = normal_map(frags, v_cam, faces, normals=normals).permute(1, 2, 0).cpu().numpy()
-                    self._write(write_exr, path, n, half=True)
+    def _images(self, name, todo, shaded, T, frags, v_cam, faces, inst, cols, appearance) -> dict:
+        """The eager path: modality -> host array of one view ("rgb" only when shaded here)."""
+        from .shading import normal_map, pixel_normals, segmentation_image, shade_lambert
+
+        out = {}
+        lambert = shaded and appearance is None
+        normals = pixel_normals(frags, v_cam, faces) if (shaded or "normal" in todo) else None
+        for m in todo:
+            if m == "rgb" and lambert:
+                out[m] = shade_lambert(frags, v_cam, faces, face_colors=cols, normals=normals).permute(1, 2, 0)
+            elif m == "rgb" and shaded:
+                out[m] = appearance.shade(frags, v_cam, faces, self._K[name], T[:3, :3],
+                                          normals=normals).permute(1, 2, 0)
+            elif m == "seg":
+                out[m] = segmentation_image(inst, frags)
+            elif m == "normal":
+                out[m] = normal_map(frags, v_cam, faces, normals=normals).permute(1, 2, 0)
+        return {m: x.cpu().numpy() for m, x in out.items()}
+
+    def _images_compiled(self, name, todo, shaded, T, frags, v_cam, faces, inst, cols, appearance) -> dict | None:
+        """The compiled path of :meth:`_images`; None (and the eager path from now on) if compiling fails."""
+        from ._shading_compiled import flat_view
+        from .compiling import CompileUnavailable
+
+        lambert = shaded and appearance is None
+        try:
+            rgb, seg_img, normal = flat_view(frags, v_cam, faces, cols, inst, rgb=lambert, normal="normal" in todo)
+            if shaded and not lambert:
+                rgb = appearance.shade(frags, v_cam, faces, self._K[name], T[:3, :3], compiled=True).permute(1, 2, 0)
+        except CompileUnavailable:
+            self.compiled = False
+            return None
+        out = {"rgb": rgb if shaded else None, "seg": seg_img, "normal": normal}
+        return {m: out[m].cpu().numpy() for m in todo if out.get(m) is not None}
+
+    def _rasterize_batched(self, plans, faces) -> dict:
+        """Fragments of the planned views that need them: views of one image size in one batched compiled
+        call; {} where compiling fails (the caller rasterizes view by view)."""
+        from .raster import rasterize
+
+        by_size: dict = {}
+        for name, _, _, _, size, v_cam in plans:
+            if v_cam is not None:
+                by_size.setdefault(size, []).append((name, v_cam))
+        out = {}
+        for size, group in by_size.items():
+            names = [n for n, _ in group]
+            fr = rasterize(torch.stack([v for _, v in group]), faces, torch.stack([self._K[n] for n in names]),
+                           image_size=size, compiled=True)
+            for i, n in enumerate(names):
+                out[n] = Fragments(fr.depth[i], fr.face_id[i], fr.bary[i])
+        return out
+
+    def _write_modality(self, m, path, images, frags, size, rgb_video) -> None:
+        from trumans_vision.io import write_exr, write_png16
+
+        if m == "rgb":
+            rgb = images.get("rgb")
+            if rgb is None:
+                rgb = rgb_video()
+                h, w = size
+                if rgb.shape[:2] != (h, w):
+                    import cv2
+
+                    rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+            self._write(_write_jpeg, path, rgb)
+        elif m == "depth":
+            self._write(write_exr, path, frags.depth.cpu().numpy().astype(np.float32))
+        elif m == "seg":
+            self._write(write_png16, path, images["seg"].astype(np.uint16))
+        elif m == "normal":
+            self._write(write_exr, path, images["normal"], half=True)
 
     def _write(self, fn, *args, **kwargs) -> None:
         if self.pool is None:

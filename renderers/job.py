@@ -125,7 +125,8 @@ def render_release(release_root: str | Path, out: str | Path, *, settings: Rende
         **keywords: fields of :class:`~trumans_vision.renderers.settings.RenderSettings` (``views``,
             ``modalities``, ``contact``, ``threshold``, ``clamp``, ``every``, ``segments``, ``shard``,
             ``rotation``, ``scale``, ``body_model``, ``model_path``, ``flat_hand_mean``, ``appearance``,
-            ``progress``, ``device``, ``writers``, ``body_chunk``); with ``settings`` they replace its fields.
+            ``progress``, ``device``, ``compile``, ``writers``, ``body_chunk``); with ``settings`` they replace its
+            fields.
             Checked there (UsageError, one line, naming the field).
     """
     import time
@@ -195,12 +196,15 @@ def render_release(release_root: str | Path, out: str | Path, *, settings: Rende
     return RenderSummary(out, rendered, [g.name for g in skipped], written, time.perf_counter() - t0)
 
 
-def _segment_views(run: RunContext, seg, frames) -> dict:
-    """The segment's cameras per view name, restricted to ``frames`` and scaled by ``settings.scale``."""
+def _segment_views(run: RunContext, seg, frames, sc) -> dict:
+    """The segment's cameras per view name, restricted to ``frames`` and scaled by ``settings.scale``; the
+    orbit cameras take the scene mesh of ``sc`` (the job's cached :class:`~.scene.SegmentScene`) instead of
+    reading it again."""
     from trumans_vision.cameras import cameras_for_views
 
     scale = run.settings.scale
-    cams = cameras_for_views(run.release, seg, list(run.settings.view_specs), body_model=run.body_model)
+    cams = cameras_for_views(run.release, seg, list(run.settings.view_specs), body_model=run.body_model,
+                             scene_mesh=(sc.scene_vertices, sc.scene_faces))
     local = frames - seg.start
     views_k = {}
     for name in run.settings.view_names:
@@ -222,8 +226,8 @@ def _render_segment(run: RunContext, seg, frames) -> int:
 
     s, rel, out, header, pool = run.settings, run.release, run.out, run.header, run.pool
     fids = np.asarray(rel.array("frame_id")[frames], dtype=np.int64)
-    views_k = _segment_views(run, seg, frames)
     sc = load_segment_scene(rel, seg, frames, run.body_faces, contact=s.contact, cache=run.cache)
+    views_k = _segment_views(run, seg, frames, sc)
     app = None
     if s.active_appearance is not None and "rgb" in s.modalities:
         from .appearance import SegmentAppearance
@@ -239,7 +243,7 @@ def _render_segment(run: RunContext, seg, frames) -> int:
         header["image_size"][name] = [int(x) for x in c.image_size]
     params = rel.body_params(frames)
     video = rel.video(seg.name) if ("follow" in views_k and "rgb" in s.modalities) else None
-    renderer = SegmentRenderer(sc, views_k, s.modalities, out, device=s.device, pool=pool)
+    renderer = SegmentRenderer(sc, views_k, s.modalities, out, device=s.device, pool=pool, compiled=s.compile)
     num_vertices, clamp, chunk = run.body_model.num_vertices, s.clamp, s.body_chunk
     signed_all = np.zeros((len(frames), num_vertices), np.float16)
     try:

@@ -324,7 +324,8 @@ def _prepared_faces(faces: torch.Tensor, device: torch.device):
 
 
 def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, image_size=(484, 648), *,
-              near: float = 0.01, cull_backfaces: bool = False, out: Fragments | None = None) -> Fragments:
+              near: float = 0.01, cull_backfaces: bool = False, out: Fragments | None = None,
+              compiled: bool = False) -> Fragments:
     """Rasterize a triangle mesh seen by a pinhole camera.
 
     Args:
@@ -337,6 +338,9 @@ def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, 
         cull_backfaces: drop faces whose front side looks away from the camera.
         out: optional preallocated :class:`Fragments` of the right shapes and dtypes to write into (saves
             the allocation of the outputs in a render loop).
+        compiled: run the per-view work as ``torch.compile`` kernels (:mod:`._raster_compiled`: the same
+            results bit for bit, a batch in one pass; compiled on first use and cached on disk, see
+            :mod:`.compiling`); without a working compiler the eager path runs (one logged warning).
 
     Returns:
         :class:`Fragments` with depth (..., H, W), face_id (..., H, W), bary (..., H, W, 3); ``...`` is
@@ -369,6 +373,11 @@ def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, 
     if faces.numel() and (fmin < 0 or fmax >= verts.shape[1]):
         raise UsageError(f"faces: expected indices in [0, {verts.shape[1]}), got [{fmin}, {fmax}]")
     lead = (nb,) if batched else ()
+    done = None
+    if compiled and faces.numel():
+        done = _rasterize_compiled(verts, faces, faces_t, Ks, height, width, near, cull_backfaces)
+        if done is not None and out is None:
+            return Fragments(*(x if batched else x[0] for x in done))
     if out is None:
         out = Fragments(depth=torch.empty(lead + (height, width), dtype=torch.float32, device=verts.device),
                         face_id=torch.empty(lead + (height, width), dtype=torch.int64, device=verts.device),
@@ -381,11 +390,31 @@ def rasterize(vertices_cam: torch.Tensor, faces: torch.Tensor, K: torch.Tensor, 
             if tuple(got.shape) != want or got.dtype != dt or got.device != verts.device:
                 raise UsageError(f"out.{name}: expected {tuple(want)} {str(dt)[6:]} on {verts.device}, got "
                                  f"{tuple(got.shape)} {str(got.dtype)[6:]} on {got.device}")
+    if done is not None:
+        for name, x in zip(("depth", "face_id", "bary"), done):
+            getattr(out, name).copy_(x if batched else x[0])
+        return out
     for i in range(nb):
         views = (out.depth, out.face_id, out.bary) if not batched else (out.depth[i], out.face_id[i], out.bary[i])
         _rasterize_one(verts[i].to(torch.float32), faces, faces_t, Ks[i].to(verts.device), height, width, near,
                        cull_backfaces, views)
     return out
+
+
+def _rasterize_compiled(verts, faces, faces_t, Ks, height, width, near, cull_backfaces):
+    """The compiled path of :func:`rasterize`: (depth, face_id, bary) with a batch dimension, or None when no
+    compiler works here (then the eager path runs)."""
+    from . import compiling
+
+    if not compiling.available(verts.device):
+        return None
+    from ._raster_compiled import rasterize_batch
+
+    try:
+        return rasterize_batch(verts.to(torch.float32), faces, faces_t, Ks.to(verts.device), height, width, near,
+                               cull_backfaces)
+    except compiling.CompileUnavailable:
+        return None
 
 
 PER = ("vertex", "corner", "face")

@@ -8,8 +8,8 @@ the field; a wrong type is a ``TypeError``. The object is frozen: change a field
 
 Fields that change the outputs are recorded in the manifest header
 (:func:`~trumans_vision.renderers.manifest.job_header`) and compared when a run resumes; the others
-(``progress``, ``device``, ``writers``, ``body_chunk``, ``segments``, ``shard``) say how and which part of the
-job runs. A new setting is a new field with a default (and, if it changes the files, a header entry written
+(``progress``, ``device``, ``compile``, ``writers``, ``body_chunk``, ``segments``, ``shard``) say how and which
+part of the job runs. A new setting is a new field with a default (and, if it changes the files, a header entry written
 only when it differs from the default, so outputs made before it still resume): no signature changes.
 
 Example::
@@ -85,6 +85,11 @@ class RenderSettings:
         progress: show a tqdm bar.
         device: where body posing, rasterization, shading and contact run (``"cpu"``, ``"cuda"``, ...);
             stored as a ``torch.device``.
+        compile: rasterize and shade through ``torch.compile`` kernels (CPU inductor, CUDA when ``device`` is
+            one): the same depth, face ids and segmentation, RGB and normals within 1/255 and float32
+            rounding, contact untouched; compiled once per process and cached on disk
+            (:mod:`.compiling`); without a working compiler the eager path runs (one logged warning). Not
+            recorded in the manifest (like ``device``).
         writers: writer threads for encoding + fsync (0: write inline).
         body_chunk: frames posed per body-model call, >= 1.
     """
@@ -105,6 +110,7 @@ class RenderSettings:
     appearance: object | None = None
     progress: bool = True
     device: str | torch.device = "cpu"
+    compile: bool = False
     writers: int = 2
     body_chunk: int = 16
 
@@ -147,6 +153,8 @@ class RenderSettings:
         put("flat_hand_mean", bool(self.flat_hand_mean))
         put("progress", bool(self.progress))
         put("device", _device(self.device))
+        if not isinstance(self.compile, bool):
+            raise TypeError(f"compile: expected True or False, got {type(self.compile).__name__}")
         if _count("writers", self.writers) < 0:
             raise UsageError(f"writers: expected a count >= 0, got {self.writers}")
         if _count("body_chunk", self.body_chunk) < 1:

@@ -310,11 +310,12 @@ def pull_in_eyes(centre, eyes, vertices, faces, *, margin: float = ORBIT_MARGIN,
     return c + dirs * dist[:, None], dist, blocked
 
 
-def _segment_obstacles(release, seg) -> tuple[np.ndarray, np.ndarray]:
-    """The segment's scene mesh and the objects posed at its first and last frames, merged (world m)."""
+def _segment_obstacles(release, seg, scene_mesh=None) -> tuple[np.ndarray, np.ndarray]:
+    """The segment's scene mesh (``scene_mesh`` (vertices, faces) when the caller has read it, else from the
+    release) and the objects posed at its first and last frames, merged (world m)."""
     verts, faces = [], []
     n = 0
-    sv, sf = release.scene_mesh(seg.scene)
+    sv, sf = release.scene_mesh(seg.scene) if scene_mesh is None else scene_mesh
     parts = [(sv, sf)]
     for fr in sorted({seg.start, seg.stop - 1}):
         try:
@@ -343,7 +344,7 @@ def orbit_eyes(centre, n: int, *, radius: float = 2.2, height: float = 1.6) -> n
 
 def orbit_cameras_for(release, segment, n: int, *, radius: float = 2.2, height: float = 1.6,
                       K=None, keep_inside: bool = True, margin: float = ORBIT_MARGIN,
-                      min_distance: float = ORBIT_MIN_DISTANCE) -> list[Cameras]:
+                      min_distance: float = ORBIT_MIN_DISTANCE, scene_mesh=None) -> list[Cameras]:
     """``n`` fixed cameras around the segment-average pelvis c (from human_joints[:, 0]), all looking at c.
 
     Nominal placement: on a circle of ``radius`` m about the vertical through c, at world height
@@ -353,7 +354,9 @@ def orbit_cameras_for(release, segment, n: int, *, radius: float = 2.2, height: 
     an object posed at the segment's first or last frame is pulled towards c along that line, to the hit
     distance minus ``margin`` m, never closer than ``min_distance`` m (see :func:`pull_in_eyes`); so a
     camera never ends behind a wall. When even that is blocked a warning is logged. With
-    ``keep_inside=False`` the nominal circle is returned unchanged (no mesh is read).
+    ``keep_inside=False`` the nominal circle is returned unchanged (no mesh is read). ``scene_mesh``: the
+    segment's scene mesh (vertices (V, 3) m, faces (F, 3)) when the caller has it (the job's scene cache),
+    else it is read from the release.
     """
     if n < 1:
         raise UsageError(f"orbit: expected N >= 1, got {n}")
@@ -362,7 +365,7 @@ def orbit_cameras_for(release, segment, n: int, *, radius: float = 2.2, height: 
     fr = np.arange(seg.start, seg.stop, dtype=np.int64)
     eyes = orbit_eyes(c, n, radius=radius, height=height)
     if keep_inside:
-        v, f = _segment_obstacles(release, seg)
+        v, f = _segment_obstacles(release, seg, scene_mesh)
         eyes, dist, blocked = pull_in_eyes(c, eyes, v, f, margin=margin, min_distance=min_distance)
         for k in np.flatnonzero(blocked):
             log.warning("orbit_%d of segment %s: a surface lies within %.2f m of the person on its line of "
@@ -426,11 +429,12 @@ def parse_views(spec: str) -> list[ViewSpec]:
     return out
 
 
-def cameras_for_views(release, segment, views, *, body_model=None, K=None) -> dict[str, Cameras]:
+def cameras_for_views(release, segment, views, *, body_model=None, K=None, scene_mesh=None) -> dict[str, Cameras]:
     """All cameras of ``views`` (a spec string or ViewSpecs) for one segment: view name -> Cameras.
 
     ``body_model`` (the job's) gives the rest pelvis the follow camera is recovered about and the
-    rest joints of the ego view (default: MALE SMPL-X as resolved by ``BodyModel``).
+    rest joints of the ego view (default: MALE SMPL-X as resolved by ``BodyModel``); ``scene_mesh``
+    (vertices, faces) of the segment's scene, when the caller has read it, for the orbit cameras.
     """
     if isinstance(views, str):
         views = parse_views(views)
@@ -442,7 +446,7 @@ def cameras_for_views(release, segment, views, *, body_model=None, K=None) -> di
         elif v.kind == "ego":
             out["ego"] = ego_cameras(release, segment, body_model=body_model, K=K)
         elif v.kind == "orbit":
-            for c in orbit_cameras_for(release, segment, int(v.arg), K=K):
+            for c in orbit_cameras_for(release, segment, int(v.arg), K=K, scene_mesh=scene_mesh):
                 out[c.name] = c
         elif v.kind == "file":
             c = file_cameras(v.arg, release, segment)

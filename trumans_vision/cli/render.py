@@ -9,6 +9,7 @@ Example::
     trumans-vision render Data_release rendered --views follow,ego,orbit:4 \\
         --modalities rgb,depth,seg,normal --contact --threshold 0.02 --every 2
     trumans-vision render Data_release rendered --scene-textures Textured --body-look palette --lighting room
+    trumans-vision render Data_release rendered --compile          # torch.compile kernels (opt-in)
     torchrun --nproc_per_node 8 -m trumans_vision render Data_release rendered --device cuda   # 8 shards
     sbatch --array=0-63 --gres=gpu:1 --wrap "trumans-vision render Data_release rendered --device cuda"
 """
@@ -38,6 +39,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "or Slurm's task ids)")
     parser.add_argument("--device", default="cpu",
                         help="where posing, rasterization, shading and contact run: cpu (default), cuda, cuda:1")
+    parser.add_argument("--compile", action="store_true",
+                        help="rasterize and shade through torch.compile kernels (needs a C++ compiler for the CPU, "
+                             "Triton for CUDA; compiled once, cached on disk; same depth and segmentation, RGB "
+                             "within 1/255); falls back to the default eager path with a warning")
     parser.add_argument("--writers", type=int, default=2, help="writer threads for encoding + fsync (default 2)")
     parser.add_argument("--rotation", default="official", choices=("official", "column"),
                         help="reading of the chair matrices in object_mat.npy (default official: row vectors)")
@@ -83,7 +88,7 @@ def settings_from_args(args: argparse.Namespace):
                           threshold=args.threshold, clamp=args.clamp, every=args.every, segments=args.segments,
                           shard=args.shard or None, rotation=args.rotation, scale=args.scale,
                           model_path=args.model_path, flat_hand_mean=args.flat_hand_mean, appearance=look,
-                          progress=not args.quiet, device=args.device, writers=args.writers)
+                          progress=not args.quiet, device=args.device, compile=args.compile, writers=args.writers)
 
 
 def run(args: argparse.Namespace) -> int:
