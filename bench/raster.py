@@ -6,7 +6,11 @@ plus 20 furniture boxes), BODY+ROOM; at 648x484 (TRUMANS video) and 1920x1080. B
 same work per frame: world-space vertices in, camera transform, depth + face id + barycentrics out
 (moderngl: float render targets read back to host memory). Prints the median ms per frame after warm-up.
 
-    python bench/raster.py [--frames 20] [--threads 2] [--device cpu|cuda] [--no-peer]
+With ``--compile`` also our rasterizer through ``torch.compile`` (``rasterize(..., compiled=True)``: the same
+fragments bit for bit, checked here), timed after its first call; the compile time (the first call of each
+scene, cold or from inductor's on-disk cache) is printed separately.
+
+    python bench/raster.py [--frames 20] [--threads 2] [--device cpu|cuda] [--no-peer] [--compile]
 """
 
 from __future__ import annotations
@@ -99,15 +103,15 @@ def camera(height, width):
 
 
 # --------------------------------------------------------------------------------------------- ours
-def bench_ours(v_world, faces, K, w2c, size, frames, device, reuse):
+def bench_ours(v_world, faces, K, w2c, size, frames, device, reuse, compiled=False):
     vw = torch.from_numpy(v_world).to(device)
     f = torch.from_numpy(faces).to(device)
     K, w2c = K.to(device), w2c.to(device)
     R, t = w2c[:3, :3], w2c[:3, 3]
-    out = rasterize(vw @ R.T + t, f, K, size) if reuse else None
+    out = rasterize(vw @ R.T + t, f, K, size) if reuse and not compiled else None
 
     def frame():
-        frags = rasterize(vw @ R.T + t, f, K, size, out=out)
+        frags = rasterize(vw @ R.T + t, f, K, size, out=out, compiled=compiled)
         if device.type == "cuda":
             torch.cuda.synchronize()
         return frags
@@ -220,6 +224,7 @@ def main(argv=None) -> int:
     ap.add_argument("--check", action="store_true", help="also compare our depth with the peer's")
     ap.add_argument("--no-reuse", action="store_true",
                     help="allocate outputs every frame (default: both renderers read into preallocated buffers)")
+    ap.add_argument("--compile", action="store_true", help="also our rasterizer through torch.compile")
     args = ap.parse_args(argv)
     torch.set_num_threads(args.threads)
     device = torch.device(args.device)
@@ -238,12 +243,26 @@ def main(argv=None) -> int:
           f"{os.cpu_count()} CPUs")
     print("median ms per frame: wall (cpu = process CPU time over all threads); outputs "
           + ("allocated per frame" if args.no_reuse else "read into preallocated buffers"))
-    print(f"{'scene':<10} {'size':>10} {'faces':>7} {'ours ms':>16} {'moderngl ms':>16} {'ratio':>7}")
+    head = f"{'scene':<10} {'size':>10} {'faces':>7} {'ours ms':>16} {'moderngl ms':>16} {'ratio':>7}"
+    if args.compile:
+        head += f" {'compiled ms':>16} {'ratio':>7} {'compile s':>9}"
+    print(head)
     for name, (v, f) in scenes.items():
         for size in SIZES:
             K, w2c = camera(*size)
             (ours, ours_cpu), frags = bench_ours(v, f, K, w2c, size, args.frames, device, not args.no_reuse)
             ostr = f"{ours:7.1f} ({ours_cpu:6.1f})"
+            cstr = ""
+            if args.compile:
+                a = time.perf_counter()
+                first = rasterize(torch.from_numpy(v).to(device) @ w2c[:3, :3].T.to(device) + w2c[:3, 3].to(device),
+                                  torch.from_numpy(f).to(device), K.to(device), size, compiled=True)
+                compile_s = time.perf_counter() - a
+                (comp, comp_cpu), cfr = bench_ours(v, f, K, w2c, size, args.frames, device, False, compiled=True)
+                same = all(torch.equal(getattr(frags, k), getattr(cfr, k)) and torch.equal(getattr(first, k),
+                           getattr(cfr, k)) for k in ("depth", "face_id", "bary"))
+                cstr = f" {comp:7.1f} ({comp_cpu:6.1f})" + " {ratio_c}" + f" {compile_s:9.1f}" + \
+                    ("" if same else "  COMPILED FRAGMENTS DIFFER")
             if peer is not None:
                 (theirs, theirs_cpu), (bz, face) = peer.bench(v, f, K, w2c, size, args.frames, not args.no_reuse)
                 ratio = f"{ours / theirs:7.2f}"
@@ -257,7 +276,9 @@ def main(argv=None) -> int:
                     extra = f"  (depth agree {agree:.4f}, coverage agree {cov:.4f})"
             else:
                 ratio, tstr, extra = "      -", f"{'-':>16}", ""
-            print(f"{name:<10} {size[1]:>4}x{size[0]:<5} {len(f):>7} {ostr:>16} {tstr:>16} {ratio}{extra}")
+            if cstr:
+                cstr = cstr.replace("{ratio_c}", f"{comp / theirs:7.2f}" if peer is not None else "      -")
+            print(f"{name:<10} {size[1]:>4}x{size[0]:<5} {len(f):>7} {ostr:>16} {tstr:>16} {ratio}{cstr}{extra}")
     return 0
 
 

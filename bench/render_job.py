@@ -18,8 +18,13 @@
 3. ``--loader``: ``TrumansFrames`` throughput vs plain OpenCV / OpenImageIO reads of the same files.
 4. ``--texturing``: texturing cost per view (``bench/texture_cost.py``): ego + 2 orbit views through
    ``frames.SegmentRenderer.render``, textured scene + body palette + room light vs flat Lambert, as a ratio.
+5. ``--compile``: the same job with ``compile=True`` (torch.compile kernels, renderers/compiling.py) in its own
+   subprocesses, interleaved with the eager runs; its warm-up run includes loading the compiled kernels
+   (seconds per process with inductor's on-disk cache), reported separately as "warm-up", so ms/frame is
+   the steady state; ``--cold-compile`` adds one compiled run with an empty cache (the full compile time).
+   The kernel timings add our rasterizer compiled per view and with both views in one batched call.
 
-    python bench/render_job.py [--frames 30] [--every 1] [--threads 2] [--baseline REV] [--device cpu]
+    python bench/render_job.py [--frames 30] [--every 1] [--threads 2] [--baseline REV] [--device cpu] [--compile]
 """
 
 from __future__ import annotations
@@ -49,17 +54,21 @@ if {device!r} != "cpu":
     kw["device"] = {device!r}
 if {writers!r} is not None:
     kw["writers"] = {writers!r}
-# warm-up (imports, first-call caches): one frame of another segment, not timed
+if {compile!r}:
+    kw["compile"] = True
+# warm-up (imports, first-call caches, compiled kernels): one frame of another segment, not timed
+t = time.perf_counter()
 render_release({release!r}, {out!r} + "_warm", segments=[{warm!r}], every=10 ** 6, **kw)
+warm = time.perf_counter() - t
 shutil.rmtree({out!r} + "_warm")
 s = render_release({release!r}, {out!r}, segments=[{segment!r}], every={every}, **kw)
-print(json.dumps({{"frames": s.frames, "seconds": s.seconds}}))
+print(json.dumps({{"frames": s.frames, "seconds": s.seconds, "warmup": warm}}))
 """
 
 
 def run_job(python: str, release: Path, out: Path, segment: str, every: int, threads: int, device: str,
-            writers: int | None = None) -> float:
-    """ms per frame of one job run in a fresh subprocess of ``python``."""
+            writers: int | None = None, compile: bool = False, env: dict | None = None) -> tuple[float, float]:
+    """ms per frame of one job run in a fresh subprocess of ``python``, and the seconds of its warm-up run."""
     import json
     import shutil
     import subprocess
@@ -69,12 +78,12 @@ def run_job(python: str, release: Path, out: Path, segment: str, every: int, thr
 
     warm = next(s.name for s in TrumansRelease(release).segments if s.name != segment)
     code = _JOB.format(threads=threads, every=every, segment=segment, device=device, release=str(release),
-                       out=str(out), writers=writers, warm=warm)
-    res = subprocess.run([python, "-c", code], capture_output=True, text=True)
+                       out=str(out), writers=writers, warm=warm, compile=compile)
+    res = subprocess.run([python, "-c", code], capture_output=True, text=True, env=env)
     if res.returncode:
         raise RuntimeError(f"job run with {python} failed: {res.stderr.strip().splitlines()[-1:]}")
     r = json.loads(res.stdout.strip().splitlines()[-1])
-    return r["seconds"] * 1000.0 / r["frames"]
+    return r["seconds"] * 1000.0 / r["frames"], r["warmup"]
 
 
 def baseline_python(rev: str, where: Path) -> str:
@@ -95,9 +104,11 @@ def baseline_python(rev: str, where: Path) -> str:
     return py
 
 
-def bench_kernels(release: Path, segment: str, every: int, repeats: int) -> dict:
+def bench_kernels(release: Path, segment: str, every: int, repeats: int, compiled: bool = False) -> dict:
     """Median ms of our rasterizer per view, our contact per frame, moderngl per view and Open3D signed
-    distances per frame, over the job's frames of ``segment`` (calls interleaved)."""
+    distances per frame, over the job's frames of ``segment`` (calls interleaved); with ``compiled`` also our
+    compiled rasterizer per view (``raster_compiled``) and per view of one batched call of both views
+    (``raster_batched``)."""
     import warnings
 
     from trumans_vision.body import BodyModel
@@ -131,11 +142,14 @@ def bench_kernels(release: Path, segment: str, every: int, repeats: int) -> dict
     except ImportError:
         print("Open3D peer skipped: pip install open3d-cpu")
     t = {"raster": [], "contact": [], "moderngl": [], "open3d": []}
+    if compiled:
+        t.update({"raster_compiled": [], "raster_batched": []})
     for _ in range(repeats):
         for k in range(len(frames)):
             geo = sc.geometry(k, verts[k])
             faces = torch.from_numpy(geo.faces)
             v_world = torch.from_numpy(geo.vertices.astype(np.float32))
+            both = []
             for name in ("follow", "ego"):
                 c = cams[name]
                 T = torch.from_numpy(np.asarray(c.world_to_cam)[local[k]].astype(np.float32))
@@ -144,9 +158,20 @@ def bench_kernels(release: Path, segment: str, every: int, repeats: int) -> dict
                 v_cam = v_world @ T[:3, :3].T + T[:3, 3]
                 rasterize(v_cam, faces, K, image_size=tuple(c.image_size))
                 t["raster"].append(time.perf_counter() - a)
+                if compiled:
+                    a = time.perf_counter()
+                    v_cam = v_world @ T[:3, :3].T + T[:3, 3]
+                    rasterize(v_cam, faces, K, image_size=tuple(c.image_size), compiled=True)
+                    t["raster_compiled"].append(time.perf_counter() - a)
+                    both.append((T, K, tuple(c.image_size)))
                 if peer is not None:
                     t["moderngl"].append(_peer_view(peer, br, geo.vertices.astype(np.float32), geo.faces,
                                                     np.asarray(c.K), T, tuple(c.image_size)))
+            if compiled and len({x[2] for x in both}) == 1:
+                a = time.perf_counter()
+                vb = torch.stack([v_world @ T[:3, :3].T + T[:3, 3] for T, _, _ in both])
+                rasterize(vb, faces, torch.stack([K for _, K, _ in both]), image_size=both[0][2], compiled=True)
+                t["raster_batched"].append((time.perf_counter() - a) / len(both))
             a = time.perf_counter()
             sc.signed_distances(k, verts[k], clamp=0.1)
             t["contact"].append(time.perf_counter() - a)
@@ -349,6 +374,9 @@ def main() -> None:
     ap.add_argument("--out", default=None, help="output folder (default: a temporary folder)")
     ap.add_argument("--scene-textures", default=None,
                     help="textured twins for the texturing cost (default: generated for the synthetic release)")
+    ap.add_argument("--compile", action="store_true", help="also the job and kernels with compile=True")
+    ap.add_argument("--cold-compile", action="store_true",
+                    help="with --compile: one more compiled run with an empty inductor cache (full compile time)")
     args = ap.parse_args()
     import sys
 
@@ -371,14 +399,28 @@ def main() -> None:
 
     segment = TrumansRelease(release).segments[0].name
     pythons = {"new": sys.executable}
+    cold = None
     try:
         if args.baseline:
             pythons = {"old": baseline_python(args.baseline, base / "baseline"), "new": sys.executable}
-        job = {k: [] for k in pythons}
+        variants = [(k, py, False) for k, py in pythons.items()]
+        if args.compile:
+            variants.append(("compiled", sys.executable, True))
+        job = {k: [] for k, _, _ in variants}
+        warm = {k: [] for k, _, _ in variants}
+        if args.compile and args.cold_compile:
+            import os
+
+            env = dict(os.environ, TORCHINDUCTOR_CACHE_DIR=str(base / "inductor_cold"))
+            cold = run_job(sys.executable, release, base / "job_cold", segment, args.every, args.threads, args.device,
+                           args.writers, compile=True, env=env)
         for r in range(args.job_runs):
-            for k, py in pythons.items():
-                job[k].append(run_job(py, release, base / f"job_{k}_{r}", segment, args.every, args.threads,
-                                      args.device if k == "new" else "cpu", args.writers if k == "new" else None))
+            for k, py, comp in variants:
+                ms_frame, warm_s = run_job(py, release, base / f"job_{k}_{r}", segment, args.every, args.threads,
+                                           args.device if k != "old" else "cpu", args.writers if k != "old" else None,
+                                           compile=comp)
+                job[k].append(ms_frame)
+                warm[k].append(warm_s)
     finally:
         if args.baseline:
             import subprocess
@@ -387,25 +429,52 @@ def main() -> None:
                             str(base / "baseline")], capture_output=True)
     ms = {k: statistics.median(v) for k, v in job.items()}
     n = len(range(0, TrumansRelease(release).segments[0].num_frames, args.every))
-    kern = bench_kernels(release, segment, args.every, args.repeats)
+    kern = bench_kernels(release, segment, args.every, args.repeats, compiled=args.compile)
     views = 2
-    print(f"segment {segment}: {n} frames, 648x484, views follow+ego, rgb+depth+seg+contact, threads={args.threads}")
+    import os
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    print(f"segment {segment}: {n} frames, 648x484, views follow+ego, rgb+depth+seg+contact, threads={args.threads}, "
+          f"load average {load:.1f} on {os.cpu_count()} CPUs")
     for k in job:
         print(f"job [{k}{' ' + args.baseline if k == 'old' else ''}]: {ms[k]:.0f} ms/frame = {1000 / ms[k]:.2f} "
-              f"frames/s (runs: {', '.join(f'{x:.0f}' for x in job[k])} ms/frame)")
+              f"frames/s (runs: {', '.join(f'{x:.0f}' for x in job[k])} ms/frame; warm-up run "
+              f"{statistics.median(warm[k]):.1f} s)")
+    if cold is not None:
+        print(f"compile time (empty inductor cache): warm-up run {cold[1]:.1f} s against "
+              f"{statistics.median(warm['new']):.1f} s eager; then {cold[0]:.0f} ms/frame")
+    if args.compile:
+        print(f"compiled kernels from the on-disk cache: warm-up run {statistics.median(warm['compiled']):.1f} s "
+              f"against {statistics.median(warm['new']):.1f} s eager")
     print(f"our rasterizer {kern['raster']:.1f} ms/view, our contact {kern['contact']:.1f} ms/frame")
+    if args.compile:
+        print(f"our rasterizer compiled {kern['raster_compiled']:.1f} ms/view, both views in one batched call "
+              f"{kern['raster_batched']:.1f} ms/view (eager/compiled x{kern['raster'] / kern['raster_compiled']:.2f}, "
+              f"batched x{kern['raster'] / kern['raster_batched']:.2f})")
     kernels = views * kern["raster"] + kern["contact"]
     print(f"job [new] / (2 x raster + contact) = {ms['new']:.0f} / {kernels:.0f} = {ms['new'] / kernels:.2f} "
           f"(target <= 1.5)" + (f"; old: {ms['old'] / kernels:.2f}" if "old" in ms else ""))
+    if args.compile:
+        kc = views * kern["raster_batched"] + kern["contact"]
+        print(f"job [compiled] / (2 x compiled batched raster + contact) = {ms['compiled']:.0f} / {kc:.0f} = "
+              f"{ms['compiled'] / kc:.2f}")
     if "moderngl" in kern and "open3d" in kern:
         floor = views * kern["moderngl"] + kern["open3d"]
         print(f"peer floor: moderngl {kern['moderngl']:.1f} ms/view x {views} + Open3D signed distance "
               f"{kern['open3d']:.1f} ms = {floor:.1f} ms/frame")
         print(f"job [new] / peer floor = {ms['new'] / floor:.2f} (target <= 2.5)"
-              + (f"; old: {ms['old'] / floor:.2f}" if "old" in ms else ""))
+              + (f"; old: {ms['old'] / floor:.2f}" if "old" in ms else "")
+              + (f"; compiled: {ms['compiled'] / floor:.2f}" if "compiled" in ms else ""))
+        if args.compile:
+            print(f"rasterizer / moderngl per view: eager {kern['raster'] / kern['moderngl']:.2f}, compiled "
+                  f"{kern['raster_compiled'] / kern['moderngl']:.2f}, compiled batched "
+                  f"{kern['raster_batched'] / kern['moderngl']:.2f}")
     if "old" in ms:
         print(f"frames/s old -> new: {1000 / ms['old']:.2f} -> {1000 / ms['new']:.2f} "
               f"(x{ms['old'] / ms['new']:.2f})")
+    if "compiled" in ms:
+        print(f"frames/s eager -> compiled: {1000 / ms['new']:.2f} -> {1000 / ms['compiled']:.2f} "
+              f"(x{ms['new'] / ms['compiled']:.2f})")
     if args.loader:
         from trumans_vision.renderers.job import render_release
 
@@ -422,7 +491,7 @@ def main() -> None:
             tex = Path(args.scene_textures) if args.scene_textures else base / "textures"
             if not args.scene_textures:
                 write_synth_textures(release, tex)
-            bench_texturing(release, tex, frames=4, repeats=2)
+            bench_texturing(release, tex, frames=4, repeats=2, compiled=args.compile)
 
 
 if __name__ == "__main__":

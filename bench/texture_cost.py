@@ -7,7 +7,12 @@ a busy machine slows both alike; medians of milliseconds per view and their rati
 Two lines: modalities rgb + depth + seg (what the job writes by default) and rgb alone (the shading
 share grows when nothing else is written).
 
+With ``--compile`` the same for the compiled path (``SegmentRenderer(compiled=True)``: the batched compiled
+rasterizer and one shading kernel per view), flat and textured both compiled, in the same run after the
+eager lines (the kernels are compiled, or loaded from inductor's cache, before the timed repeats).
+
     python bench/texture_cost.py [--release DIR --scene-textures DIR] [--frames 6] [--repeats 3] [--scale 1]
+                                 [--compile]
     (also run by bench/render_job.py)
 """
 
@@ -25,7 +30,7 @@ import torch
 
 
 def bench_texturing(release: Path, textures: Path, *, frames: int = 6, repeats: int = 3, scale: float = 1.0,
-                    device: str = "cpu") -> dict[str, float]:
+                    device: str = "cpu", compiled: bool = False) -> dict[str, float]:
     from trumans_vision.body import BodyModel
     from trumans_vision.cameras import cameras_for_views, parse_views
     from trumans_vision.release import TrumansRelease
@@ -54,10 +59,11 @@ def bench_texturing(release: Path, textures: Path, *, frames: int = 6, repeats: 
     tmp = Path(tempfile.mkdtemp(prefix="bench_texture_"))
     out: dict[str, float] = {}
     try:
-        for mods in (("rgb", "depth", "seg"), ("rgb",)):
+        for comp, mods in [(False, ("rgb", "depth", "seg")), (False, ("rgb",))] + \
+                [(True, ("rgb", "depth", "seg")), (True, ("rgb",))] * bool(compiled):
             ms = {"flat": [], "textured": []}
             for r in range(repeats + 1):
-                jobs = {label: SegmentRenderer(sc, views, mods, tmp / f"{label}_{r}") for label in ms}
+                jobs = {label: SegmentRenderer(sc, views, mods, tmp / f"{label}_{r}", compiled=comp) for label in ms}
                 for k in range(len(fr)):
                     body = torch.from_numpy(verts[k])
                     for label, look in (("flat", None), ("textured", app.frame(sc, k))):
@@ -67,7 +73,7 @@ def bench_texturing(release: Path, textures: Path, *, frames: int = 6, repeats: 
                             ms[label].append((time.perf_counter() - t) * 1000 / len(views))
                 for label in ms:
                     shutil.rmtree(tmp / f"{label}_{r}")
-            key = "+".join(mods)
+            key = "+".join(mods) + (" compiled" if comp else "")
             out[key] = statistics.median(ms["textured"]) / statistics.median(ms["flat"])
             h, w = next(iter(views.values())).image_size
             print(f"texturing cost per view [{key}, {w}x{h}, ego + orbit x2, {len(fr)} frames x {repeats}]: "
@@ -86,6 +92,7 @@ def main() -> None:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--scale", type=float, default=1.0)
     ap.add_argument("--threads", type=int, default=2)
+    ap.add_argument("--compile", action="store_true", help="also the compiled path (flat and textured compiled)")
     args = ap.parse_args()
     torch.set_num_threads(args.threads)
     tmp = tempfile.TemporaryDirectory(prefix="bench_texture_rel_")
@@ -99,7 +106,8 @@ def main() -> None:
         from trumans_vision.synthetic.textures import write_synth_textures
 
         write_synth_textures(release, textures)
-    bench_texturing(release, textures, frames=args.frames, repeats=args.repeats, scale=args.scale)
+    bench_texturing(release, textures, frames=args.frames, repeats=args.repeats, scale=args.scale,
+                    compiled=args.compile)
 
 
 if __name__ == "__main__":

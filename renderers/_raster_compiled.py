@@ -3,8 +3,8 @@
 Same results as the eager path of :mod:`.raster`, bit for bit (depth, face id and barycentrics; tests
 check ``torch.equal`` on the job's views and on random scenes): every kernel evaluates the same float32
 operations in the same order, and where the eager code uses a fused multiply-add (CPU ``add_(alpha=)`` and
-``addcmul``) the kernels compute it as ``float32(float64(a) * float64(b) + float64(c))`` (the product is
-exact in float64, so the sum is rounded once, as by the FMA). The edge tests are the same exact integer
+``addcmul``) the kernels compute it exactly rounded in float64 (:func:`_fma`: exact product, round-to-odd
+sum, then float32). The edge tests are the same exact integer
 arithmetic on vertices snapped to 1/256 pixel, so coverage and depth keys are identical by construction.
 
 What differs is the shape of the work, so that inductor can fuse it (a few loops instead of ~1800 eager
@@ -18,7 +18,7 @@ ops per view; see docs/DESIGN.md "Compiled fast path"):
   of-two rows x columns, classes that save few candidates merged into squares, decided per image), one
   kernel computing every candidate's key and pixel index, then one ``scatter_reduce(amax)``;
 * large triangles: their (triangle, tile) pairs with the same conservative occlusion test; visible pairs
-  as whole 16 x 16 tiles, fully covered ones without edge tests, then one ``scatter_reduce`` each;
+  as whole 16 x 16 tiles with the edge tests, one ``scatter_reduce``;
 * the resolve step writes depth, face id and barycentrics straight into the (H, W) images;
 * a batch of views (same faces, one camera each) runs through the same few kernels at once.
 
@@ -40,8 +40,22 @@ GUARD_PIXELS = float(1 << 20)  # as raster.GUARD_PIXELS
 
 
 def _fma(a: torch.Tensor, b: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
-    """``a * b + c`` rounded once, as the eager CPU kernels' fused multiply-add (float32 in and out)."""
-    return (a.double() * b.double() + c.double()).float()
+    """``a * b + c`` rounded once, as the eager CPU kernels' fused multiply-add (float32 in and out).
+
+    The product is exact in float64; the float64 sum is made round-to-odd (TwoSum gives its rounding error
+    ``e``; a nonzero error with an even last bit moves the sum one step towards ``e``), and rounding that
+    to float32 is then the correctly rounded ``a * b + c`` (53 >= 2 * 24 + 2 bits). A plain float64 sum
+    would round twice: wrong when the product lies on a float32 midpoint and ``c`` is tiny, which products
+    with small integers (pixel coordinates) often do.
+    """
+    p = a.double() * b.double()
+    cd = c.double()
+    s = p + cd
+    bb = s - p
+    e = (p - (s - bb)) + (cd - bb)                                          # s + e == p + c exactly
+    bits = s.view(torch.int64)
+    odd = torch.where((e != 0) & ((bits & 1) == 0), bits + torch.where((e > 0) == (s > 0), 1, -1), bits)
+    return odd.view(torch.float64).float()
 
 
 def _cross(a, b):
@@ -69,12 +83,12 @@ def _classify(X: torch.Tensor, Y: torch.Tensor, height: int, width: int):
 
 
 def _front(v: torch.Tensor, faces_t: torch.Tensor, K: torch.Tensor, Kinv: torch.Tensor, near: float, height: int,
-           width: int, cull: bool):
+           width: int, cull: torch.Tensor):
     """Per image and face: ``raster._face_setup`` (table (B, F + 1, 8), zplane), the projection and
     snapping of the vertices, and :func:`_classify` of the faces whose vertices all lie in front of the near
-    plane and inside the guard band. v (B, V, 3), K / Kinv (B, 3, 3). Per-face outputs run over the B * F
-    faces of all images (image-major): zplane (3, B * F), X, Y (3, B * F), flags small / large (drawable)
-    and ``slow`` (to clip)."""
+    plane and inside the guard band; ``cull`` (0-d bool tensor) drops back faces. v (B, V, 3), K / Kinv
+    (B, 3, 3). Per-face outputs run over the B * F faces of all images (image-major): zplane (3, B * F),
+    X, Y (3, B * F), flags small / large (drawable) and ``slow`` (to clip)."""
     nb, nf = v.shape[0], faces_t.shape[1]
     vt = v.transpose(1, 2)                                                  # (B, 3, V)
     a, b, c = vt[:, :, faces_t[0]], vt[:, :, faces_t[1]], vt[:, :, faces_t[2]]   # (B, 3, F)
@@ -95,8 +109,7 @@ def _front(v: torch.Tensor, faces_t: torch.Tensor, K: torch.Tensor, Kinv: torch.
                        torch.cat([rows, one, torch.zeros_like(one)], 2)], 1)  # (B, F + 1, 8)
     zplane = lin[0]                                                         # (3, B, F)
     good = torch.isfinite(zplane[0]) & torch.isfinite(zplane[1]) & torch.isfinite(zplane[2]) & (An != 0)
-    if cull:
-        good = good & (An < 0)
+    good = good & ((An < 0) | ~cull)
     z = v[..., 2]
     kk = K[:, :, :, None]
     u = (v[..., 0] * kk[:, 0, 0] + v[..., 1] * kk[:, 0, 1]) / z + kk[:, 0, 2]
@@ -194,19 +207,19 @@ def _large_pairs(tri, X, Y, box, img, gid, zplane, nf: int, ntx: int, nt: int):
     return a, b, ec, z0, za, zb, LOW32 - (g - im * nf + 1), tid, live, full, zmin, zmax
 
 
-def _tile_keys(sel, a, b, ec, z0, za, zb, fk, tid, edges: bool, ntx: int, nt: int, pw: int, plane: int):
-    """Keys and flat z-buffer indices of the 16 x 16 pixels of pairs ``sel`` (n,) -> (n * 256,); with
-    ``edges`` the pixels outside the triangle get key -1 (fully covered tiles need no test)."""
+def _tile_keys(sel, a, b, ec, z0, za, zb, fk, tid, ntx: int, nt: int, pw: int, plane: int):
+    """Keys and flat z-buffer indices of the 16 x 16 pixels of pairs ``sel`` (n,) -> (n * 256,); pixels
+    outside the triangle get key -1 (the same exact edge test as everywhere; a fully covered tile passes
+    it at every pixel)."""
     r = torch.arange(TILE, device=sel.device).repeat_interleave(TILE)[None, :]        # (1, 256)
     c = torch.arange(TILE, device=sel.device).repeat(TILE)[None, :]
     zf = (z0[sel][:, None] + zb[sel][:, None] * r) + za[sel][:, None] * c
     key = (zf.view(torch.int32).to(torch.int64) << 32) | fk[sel][:, None]
-    if edges:
-        inside = None
-        for k in range(3):
-            e = ec[k][sel][:, None] + a[k][sel][:, None] * (c << SUB) + b[k][sel][:, None] * (r << SUB)
-            inside = (e >= 0) if inside is None else inside & (e >= 0)
-        key = torch.where(inside, key, -1)
+    inside = None
+    for k in range(3):
+        e = ec[k][sel][:, None] + a[k][sel][:, None] * (c << SUB) + b[k][sel][:, None] * (r << SUB)
+        inside = (e >= 0) if inside is None else inside & (e >= 0)
+    key = torch.where(inside, key, -1)
     t = tid[sel][:, None]
     im, tl = t // nt, t % nt
     idx = im * plane + ((tl // ntx) * TILE + r) * pw + (tl % ntx) * TILE + c
@@ -282,8 +295,8 @@ def rasterize_batch(verts: torch.Tensor, faces: torch.Tensor, faces_t: torch.Ten
     nb, nf = verts.shape[0], faces.shape[0]
     Kinv = torch.stack([torch.linalg.inv(K.to(torch.float64)).to(torch.float32) for K in Ks])   # as eager
     Ks = Ks.to(torch.float32)
-    table, zplane, X, Y, box, small, large, slow = _K_FRONT(verts, faces_t, Ks, Kinv, float(near), height, width,
-                                                           bool(cull_backfaces))
+    cull = torch.tensor(bool(cull_backfaces), device=dev)
+    table, zplane, X, Y, box, small, large, slow = _K_FRONT(verts, faces_t, Ks, Kinv, float(near), height, width, cull)
     zimg = _Buffers.get(nb, height, width, dev)
     zimg.fill_(LOW32)                                                       # background: 1/z = 0, row 0
     nty, ntx = zimg.shape[1] // TILE, zimg.shape[2] // TILE
@@ -318,12 +331,10 @@ def rasterize_batch(verts: torch.Tensor, faces: torch.Tensor, faces_t: torch.Ten
                                                                         ntx, nt)
         occ = torch.zeros(nb * nt, dtype=zmin.dtype, device=dev)
         occ.scatter_reduce_(0, tid[full], zmin[full], "amax")
-        vis = live & (zmax >= occ[tid] * (1.0 - 1e-6))
-        for which, edges in ((vis & full, False), (vis & ~full, True)):
-            sel = torch.nonzero(which).squeeze(1)
-            if sel.numel():
-                key, idx = _K_TILES(sel, a, b, ec, z0, za, zb, fk, tid, edges, ntx, nt, pw, plane)
-                zflat.scatter_reduce_(0, idx, key, "amax")
+        sel = torch.nonzero(live & (zmax >= occ[tid] * (1.0 - 1e-6))).squeeze(1)
+        if sel.numel():
+            key, idx = _K_TILES(sel, a, b, ec, z0, za, zb, fk, tid, ntx, nt, pw, plane)
+            zflat.scatter_reduce_(0, idx, key, "amax")
     if sgid.numel():
         cnt, lc = _K_SMALL_WIN(sbox, simg, nb)
         start = torch.cumsum(cnt, 0) - cnt

@@ -24,6 +24,7 @@ from __future__ import annotations
 import torch
 
 from .compiling import kernel
+from .raster import gather_channels, pixel_face_rows
 
 __all__ = ["flat_view", "textured_view"]
 
@@ -36,27 +37,19 @@ def _unit(x, y, z):
 
 def _pixel_normals(rows, bary, v_cam, faces):
     """Smooth unit normals per pixel (3 channels (P,)): area-weighted vertex normals (as
-    ``shading.vertex_normals``) interpolated with the barycentrics and renormalised; ``rows`` (P,) the pixels'
-    face rows (F = background, whose normal is 0)."""
-    nf = faces.shape[0]
+    ``shading.vertex_normals``) interpolated with the barycentrics and renormalised (background: 0)."""
     a, b, c = v_cam[faces[:, 0]], v_cam[faces[:, 1]], v_cam[faces[:, 2]]
     n = torch.linalg.cross(b - a, c - a)
     vn = torch.zeros_like(v_cam)
     for k in range(3):
         vn = vn.index_add(0, faces[:, k], n)
     vn = torch.stack(_unit(vn[:, 0], vn[:, 1], vn[:, 2]), 1)
-    table = torch.cat([vn[faces.reshape(-1)].reshape(nf, 9), vn.new_zeros(1, 9)])     # (F + 1, 9)
-    b0, b1, b2 = bary[:, 0], bary[:, 1], bary[:, 2]
-    ch = [table[rows, j] * b0 + table[rows, 3 + j] * b1 + table[rows, 6 + j] * b2 for j in range(3)]
-    return _unit(*ch)
+    return _unit(*gather_channels(vn[faces], rows, bary))
 
 
 def _facing(n, rows, bary, v_cam, faces):
     """Normals turned towards the camera: flipped where ``n . p > 0``, p the pixel's surface point."""
-    nf = faces.shape[0]
-    table = torch.cat([v_cam[faces.reshape(-1)].reshape(nf, 9), v_cam.new_zeros(1, 9)])
-    b0, b1, b2 = bary[:, 0], bary[:, 1], bary[:, 2]
-    p = [table[rows, j] * b0 + table[rows, 3 + j] * b1 + table[rows, 6 + j] * b2 for j in range(3)]
+    p = gather_channels(v_cam[faces], rows, bary)
     flip = (n[0] * p[0] + n[1] * p[1]) + n[2] * p[2] > 0
     return tuple(torch.where(flip, -x, x) for x in n)
 
@@ -67,53 +60,44 @@ def _rgb(color, inten, hit):
                         for c in color], 1)
 
 
-def _flat_view(face_id, bary, v_cam, faces, face_colors, face_instance, rgb: bool, normal: bool):
-    """One view's flat-shaded RGB (H, W, 3) uint8 (or None), instance ids (H, W) int32 and facing normals
-    (H, W, 3) float32 (or None)."""
-    h, w = face_id.shape
+def _flat_view(rows, bary, v_cam, faces, face_colors, face_instance):
+    """One view's flat-shaded RGB (H, W, 3) uint8, instance ids (H, W) int32 and facing normals (H, W, 3)
+    float32 (all three always: one compiled graph for every job; the normals cost ~1 ms more at 648x484).
+    ``rows`` (H * W,): ``raster.pixel_face_rows`` of the fragments, ``bary`` (H, W, 3) theirs."""
+    h, w = bary.shape[0], bary.shape[1]
     nf = faces.shape[0]
-    fid = face_id.reshape(-1)
-    hit = fid >= 0
-    rows = torch.where(hit, fid, nf)
+    hit = rows < nf
     b = bary.reshape(-1, 3)
-    seg = torch.cat([face_instance, face_instance.new_zeros(1)])[rows].view(h, w)
-    out_rgb = out_n = None
-    if rgb or normal:
-        n = _pixel_normals(rows, b, v_cam, faces)
-        if rgb:
-            inten = 0.3 + 0.7 * (n[2] * -1.0).abs()                          # shading.lambert_intensity, head light
-            fc = torch.cat([face_colors, face_colors.new_zeros(1, 3)])
-            out_rgb = _rgb([fc[rows, j] for j in range(3)], inten, hit).view(h, w, 3)
-        if normal:
-            out_n = torch.stack(_facing(n, rows, b, v_cam, faces), 1).view(h, w, 3)
-    return out_rgb, seg, out_n
+    (seg,) = gather_channels(face_instance[:, None], rows)
+    n = _pixel_normals(rows, b, v_cam, faces)
+    inten = 0.3 + 0.7 * (n[2] * -1.0).abs()                              # shading.lambert_intensity, head light
+    rgb = _rgb(gather_channels(face_colors, rows), inten, hit).view(h, w, 3)
+    return rgb, seg.view(h, w), torch.stack(_facing(n, rows, b, v_cam, faces), 1).view(h, w, 3)
 
 
-def _textured_view(face_id, bary, depth, v_cam, faces, corner_uv, material, color, deriv, texels, t_off, t_h, t_w,
-                   t_base, t_nlev, directions, intensities, ambient: float, room: bool):
+def _textured_view(rows, bary, depth, v_cam, faces, corner_uv, material, color, deriv, texels, t_off, t_h, t_w,
+                   t_base, t_nlev, directions, intensities, ambient: float, room):
     """One view's textured RGB (H, W, 3) uint8 (see the module docstring); ``deriv`` (F, 8)
     ``texture.uv_derivative_table``; the ``t_*`` arrays of the segment's ``TextureSet``; room lights
-    ``directions`` (L, 3) camera frame, ``intensities`` (L,), ``ambient`` (used with ``room``)."""
-    h, w = face_id.shape
+    ``directions`` (L, 3) camera frame, ``intensities`` (L,), ``ambient``, used where ``room`` (0-d bool
+    tensor, so one graph serves both lightings), else the head light; ``rows``, ``bary`` as :func:`_flat_view`."""
+    h, w = bary.shape[0], bary.shape[1]
     nf = faces.shape[0]
-    fid = face_id.reshape(-1)
-    hit = fid >= 0
-    rows = torch.where(hit, fid, nf)
-    f = fid.clamp(min=0)
+    hit = rows < nf
     b = bary.reshape(-1, 3)
-    b0, b1, b2 = b[:, 0], b[:, 1], b[:, 2]
     # texture.shade_albedo: which faces are textured, their UVs, level of detail, nearest-mip bilinear sample
-    cu = torch.nan_to_num(corner_uv)
     has = (material >= 0) & ~torch.isnan(corner_uv).reshape(-1, 6).any(1)
     has = has & (t_base[material.clamp(min=0)] >= 0)
-    tex = hit & has[f]
-    u = (cu[f, 0, 0] * b0 + cu[f, 1, 0] * b1) + cu[f, 2, 0] * b2
-    v = (cu[f, 0, 1] * b0 + cu[f, 1, 1] * b1) + cu[f, 2, 1] * b2
+    mat = torch.where(has, material, -1)
+    (m,) = gather_channels(mat[:, None] + 1, rows)                       # material + 1 per pixel, 0 = none
+    tex = m > 0
+    m = (m - 1).clamp(min=0)
+    u, v = gather_channels(torch.nan_to_num(corner_uv), rows, b)
+    d = gather_channels(deriv, rows)
     z = depth.reshape(-1)
-    ru, rv = u - deriv[f, 6], v - deriv[f, 7]
-    dux, dvx = (deriv[f, 0] - ru * deriv[f, 4]) * z, (deriv[f, 1] - rv * deriv[f, 4]) * z
-    duy, dvy = (deriv[f, 2] - ru * deriv[f, 5]) * z, (deriv[f, 3] - rv * deriv[f, 5]) * z
-    m = material[f].clamp(min=0)
+    ru, rv = u - d[6], v - d[7]
+    dux, dvx = (d[0] - ru * d[4]) * z, (d[1] - rv * d[4]) * z
+    duy, dvy = (d[2] - ru * d[5]) * z, (d[3] - rv * d[5]) * z
     e0 = t_base[m].clamp(min=0)
     w0, h0 = t_w[e0], t_h[e0]
     r2 = torch.maximum((dux * w0).square() + (dvx * h0).square(), (duy * w0).square() + (dvy * h0).square())
@@ -134,23 +118,20 @@ def _textured_view(face_id, bary, depth, v_cam, faces, corner_uv, material, colo
     taps = ((r0 + x0, gx * gy), (r0 + x1, fx * gy), (r1 + x0, gx * fy), (r1 + x1, fx * fy))
     words = [texels[torch.where(tex, i.to(torch.int64), 0)] for i, _ in taps]
     albedo = []
-    for ch in range(3):
+    for ch, col in enumerate(gather_channels(color, rows)):
         acc = None
         for (_, wt), word in zip(taps, words):
             term = ((word >> (8 * ch)) & 255).to(torch.float32) * wt
             acc = term if acc is None else acc + term
-        sample = torch.where(tex, acc * (1.0 / 255.0), 1.0)
-        albedo.append(torch.where(hit, color[f, ch] * sample, 0.0))
+        albedo.append(col * torch.where(tex, acc * (1.0 / 255.0), 1.0))
     # lighting (appearance.shade_appearance)
     n = _pixel_normals(rows, b, v_cam, faces)
-    if room:
-        n = _facing(n, rows, b, v_cam, faces)
-        inten = ambient
-        for k in range(directions.shape[0]):
-            inten = inten + ((n[0] * directions[k, 0] + n[1] * directions[k, 1]) + n[2] * directions[k, 2]
-                             ).clamp(min=0) * intensities[k]
-    else:
-        inten = 0.3 + 0.7 * (n[2] * -1.0).abs()
+    nf_ = _facing(n, rows, b, v_cam, faces)
+    lit = ambient
+    for k in range(directions.shape[0]):
+        lit = lit + ((nf_[0] * directions[k, 0] + nf_[1] * directions[k, 1]) + nf_[2] * directions[k, 2]
+                     ).clamp(min=0) * intensities[k]
+    inten = torch.where(room, lit, 0.3 + 0.7 * (n[2] * -1.0).abs())
     return _rgb(albedo, inten, hit).view(h, w, 3)
 
 
@@ -158,13 +139,13 @@ _K_FLAT = kernel(_flat_view)
 _K_TEXTURED = kernel(_textured_view)
 
 
-def flat_view(frags, vertices_cam, faces, face_colors, face_instance, *, rgb: bool = True, normal: bool = False):
-    """Compiled :func:`_flat_view` of unbatched fragments: (rgb (H, W, 3) uint8 or None, seg (H, W) int32,
-    facing normals (H, W, 3) float32 or None). Raises :class:`.compiling.CompileUnavailable` without a
-    compiler."""
+def flat_view(frags, vertices_cam, faces, face_colors, face_instance):
+    """Compiled :func:`_flat_view` of unbatched fragments: (rgb (H, W, 3) uint8, seg (H, W) int32, facing
+    normals (H, W, 3) float32). Raises :class:`.compiling.CompileUnavailable` without a compiler."""
     dev = frags.face_id.device
-    return _K_FLAT(frags.face_id, frags.bary, vertices_cam.to(dev, torch.float32), faces.to(dev, torch.int64),
-                   face_colors.to(dev, torch.float32), face_instance.to(dev, torch.int32), bool(rgb), bool(normal))
+    rows = pixel_face_rows(frags.face_id, faces.shape[0])
+    return _K_FLAT(rows, frags.bary, vertices_cam.to(dev, torch.float32), faces.to(dev, torch.int64),
+                   face_colors.to(dev, torch.float32), face_instance.to(dev, torch.int32))
 
 
 def textured_view(frags, vertices_cam, faces, corner_uv, material, color, deriv, textures, lights=None):
@@ -172,10 +153,12 @@ def textured_view(frags, vertices_cam, faces, corner_uv, material, color, deriv,
     ``TextureSet`` on the device, ``lights`` None (head light) or (directions (L, 3) camera frame,
     intensities (L,), ambient)."""
     dev = frags.face_id.device
-    room = lights is not None
-    dirs, inten, amb = lights if room else (torch.zeros(1, 3, device=dev), torch.zeros(1, device=dev), 0.0)
+    room = torch.tensor(lights is not None, device=dev)
+    dirs, inten, amb = lights if lights is not None else (torch.zeros(1, 3, device=dev), torch.zeros(1, device=dev),
+                                                          0.0)
     ts = textures
-    return _K_TEXTURED(frags.face_id, frags.bary, frags.depth, vertices_cam.to(dev, torch.float32),
+    rows = pixel_face_rows(frags.face_id, faces.shape[0])
+    return _K_TEXTURED(rows, frags.bary, frags.depth, vertices_cam.to(dev, torch.float32),
                        faces.to(dev, torch.int64), corner_uv, material.to(torch.int64), color, deriv, ts.texels,
                        ts.table_off, ts.table_h, ts.table_w, ts.base, ts.nlev, dirs.to(dev, torch.float32),
                        inten.to(dev, torch.float32), float(amb), room)

@@ -156,11 +156,13 @@ class SegmentRenderer:
         """The compiled path of :meth:`_images`; None (and the eager path from now on) if compiling fails."""
         from ._shading_compiled import flat_view
         from .compiling import CompileUnavailable
+        from .shading import segmentation_image
 
-        lambert = shaded and appearance is None
+        if not shaded and "normal" not in todo:                          # segmentation at most: one gather
+            return {"seg": segmentation_image(inst, frags).cpu().numpy()} if "seg" in todo else {}
         try:
-            rgb, seg_img, normal = flat_view(frags, v_cam, faces, cols, inst, rgb=lambert, normal="normal" in todo)
-            if shaded and not lambert:
+            rgb, seg_img, normal = flat_view(frags, v_cam, faces, cols, inst)
+            if shaded and appearance is not None:
                 rgb = appearance.shade(frags, v_cam, faces, self._K[name], T[:3, :3], compiled=True).permute(1, 2, 0)
         except CompileUnavailable:
             self.compiled = False
@@ -182,8 +184,8 @@ class SegmentRenderer:
             names = [n for n, _ in group]
             fr = rasterize(torch.stack([v for _, v in group]), faces, torch.stack([self._K[n] for n in names]),
                            image_size=size, compiled=True)
-            for i, n in enumerate(names):
-                out[n] = Fragments(fr.depth[i], fr.face_id[i], fr.bary[i])
+            for n, *parts in zip(names, fr.depth.unbind(0), fr.face_id.unbind(0), fr.bary.unbind(0)):
+                out[n] = Fragments(*parts)
         return out
 
     def _write_modality(self, m, path, images, frags, size, rgb_video) -> None:

@@ -29,7 +29,7 @@ from trumans_vision._checks import UsageError, check_choice, check_dtype, check_
 from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, small_classes, take
 from ._clip import clip_planes, clip_triangles
 
-__all__ = ["Fragments", "rasterize", "interpolate"]
+__all__ = ["Fragments", "rasterize", "interpolate", "pixel_face_rows", "gather_channels"]
 
 GUARD_PIXELS = float(1 << 20)  # guard band beyond the image kept after clipping: int64 edge terms < 2**59
 RESOLVE_CHUNK = 1 << 17       # pixels resolved at once in tiles shared by several faces
@@ -493,3 +493,27 @@ def interpolate(attributes: torch.Tensor, faces: torch.Tensor | None, fragments:
     out += g[:, c:2 * c] * b[:, 1:2]
     out += g[:, 2 * c:] * b[:, 2:3]
     return out.view(shape + (c,))
+
+
+def pixel_face_rows(face_id: torch.Tensor, num_faces: int) -> torch.Tensor:
+    """(P,) int64: ``face_id`` flattened, background pixels mapped to ``num_faces`` (the row of a per-face
+    table with one background row appended): the uncached, traceable form of :meth:`Fragments.face_rows`,
+    for code compiled with ``torch.compile`` (eager code uses :func:`interpolate`)."""
+    f = face_id.reshape(-1)
+    return torch.where(f >= 0, f, num_faces)
+
+
+def gather_channels(values: torch.Tensor, rows: torch.Tensor, bary: torch.Tensor | None = None) -> list[torch.Tensor]:
+    """The gather of :func:`interpolate` channel by channel, for compiled kernels (one (P,) tensor per channel:
+    the layout inductor vectorises; a (P, C) result vectorised over the small C axis ran 3.4x slower).
+
+    ``values``: per-face (F, C) values (``bary`` None: copied, any dtype) or per-face-corner (F, 3, C) values
+    interpolated with ``bary`` (P, 3) as ``b0 a0 + b1 a1 + b2 a2`` in that order (the same float operations
+    as :func:`interpolate`); ``rows`` (P,) from :func:`pixel_face_rows` (background row F: 0). Returns C
+    tensors (P,).
+    """
+    table = torch.cat([values, values.new_zeros((1,) + tuple(values.shape[1:]))])
+    if bary is None:
+        return [table[rows, c] for c in range(values.shape[-1])]
+    b0, b1, b2 = bary[:, 0], bary[:, 1], bary[:, 2]
+    return [table[rows, 0, c] * b0 + table[rows, 1, c] * b1 + table[rows, 2, c] * b2 for c in range(values.shape[-1])]
