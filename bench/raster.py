@@ -231,6 +231,15 @@ def main(argv=None) -> int:
     bv, bf, body_name = body_scene()
     rv, rf = room_scene()
     scenes = {"BODY": (bv, bf), "ROOM": (rv, rf), "BODY+ROOM": _merge([(bv, bf), (rv, rf)])}
+    if args.compile:
+        # before the EGL context: importing torch._dynamo (and triton's bundled LLVM) after Mesa's llvmpipe
+        # has loaded its LLVM segfaults
+        from trumans_vision.renderers import compiling
+
+        a = time.perf_counter()
+        if not compiling.available(device):
+            print(f"--compile: torch.compile unavailable ({compiling.disabled_reason()}); compiled = eager below")
+        print(f"torch.compile probe (import dynamo/inductor, one tiny kernel): {time.perf_counter() - a:.1f} s")
     peer = None
     if not args.no_peer:
         try:

@@ -128,6 +128,10 @@ def bench_kernels(release: Path, segment: str, every: int, repeats: int, compile
         verts = bm({k: torch.from_numpy(v) for k, v in rel.body_params(frames).items()}).vertices.numpy()
     local = frames - seg.start
     peer = o3d = None
+    if compiled:                # before the EGL context (triton's LLVM after Mesa's llvmpipe LLVM segfaults)
+        from trumans_vision.renderers import compiling
+
+        compiling.available()
     try:
         import importlib.util
 

@@ -247,11 +247,15 @@ def _resolve(zimg: torch.Tensor, table: torch.Tensor, height: int, width: int):
     tu, tv = ((x >> 4) * TILE).to(torch.float32), ((y >> 4) * TILE).to(torch.float32)
     lu, lv = (x & 15).to(torch.float32), (y & 15).to(torch.float32)
     bs = []
+    zero = torch.zeros((), dtype=torch.float32, device=dev)
     for j in (1, 2):
         cu, cv, c0 = g[3 * j - 3], g[3 * j - 2], g[3 * j - 1]
-        w_uniform = _fma(cv, lv, _fma(cu, lu, (c0 + cu * tu) + cv * tv))   # eager: per-tile forms, addcmul
-        w_mixed = _fma(cv, vf, cu * uf) + c0                               # eager: per pixel, addcmul
-        bs.append(torch.where(uni, w_uniform, w_mixed) * d)
+        # eager, one face per tile: fma(cv, lv, fma(cu, lu, (c0 + cu tu) + cv tv)) (addcmul twice);
+        # per pixel: fma(cv, v, cu u) + c0 (mul, addcmul, add). One pair of FMAs serves both:
+        # fma(cu, u, 0) == cu * u rounded once.
+        inner = _fma(cu, torch.where(uni, lu, uf), torch.where(uni, (c0 + cu * tu) + cv * tv, zero))
+        w = _fma(cv, torch.where(uni, lv, vf), inner)
+        bs.append(torch.where(uni, w, w + c0) * d)
     b0 = (g[6] - bs[0]) - bs[1]
     return d * g[6], row - 1, torch.stack([b0, bs[0], bs[1]], -1)
 
