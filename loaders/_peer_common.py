@@ -79,23 +79,37 @@ def dataset_K(K_file, scale: float = 1.0) -> np.ndarray:
 # ---------------------------------------------------------------------------------------------------
 # boxes
 # ---------------------------------------------------------------------------------------------------
+def raw_box(uv, *, pad: float = 0.0) -> np.ndarray:
+    """(4,) float64 xyxy around the finite pixel points (N, 2), grown by ``pad`` x its size on each side,
+    not clipped; NaN when there are no points (see :func:`clip_box`)."""
+    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
+    uv = uv[np.all(np.isfinite(uv), axis=1)]
+    if len(uv) == 0:
+        return np.full(4, np.nan)
+    lo, hi = uv.min(0), uv.max(0)
+    size = hi - lo
+    return np.concatenate([lo - pad * size, hi + pad * size])
+
+
+def clip_box(box, image_hw) -> np.ndarray:
+    """A :func:`raw_box` clipped to the image (float32 xyxy); the full image when it is NaN or entirely
+    outside the image."""
+    h, w = image_hw
+    b = np.asarray(box, np.float64)
+    if not np.all(np.isfinite(b)):
+        return np.array([0.0, 0.0, w, h], dtype=np.float32)
+    out = np.array([max(b[0], 0.0), max(b[1], 0.0), min(b[2], w), min(b[3], h)])
+    if out[2] <= out[0] or out[3] <= out[1]:  # entirely outside the image
+        return np.array([0.0, 0.0, w, h], dtype=np.float32)
+    return out.astype(np.float32)
+
+
 def bbox_from_points(uv, image_hw, *, pad: float = 0.0) -> np.ndarray:
     """xyxy box around pixel points (N, 2), grown by ``pad`` x its size on each side, clipped to the image.
 
     Falls back to the full image when there are no points.
     """
-    h, w = image_hw
-    uv = np.asarray(uv, dtype=np.float64).reshape(-1, 2)
-    uv = uv[np.all(np.isfinite(uv), axis=1)]
-    if len(uv) == 0:
-        return np.array([0.0, 0.0, w, h], dtype=np.float32)
-    lo, hi = uv.min(0), uv.max(0)
-    size = hi - lo
-    lo, hi = lo - pad * size, hi + pad * size
-    box = np.array([max(lo[0], 0.0), max(lo[1], 0.0), min(hi[0], w), min(hi[1], h)])
-    if box[2] <= box[0] or box[3] <= box[1]:  # entirely outside the image
-        return np.array([0.0, 0.0, w, h], dtype=np.float32)
-    return box.astype(np.float32)
+    return clip_box(raw_box(uv, pad=pad), image_hw)
 
 
 def keypoints_bbox(kp, image_hw, pad: float = 0.15) -> np.ndarray:
@@ -126,6 +140,27 @@ def pose_body(kind: str, gender: str, body: Mapping, model_path: str | None = No
     with torch.no_grad():
         out = bm(_batch(body))
     return out.vertices[0].double().numpy(), out.joints[0].double().numpy()
+
+
+def pose_bodies(kind: str, gender: str, bodies, model_path: str | None = None, chunk: int = 256) -> np.ndarray:
+    """Posed vertices (N, V, 3) float64 of N body dicts (smplx argument names), in batches of ``chunk``."""
+    bm = body_model(kind, gender, model_path)
+    keys = [k for k in (bodies[0] if len(bodies) else {}) if k not in ("body_model", "gender")]
+    out = []
+    for a in range(0, len(bodies), chunk):
+        part = bodies[a:a + chunk]
+        batch = {k: torch.as_tensor(np.stack([np.asarray(b[k], np.float64).reshape(-1) for b in part]),
+                                    dtype=torch.float32) for k in keys}
+        with torch.no_grad():
+            out.append(bm(batch).vertices.double().numpy())
+    return np.concatenate(out) if out else np.zeros((0, 0, 3))
+
+
+def model_files(kinds, genders, model_path: str | None = None) -> list[Path]:
+    """The body-model files a loader poses with (their size + mtime key its annotation index)."""
+    from trumans_vision.body import resolve_model_file
+
+    return sorted({resolve_model_file(k, g, model_path)[0] for k in kinds for g in genders})
 
 
 def body_to_camera(body: dict, T, pelvis_rest) -> dict:

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 import numpy as np
@@ -11,19 +12,19 @@ from torch.utils.data import Dataset
 
 from trumans_vision._checks import DataError, check_choice
 from trumans_vision.io import read_mask, read_rgb
-from trumans_vision.sample import make_sample
+from trumans_vision.sample import NUM_VERTICES, make_sample
 
 from ._peer_common import (
     array,
-    bbox_from_points,
+    clip_box,
     confine,
     contact_on,
     convert_body,
     dataset_K,
-    pose_body,
     project_np,
 )
 from ._repr import dataset_repr
+from .annotation_index import unpack_blocks
 
 __all__ = ["DAMON"]
 
@@ -71,7 +72,8 @@ class DAMON(Dataset):
                  extras: bool = False, npz=None):
         check_choice("split", split, tuple(FILES))
         check_choice("body_model", body_model, ("smpl", "smplx"))
-        from trumans_vision.io import safe_load_npz
+        from ._peer_common import model_files
+        from .annotation_index import AnnotationIndex
 
         self.root = Path(root)
         self.split, self.transform, self.body_model, self.extras = split, transform, body_model, extras
@@ -83,6 +85,20 @@ class DAMON(Dataset):
                                     f"off {FILES['train']} into this file, or use split='test' / npz=...")
         if not self.npz.is_file():
             raise FileNotFoundError(f"{self.npz}: DAMON annotation file not found")
+        models = model_files(("smpl", "smplx"), ("neutral",), self.model_path)
+        self._ann = AnnotationIndex.open(
+            "damon", self.root, {"npz": str(self.npz.resolve()), "body_model": body_model,
+                                 "models": [str(m) for m in models]},
+            [self.npz] + models, self._build)
+        self._blocks = self._ann.meta["body_blocks"]
+        self._images = self._ann.read("image")  # (N,) str: paths relative to root (checked when built)
+        self._names = self._ann.read("imgname")  # (N,) str: as in the file
+        self._data = self._raw() if extras else None
+
+    def _raw(self) -> dict:
+        """The checked arrays of the npz (object arrays through the restricted unpickler)."""
+        from trumans_vision.io import safe_load_npz
+
         raw = safe_load_npz(self.npz, encoding="latin1")
         w = str(self.npz)
         missing = [k for k in REQUIRED if k not in raw]
@@ -102,11 +118,46 @@ class DAMON(Dataset):
                 except (TypeError, ValueError):
                     raise DataError(f"{w}: key {key!r}: expected {n} arrays of shape {shape}") from None
             data[key] = array(v, w, key, (n, *shape)) if shape is not None else v
-        self._data = data
-        self._paths: dict[str, list] = {}
-        for key in _PATH_KEYS:
-            if key in data:
-                self._paths[key] = [self._resolve(p, f"{w}: key {key!r} [{i}]") for i, p in enumerate(data[key])]
+        self._paths = {key: [self._resolve(p, f"{w}: key {key!r} [{i}]") for i, p in enumerate(data[key])]
+                       for key in _PATH_KEYS if key in data}
+        return data
+
+    def _build(self) -> tuple[dict, dict]:
+        """Per image: camera-frame body in ``body_model``, the unclipped box of the posed SMPL vertices,
+        K, contact bits on ``body_model``, the image path relative to root."""
+        from trumans_vision.sample import BODY_SHAPES
+
+        from ._peer_common import pose_bodies, raw_box
+        from .annotation_index import pack_blocks
+
+        d = self._raw()
+        n = len(d["imgname"])
+        smpl = [{"global_orient": d["pose"][i, :3], "body_pose": d["pose"][i, 3:], "betas": d["shape"][i],
+                 "transl": d["transl"][i]} for i in range(n)]
+        verts = pose_bodies("smpl", "neutral", smpl, self.model_path)
+        K = np.stack([dataset_K(d["cam_k"][i]) for i in range(n)]) if n else np.zeros((0, 3, 3))
+        boxes = np.stack([raw_box(project_np(verts[i], K[i])) for i in range(n)]) if n else np.zeros((0, 4))
+        contact = []
+        for i in range(n):
+            if self.body_model == "smplx" and "contact_label_smplx" in d:
+                c = (d["contact_label_smplx"][i] >= 0.5).astype(np.float32)
+            else:
+                c = contact_on(d["contact_label"][i], "smpl", self.body_model, self.model_path)
+            contact.append(np.packbits(c >= 0.5))
+        bodies = smpl if self.body_model == "smpl" else [
+            convert_body(b, "smpl", self.body_model, "neutral", self.model_path) for b in smpl]
+        packed, spans = pack_blocks(bodies, tuple(BODY_SHAPES[self.body_model]))
+        root = os.path.normpath(os.path.abspath(self.root))
+        empty = [i for i, p in enumerate(self._paths["imgname"]) if p is None]
+        if empty:
+            raise DataError(f"{self.npz}: key 'imgname' [{empty[0]}]: empty image path")
+        rel = [os.path.relpath(p, root) for p in self._paths["imgname"]]
+        names = [str(x.decode() if isinstance(x, bytes) else x) for x in d["imgname"]]
+        nv = NUM_VERTICES[self.body_model]
+        return ({"body": packed, "K": K.astype(np.float32), "box": boxes,
+                 "contact": np.stack(contact) if contact else np.zeros((0, -(-nv // 8)), np.uint8),
+                 "image": np.asarray(rel, dtype=str), "imgname": np.asarray(names, dtype=str)},
+                {"body_blocks": spans, "num_vertices": nv})
 
     def _resolve(self, rel, where: str) -> Path | None:
         if rel is None or (isinstance(rel, str) and rel == ""):
@@ -122,13 +173,15 @@ class DAMON(Dataset):
         return p
 
     def __len__(self) -> int:
-        return len(self._data["imgname"])
+        return len(self._images)
 
     def image_path(self, index: int) -> Path:
-        return self._paths["imgname"][index]
+        return self.root / str(self._images[index])
 
     def objectwise_contact(self, index: int) -> dict[str, np.ndarray]:
         """Object name -> int64 vertex ids in contact with it, on ``body_model`` (empty if not annotated)."""
+        if self._data is None:
+            self._data = self._raw()
         key = "contact_label_smplx_objectwise" if self.body_model == "smplx" else "contact_label_objectwise"
         src = self._data.get(key)
         if src is not None:
@@ -147,24 +200,15 @@ class DAMON(Dataset):
         if not -len(self) <= index < len(self):
             raise IndexError(f"index {index} out of range for {len(self)} samples")
         index = index % len(self)
-        d = self._data
+        ann = self._ann
         image = read_rgb(self.image_path(index))
         hw = tuple(image.shape[1:])
-        K = dataset_K(d["cam_k"][index])
-        pose = d["pose"][index]
-        body = {"global_orient": pose[:3], "body_pose": pose[3:], "betas": d["shape"][index],
-                "transl": d["transl"][index]}
-        verts, _ = pose_body("smpl", "neutral", body, self.model_path)
-        bbox = bbox_from_points(project_np(verts, K), hw)
-        if self.body_model == "smplx" and "contact_label_smplx" in d:
-            contact = (d["contact_label_smplx"][index] >= 0.5).astype(np.float32)
-        else:
-            contact = contact_on(d["contact_label"][index], "smpl", self.body_model, self.model_path)
-        if self.body_model != "smpl":
-            body = convert_body(body, "smpl", self.body_model, "neutral", self.model_path)
+        body = unpack_blocks(ann.row("body", index), self._blocks)
         body["gender"] = "neutral"
-        rel = str(d["imgname"][index])
-        sample = make_sample(image=image, K=K, world_to_cam=np.eye(4), body=body, bbox=bbox, dataset="damon",
+        contact = np.unpackbits(ann.row("contact", index), count=int(ann.meta["num_vertices"])).astype(np.float32)
+        rel = str(self._names[index])
+        sample = make_sample(image=image, K=ann.row("K", index), world_to_cam=np.eye(4),
+                             body=body, bbox=clip_box(ann.row("box", index), hw), dataset="damon",
                              sequence=str(Path(rel).parent), frame=index, view=Path(rel).name,
                              body_model=self.body_model, contact=contact)
         if self.extras:

@@ -18,16 +18,18 @@ from ._peer_common import (
     GENDER_NAMES,
     PIXEL_OFFSET,
     array,
-    bbox_from_points,
     body_to_camera,
+    clip_box,
     convert_body,
     dataset_K,
-    keypoints_bbox,
-    pose_body,
+    model_files,
+    pose_bodies,
     project_np,
+    raw_box,
     require,
 )
 from ._repr import dataset_repr
+from .annotation_index import pack_blocks, unpack_blocks
 
 __all__ = ["PW3D", "load_sequence"]
 
@@ -107,6 +109,11 @@ class PW3D(Dataset):
     ``valid_only=True`` keeps frames with a valid camera pose and a detected 2D pose (the
     ``3dpw-official`` protocol). ``transform`` is applied to each sample dict.
 
+    The labels are computed once (camera-frame parameters in ``body_model``, unclipped boxes, keypoints,
+    valid flags) into an :class:`~trumans_vision.loaders.annotation_index.AnnotationIndex` in the cache
+    folder, keyed by the sequence pickles' and body-model files' size + mtime; a sample decodes its image
+    and reads its rows (the box is clipped to the decoded image).
+
     Example::
 
         ds = PW3D("/data/3DPW", "test", valid_only=True)
@@ -129,59 +136,103 @@ class PW3D(Dataset):
         self.files = sorted(folder.glob("*.pkl"))
         if not self.files:
             raise FileNotFoundError(f"{folder}: no 3DPW sequence pickles (*.pkl)")
-        self._seqs: list[dict] = []
-        index = []
-        for s, f in enumerate(self.files):
-            seq = load_sequence(f)  # small arrays only are kept
-            seq["name"] = f.stem
-            self._seqs.append(seq)
-            for p, act in enumerate(seq["actors"]):
-                valid = act["campose_valid"] & np.any(act["poses2d"] != 0, axis=(1, 2))
-                frames = np.nonzero(valid)[0] if valid_only else np.arange(len(valid))
-                index.extend((s, p, int(i)) for i in frames)
-        self._index = np.asarray(index, dtype=np.int64).reshape(-1, 3)
+        from .annotation_index import AnnotationIndex
+
+        models = model_files(("smpl",) + ((body_model,) if body_model != "smpl" else ()), GENDERS_3DPW,
+                             self.model_path)
+        self._ann = AnnotationIndex.open(
+            "3dpw", self.root, {"split": SPLITS[split], "body_model": body_model, "models": [str(m) for m in models]},
+            self.files + models, lambda: _build_index(self.files, body_model, self.model_path))
+        m = self._ann.meta
+        self._seq_names = list(m["sequences"])
+        self._blocks = m["body_blocks"]
+        self._genders = list(m["genders"])
+        table = self._ann.read("sample")  # (N, 3) int64: sequence, actor, frame
+        flags = self._ann.read("flags")  # (N, 2) bool: campose_valid, has_keypoints2d
+        keep = np.flatnonzero(flags.all(1)) if valid_only else np.arange(len(table))
+        self._rows = keep.astype(np.int64)
+        self._index = table[keep]
+        self._acts = collections.Counter(int(x) for x in m["actors_per_sequence"])
 
     def __len__(self) -> int:
         return len(self._index)
 
     def image_path(self, index: int) -> Path:
         s, _, i = self._index[index]
-        return self.root / "imageFiles" / self._seqs[s]["name"] / f"image_{int(i):05d}.jpg"
+        return self.root / "imageFiles" / self._seq_names[int(s)] / f"image_{int(i):05d}.jpg"
 
     def __getitem__(self, index: int) -> dict:
         if not -len(self) <= index < len(self):
             raise IndexError(f"index {index} out of range for {len(self)} samples")
         s, p, i = (int(x) for x in self._index[index])
-        seq, act = self._seqs[s], self._seqs[s]["actors"][p]
+        r = int(self._rows[index])
         image = read_rgb(self.image_path(index))
         hw = tuple(image.shape[1:])
-        K = dataset_K(seq["cam_intrinsics"])
-        T = seq["cam_poses"][i]
-        gender = act["gender"]
-        world = {"global_orient": act["poses"][i, :3], "body_pose": act["poses"][i, 3:], "betas": act["betas"],
-                 "transl": act["trans"][i]}
-        body = body_to_camera(world, T, rest_pelvis("smpl", gender, act["betas"], self.model_path))
-        kp = act["poses2d"][i].T.copy()  # (18, 3)
-        has_kp = bool(np.any(kp != 0))
-        kp[:, :2] = np.where(kp[:, 2:3] > 0, kp[:, :2] + PIXEL_OFFSET, kp[:, :2])
-        valid_cam = bool(act["campose_valid"][i])
-        if valid_cam:
-            verts, _ = pose_body("smpl", gender, body, self.model_path)
-            bbox = bbox_from_points(project_np(verts, K), hw)
-        else:
-            bbox = keypoints_bbox(kp, hw) if has_kp else bbox_from_points([], hw)
-        if self.body_model != "smpl":
-            body = convert_body(body, "smpl", self.body_model, gender, self.model_path)
-        body["gender"] = gender
-        sample = make_sample(image=image, K=K, world_to_cam=T, body=body, bbox=bbox, dataset="3dpw",
-                             sequence=seq["name"], frame=i, view=f"actor{p}", body_model=self.body_model,
+        ann = self._ann
+        body = unpack_blocks(ann.row("body", r), self._blocks)
+        body["gender"] = self._genders[int(ann.row("gender", r))]
+        valid_cam, has_kp = (bool(x) for x in ann.row("flags", r))
+        kp = ann.row("keypoints2d", r)
+        sample = make_sample(image=image, K=ann.row("K", r), world_to_cam=ann.row("world_to_cam", r), body=body,
+                             bbox=clip_box(ann.row("box", r), hw), dataset="3dpw", sequence=self._seq_names[s],
+                             frame=i, view=f"actor{p}", body_model=self.body_model,
                              keypoints2d=kp if has_kp else None)
         if not valid_cam:
             sample["has_body"] = torch.tensor(False)
         return self.transform(sample) if self.transform is not None else sample
 
     def __repr__(self) -> str:
-        n_seq = len(self.files)
-        acts = collections.Counter(len(s["actors"]) for s in self._seqs)
-        return dataset_repr(self, sequences=n_seq, actors_per_sequence=dict(acts), body_model=self.body_model,
-                            valid_only=self.valid_only)
+        return dataset_repr(self, sequences=len(self.files), actors_per_sequence=dict(self._acts),
+                            body_model=self.body_model, valid_only=self.valid_only)
+
+
+GENDERS_3DPW = ("male", "female")
+
+
+def _build_index(files, body_model: str, model_path: str | None) -> tuple[dict, dict]:
+    """Every (sequence, actor, frame) of ``files``: camera-frame body in ``body_model`` (posed in batches for
+    the unclipped vertex box), keypoints (+ 0.5 px), K, world_to_cam, flags."""
+    seqs, table, flags, bodies, genders, Ks, Ts, kps, boxes, acts = [], [], [], [], [], [], [], [], [], []
+    for s, f in enumerate(files):
+        seq = load_sequence(f)
+        seqs.append(Path(f).stem)
+        acts.append(len(seq["actors"]))
+        K = dataset_K(seq["cam_intrinsics"])
+        for p, act in enumerate(seq["actors"]):
+            gender = act["gender"]
+            n = len(act["campose_valid"])
+            j0 = rest_pelvis("smpl", gender, act["betas"], model_path)
+            cam = [body_to_camera({"global_orient": act["poses"][i, :3], "body_pose": act["poses"][i, 3:],
+                                   "betas": act["betas"], "transl": act["trans"][i]}, seq["cam_poses"][i], j0)
+                   for i in range(n)]
+            verts = pose_bodies("smpl", gender, cam, model_path)
+            for i in range(n):
+                kp = act["poses2d"][i].T.copy()  # (18, 3)
+                has_kp = bool(np.any(kp != 0))
+                kp[:, :2] = np.where(kp[:, 2:3] > 0, kp[:, :2] + PIXEL_OFFSET, kp[:, :2])
+                valid_cam = bool(act["campose_valid"][i])
+                if valid_cam:
+                    box = raw_box(project_np(verts[i], K))
+                else:
+                    box = raw_box(kp[kp[:, 2] > 0, :2], pad=0.15) if has_kp else np.full(4, np.nan)
+                body = cam[i]
+                if body_model != "smpl":
+                    body = convert_body(body, "smpl", body_model, gender, model_path)
+                table.append((s, p, i))
+                flags.append((valid_cam, has_kp))
+                bodies.append(body)
+                genders.append(GENDERS_3DPW.index(gender))
+                Ks.append(K)
+                Ts.append(seq["cam_poses"][i])
+                kps.append(kp)
+                boxes.append(box)
+    from trumans_vision.sample import BODY_SHAPES
+
+    body, spans = pack_blocks(bodies, tuple(BODY_SHAPES[body_model]))
+    arrays = {"sample": np.asarray(table, np.int64).reshape(-1, 3), "flags": np.asarray(flags, bool).reshape(-1, 2),
+              "body": body, "gender": np.asarray(genders, np.int8), "K": np.asarray(Ks, np.float32).reshape(-1, 3, 3),
+              "world_to_cam": np.asarray(Ts, np.float32).reshape(-1, 4, 4),
+              "keypoints2d": np.asarray(kps, np.float32).reshape(-1, 18, 3),
+              "box": np.asarray(boxes, np.float64).reshape(-1, 4)}
+    return arrays, {"sequences": seqs, "body_blocks": spans, "genders": list(GENDERS_3DPW),
+                    "actors_per_sequence": acts}

@@ -28,12 +28,14 @@ import functools
 import math
 from collections.abc import Callable, Sequence
 
+import numpy as np
 import torch
 
-from trumans_vision._checks import UsageError
+from trumans_vision._checks import UsageError, check_choice
 
 __all__ = [
-    "COCO18_FLIP", "hflip", "flip_body", "crop_resize", "crop_box", "color_jitter",
+    "COCO18_FLIP", "hflip", "flip_body", "crop_resize", "crop_resize_cv2", "crop_resize_batch", "crop_box",
+    "color_jitter",
     "RandomHorizontalFlip", "CropAroundBox", "Resize", "ColorJitter", "Compose",
 ]
 
@@ -262,13 +264,130 @@ def _whole_image_box(hw, size) -> torch.Tensor:
     return torch.tensor([w / 2 - half_w, h / 2 - half_h, w / 2 + half_w, h / 2 + half_h])
 
 
-@_batched
-def crop_resize(sample: dict, box: torch.Tensor, size: tuple[int, int], *, antialias: bool = True) -> dict:
-    """Crop ``box`` (B, 4) xyxy (continuous pixels, may leave the image: zero padding) and resize to
-    ``size`` = (H, W). Image bilinear (Gaussian pre-blur when shrinking by more than 2x); depth,
-    segmentation and ``extra`` masks nearest; ``K``, ``bbox`` and keypoints follow exactly
-    (``u' = (u - x0) * W / (x1 - x0)``); 3D labels are unchanged.
+def crop_resize(sample: dict, box, size: tuple[int, int], *, antialias: bool = True,
+                depth_mode: str = "nearest") -> dict:
+    """Crop ``box`` xyxy (continuous pixels, may leave the image: zero padding) and resize to ``size`` =
+    (H, W). Image bilinear (shrinking by more than 2x is anti-aliased first); depth nearest (or bilinear
+    with ``depth_mode="linear"``), segmentation and ``extra`` masks nearest; ``K``, ``bbox`` and keypoints
+    follow exactly (``u' = (u - x0) * W / (x1 - x0)``); 3D labels are unchanged.
+
+    A single sample on the CPU (``image`` (3, H, W)) is cropped with OpenCV's ``warpAffine`` on the uint8
+    image (:func:`crop_resize_cv2`, what a DataLoader worker should pay); a batch (B, 3, H, W), or a sample
+    on another device, with kornia (:func:`crop_resize_batch`). The two agree to one grey level where
+    they interpolate (OpenCV weighs in 1/32 steps) and exactly in K, boxes and keypoints (float32 rounding).
     """
+    check_choice("depth_mode", depth_mode, ("nearest", "linear"))
+    img = sample["image"]
+    if img.ndim == 3 and img.device.type == "cpu":
+        return crop_resize_cv2(sample, box, size, antialias=antialias, depth_mode=depth_mode)
+    return crop_resize_batch(sample, box, size, antialias=antialias, depth_mode=depth_mode)
+
+
+def _warp(a: np.ndarray, A: np.ndarray, size: tuple[int, int], flags: int) -> np.ndarray:
+    import cv2
+
+    return cv2.warpAffine(a, A, (int(size[1]), int(size[0])), flags=flags, borderMode=cv2.BORDER_CONSTANT,
+                          borderValue=0)
+
+
+def _area_prefilter(img: np.ndarray, A: np.ndarray, box: np.ndarray, factor: int) -> tuple[np.ndarray, np.ndarray]:
+    """Shrink the part of ``img`` (H, W[, C]) under ``box`` by the integer ``factor`` with ``cv2.INTER_AREA``
+    (the mean of each factor x factor block, zero outside the image) and return it with the map ``A``
+    (pixel-index coordinates, 2 x 3) rewritten for it."""
+    import cv2
+
+    h, w = img.shape[:2]
+    f = int(factor)
+    x0 = int(np.floor(box[0])) - f
+    y0 = int(np.floor(box[1])) - f
+    x1 = int(np.ceil(box[2])) + f
+    y1 = int(np.ceil(box[3])) + f
+    x1 += (-(x1 - x0)) % f  # whole blocks
+    y1 += (-(y1 - y0)) % f
+    cx0, cy0, cx1, cy1 = max(x0, 0), max(y0, 0), min(x1, w), min(y1, h)
+    if cx1 <= cx0 or cy1 <= cy0:
+        return np.zeros((1, 1) + img.shape[2:], img.dtype), np.array([[0.0, 0.0, -1e6], [0.0, 0.0, -1e6]])
+    roi = img[cy0:cy1, cx0:cx1]
+    if (cx0, cy0, cx1, cy1) != (x0, y0, x1, y1):  # zeros outside the image, as the warp's border
+        roi = cv2.copyMakeBorder(np.ascontiguousarray(roi), cy0 - y0, y1 - cy1, cx0 - x0, x1 - cx1,
+                                 cv2.BORDER_CONSTANT, value=0)
+    small = cv2.resize(np.ascontiguousarray(roi), ((x1 - x0) // f, (y1 - y0) // f), interpolation=cv2.INTER_AREA)
+    # block d covers source pixels x0 + f d .. x0 + f d + f - 1: its centre is source index x0 + f d + (f - 1) / 2
+    B = A.copy()
+    B[:, :2] = A[:, :2] * f
+    B[:, 2] = A[:, 2] + A[:, 0:2] @ np.array([x0 + (f - 1) / 2, y0 + (f - 1) / 2])
+    return small, B
+
+
+def crop_resize_cv2(sample: dict, box, size: tuple[int, int], *, antialias: bool = True,
+                    depth_mode: str = "nearest") -> dict:
+    """:func:`crop_resize` of one CPU sample with ``cv2.warpAffine``: the uint8 (H, W, 3) image bilinear,
+    depth nearest / bilinear, segmentation (as float32: ids below 2**24 are exact) and ``*_mask`` extras
+    nearest. Absent depth / segmentation (``has_*`` False) are not warped: zeros of the output size.
+    Shrinking by more than 2x first averages blocks of ``floor(1 / scale)`` pixels (``cv2.INTER_AREA``),
+    then warps what remains (scale in (0.5, 1]): a box pre-filter, where the batched path blurs."""
+    import cv2
+
+    out_h, out_w = int(size[0]), int(size[1])
+    b = np.asarray(box.detach().cpu() if isinstance(box, torch.Tensor) else box, np.float32).reshape(4)
+    sx = np.float32(out_w) / (b[2] - b[0])
+    sy = np.float32(out_h) / (b[3] - b[1])
+    A = np.array([[sx, 0.0, (np.float32(0.5) - b[0]) * sx - np.float32(0.5)],
+                  [0.0, sy, (np.float32(0.5) - b[1]) * sy - np.float32(0.5)]], np.float64)
+    img = sample["image"].permute(1, 2, 0).numpy()  # HWC; no copy when the loader kept OpenCV's layout
+    if not img.flags.c_contiguous:
+        img = np.ascontiguousarray(img)
+    src, Ai = img, A
+    shrink = float(min(sx, sy))
+    if antialias and shrink < 0.5:
+        src, Ai = _area_prefilter(img, A, b.astype(np.float64), int(np.floor(1.0 / shrink)))
+    out = dict(sample)
+    out["image"] = torch.from_numpy(_warp(src, Ai, (out_h, out_w), cv2.INTER_LINEAR)).permute(2, 0, 1)
+    if bool(sample.get("has_depth", True)):
+        d = np.ascontiguousarray(sample["depth"][0].numpy(), np.float32)
+        flag = cv2.INTER_LINEAR if depth_mode == "linear" else cv2.INTER_NEAREST
+        out["depth"] = torch.from_numpy(_warp(d, A, (out_h, out_w), flag))[None]
+    else:
+        out["depth"] = torch.zeros(1, out_h, out_w)
+    if bool(sample.get("has_segmentation", True)):
+        sg = sample["segmentation"].numpy().astype(np.float32)
+        out["segmentation"] = torch.from_numpy(_warp(sg, A, (out_h, out_w), cv2.INTER_NEAREST).astype(np.int32))
+    else:
+        out["segmentation"] = torch.zeros(out_h, out_w, dtype=torch.int32)
+    extra = sample.get("extra")
+    masks = [k for k, v in extra.items() if k.endswith("_mask") and isinstance(v, torch.Tensor) and v.ndim == 2] \
+        if isinstance(extra, dict) else []
+    if masks:
+        out["extra"] = dict(sample["extra"])
+        for k in masks:
+            m = sample["extra"][k]
+            w = _warp(m.numpy().astype(np.float32), A, (out_h, out_w), cv2.INTER_NEAREST)
+            out["extra"][k] = torch.from_numpy(np.rint(w)).to(m.dtype)
+    K = sample["K"].numpy().astype(np.float32)
+    S = np.array([[sx, 0.0, -b[0] * sx], [0.0, sy, -b[1] * sy], [0.0, 0.0, 1.0]], np.float32)
+    out["K"] = torch.from_numpy(S @ K).to(sample["K"].dtype)
+    kp = sample["keypoints2d"].numpy().copy()
+    seen = kp[:, 2] > 0
+    kp[seen, 0] = (kp[seen, 0] - b[0]) * sx
+    kp[seen, 1] = (kp[seen, 1] - b[1]) * sy
+    out["keypoints2d"] = torch.from_numpy(kp)
+    bb = sample["bbox"].numpy().astype(np.float32)
+    nb = np.array([(bb[0] - b[0]) * sx, (bb[1] - b[1]) * sy, (bb[2] - b[0]) * sx, (bb[3] - b[1]) * sy], np.float32)
+    nb = np.minimum(np.maximum(nb, 0), np.array([out_w, out_h, out_w, out_h], np.float32))
+    had = bool(sample["has_bbox"]) if "has_bbox" in sample else bool(bb[2] > bb[0] and bb[3] > bb[1])
+    has = had and bool(nb[2] > nb[0]) and bool(nb[3] > nb[1])  # a box cropped away is no box
+    out["bbox"] = torch.from_numpy(nb) if has else torch.zeros(4)
+    if "has_bbox" in sample:
+        out["has_bbox"] = torch.tensor(has)
+    return out
+
+
+@_batched
+def crop_resize_batch(sample: dict, box: torch.Tensor, size: tuple[int, int], *, antialias: bool = True,
+                      depth_mode: str = "nearest") -> dict:
+    """:func:`crop_resize` of a batch (B, 3, H, W) on any device, with kornia ``warp_affine`` (a single
+    sample is run as a batch of one). Shrinking by more than 2x pre-blurs the image with a Gaussian
+    (sigma ``0.5 / scale - 0.5``)."""
     from kornia.filters import gaussian_blur2d
     from kornia.geometry.transform import warp_affine
 
@@ -292,8 +411,8 @@ def crop_resize(sample: dict, box: torch.Tensor, size: tuple[int, int], *, antia
     out = dict(sample)
     out["image"] = warp_affine(x, A, (out_h, out_w), mode="bilinear", padding_mode="zeros",
                                align_corners=True).round().clamp(0, 255).to(torch.uint8)
-    out["depth"] = warp_affine(sample["depth"].float(), A, (out_h, out_w), mode="nearest",
-                               align_corners=True)
+    out["depth"] = warp_affine(sample["depth"].float(), A, (out_h, out_w),
+                               mode="bilinear" if depth_mode == "linear" else "nearest", align_corners=True)
     out["segmentation"] = warp_affine(sample["segmentation"].float().unsqueeze(1), A, (out_h, out_w),
                                       mode="nearest", align_corners=True)[:, 0].round().to(torch.int32)
     if _extra_masks(sample):

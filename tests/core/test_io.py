@@ -221,7 +221,8 @@ def test_read_rgb_is_rgb_and_errors_name_the_file(tmp_path):
     bgr[..., 0] = 200  # blue in OpenCV's order
     cv2.imwrite(str(tmp_path / "b.png"), bgr)
     img = read_rgb(tmp_path / "b.png")
-    assert img.dtype == torch.uint8 and tuple(img.shape) == (3, 4, 5) and img.is_contiguous()
+    assert img.dtype == torch.uint8 and tuple(img.shape) == (3, 4, 5)
+    assert img.permute(1, 2, 0).is_contiguous()  # a CHW view of OpenCV's HWC array: no copy per sample
     assert img[2].min() == 200 and img[0].max() == 0  # blue lands in channel 2 of RGB, not channel 0
     assert read_mask(tmp_path / "b.png").shape == (4, 5)
     with pytest.raises(FileNotFoundError, match="nope.jpg: image not found"):

@@ -165,7 +165,5 @@ def test_missing_body_key_names_file_and_key(rich, tmp_path):
     del d["transl"]
     with open(pkl, "wb") as f:
         pickle.dump(d, f, protocol=2)
-    ds = RICH(copy, "train", cameras=[0])
-    idx = [i for i in range(len(ds)) if "Gym" in str(ds.image_path(i)) and "00000_" in ds.image_path(i).name]
-    with pytest.raises(DataError, match=r"010\.pkl: missing key 'transl'"):
-        ds[idx[0]]
+    with pytest.raises(DataError, match=r"010\.pkl: missing key 'transl'"):  # found when the index is built
+        RICH(copy, "train", cameras=[0])

@@ -191,8 +191,8 @@ def test_batched_flip_equals_per_sample(samples):
     # crop + resize batched == per sample
     box = crop_box(batch["bbox"], (48, 48), 1.3)
     cb = crop_resize(batch, box, (48, 48))
-    c1 = crop_resize(s, box[0], (48, 48))
-    assert torch.equal(cb["image"][0], c1["image"]) and torch.allclose(cb["K"][0], c1["K"])
+    c1 = crop_resize(s, box[0], (48, 48))  # OpenCV per sample, kornia batched: within one grey level
+    assert (cb["image"][0].int() - c1["image"].int()).abs().max() <= 1 and torch.allclose(cb["K"][0], c1["K"])
 
 
 def test_composed_pipeline_on_a_sample_and_a_batch(samples):
@@ -269,7 +269,8 @@ def test_crop_around_box_without_a_box_resizes_the_whole_image():
     batch = default_collate([s, none])
     bout = CropAroundBox((40, 60))(batch)
     assert torch.equal(bout["image"][1], s["image"]) and bout["has_bbox"].tolist() == [True, False]
-    assert torch.equal(bout["image"][0], CropAroundBox((40, 60))(s)["image"])
+    one = CropAroundBox((40, 60))(s)  # per sample: OpenCV; the batch: kornia (within one grey level)
+    assert (bout["image"][0].int() - one["image"].int()).abs().max() <= 1
     assert bout["bbox"][1].eq(0).all() and (bout["bbox"][0] > 0).any()
     flipped = hflip(none)
     assert flipped["bbox"].eq(0).all() and not flipped["has_bbox"]
