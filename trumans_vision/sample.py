@@ -2,8 +2,10 @@
 
 A sample is a plain ``dict`` that the default ``torch.utils.data.default_collate`` batches. Every key
 below is always present so datasets that lack a label still batch with ones that have it: a missing
-label is zeros of the right shape and its ``has_*`` flag is ``False``. Arrays must come in their exact
-shape (a (3, 18) keypoint array or a (9,) ``K`` is refused, never reshaped).
+label is zeros of the right shape and its ``has_*`` flag is ``False`` (an absent ``depth`` /
+``segmentation`` map is a read-only expanded view of one zero: a 1080 x 1920 sample without them
+allocates nothing). Arrays must come in their exact shape (a (3, 18) keypoint array or a (9,) ``K`` is
+refused, never reshaped).
 
 Optional keys (:data:`OPTIONAL`: ``normal`` (3, H, W) float32 camera-frame unit normals from
 TrumansFrames when asked for, ``extra`` (dict) from DAMON with ``extras=True``) are too large or too
@@ -123,8 +125,9 @@ def make_sample(
     has_box = bool(box[2] > box[0]) and bool(box[3] > box[1])
     sample = {
         "image": image,
-        "depth": torch.zeros(1, h, w) if depth is None else _f32(depth, (1, h, w), "depth"),
-        "segmentation": torch.zeros(h, w, dtype=torch.int32)
+        # absent maps: zeros as an expanded view of one element (no H x W allocation per sample; read-only)
+        "depth": torch.zeros(()).expand(1, h, w) if depth is None else _f32(depth, (1, h, w), "depth"),
+        "segmentation": torch.zeros((), dtype=torch.int32).expand(h, w)
         if segmentation is None
         else torch.as_tensor(segmentation).to(torch.int32),
         "K": _f32(K, (3, 3), "K"),

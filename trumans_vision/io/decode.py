@@ -30,7 +30,7 @@ def _imdecode(data: bytes, flags: int, what: str, name: str) -> np.ndarray:
 def decode_rgb(data: bytes, name: str = "<bytes>") -> torch.Tensor:
     """JPEG/PNG bytes -> (3, H, W) uint8 RGB, a view of the decoded (H, W, 3) array (as ``read_rgb``)."""
     img = _imdecode(data, cv2.IMREAD_COLOR, "image", name)
-    return torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB, dst=img)).permute(2, 0, 1)
+    return torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)).permute(2, 0, 1)
 
 
 def decode_png16(data: bytes, name: str = "<bytes>") -> np.ndarray:

@@ -111,11 +111,13 @@ def read_png16(path: str | Path) -> np.ndarray:
 
 
 def read_rgb(path: str | Path) -> torch.Tensor:
-    """Read an image file (JPG/PNG/BMP) as (3, H, W) uint8 RGB (converted from OpenCV's BGR once, here, in
-    place): a view of the decoded (H, W, 3) array, not a copy (``.permute(1, 2, 0).numpy()`` gives the HWC
-    array back for OpenCV; call ``.contiguous()`` where CHW memory is needed)."""
+    """Read an image file (JPG/PNG/BMP) as (3, H, W) uint8 RGB (converted from OpenCV's BGR once, here): a
+    CHW view of the (H, W, 3) RGB array, not a second copy (``.permute(1, 2, 0).numpy()`` gives the HWC
+    array back for OpenCV; call ``.contiguous()`` where CHW memory is needed). The conversion is not done
+    in place on purpose: freeing the decoder's buffer at once keeps the allocator reusing its pages (in
+    place, every sample page-faulted its image anew: 2x the decode time at 1080 x 1920)."""
     img = _imread(path, cv2.IMREAD_COLOR, "image")
-    return torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB, dst=img)).permute(2, 0, 1)
+    return torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)).permute(2, 0, 1)
 
 
 def read_mask(path: str | Path) -> np.ndarray:
