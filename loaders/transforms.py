@@ -340,7 +340,7 @@ def crop_resize_cv2(sample: dict, box, size: tuple[int, int], *, antialias: bool
     src, Ai = img, A
     shrink = float(min(sx, sy))
     if antialias and shrink < 0.5:
-        src, Ai = _area_prefilter(img, A, b.astype(np.float64), int(np.floor(1.0 / shrink)))
+        src, Ai = _area_prefilter(img, A, b.astype(np.float64), int(np.floor(1.0 / shrink + 1e-4)))
     out = dict(sample)
     out["image"] = torch.from_numpy(_warp(src, Ai, (out_h, out_w), cv2.INTER_LINEAR)).permute(2, 0, 1)
     if bool(sample.get("has_depth", True)):

@@ -280,3 +280,76 @@ def _args(s):
     return dict(image=s["image"], K=s["K"], world_to_cam=s["world_to_cam"], body=None, bbox=s["bbox"],
                 dataset="synthetic", sequence="s", frame=0, body_model="smpl", depth=s["depth"],
                 segmentation=s["segmentation"], keypoints2d=s["keypoints2d"], contact=s["contact"])
+
+
+# ---------------------------------------------------------------------------------------------------
+# the per-sample OpenCV crop against independent numpy references
+# ---------------------------------------------------------------------------------------------------
+def _source_index(box, size):
+    """Source pixel-index coordinates (H', W', 2) of each output pixel of a crop of ``box`` to ``size``
+    (output pixel centre q + 0.5 maps to x0 + (q + 0.5) (x1 - x0) / W)."""
+    (x0, y0, x1, y1), (h, w) = [float(v) for v in box], size
+    qx, qy = np.meshgrid(np.arange(w) + 0.5, np.arange(h) + 0.5)
+    return np.stack([x0 + qx * (x1 - x0) / w - 0.5, y0 + qy * (y1 - y0) / h - 0.5], -1)
+
+
+def _bilinear_ref(img, p):
+    """Bilinear samples (float) of ``img`` (H, W, C) at index coordinates ``p`` (..., 2), zero outside."""
+    h, w = img.shape[:2]
+    x, y = p[..., 0], p[..., 1]
+    xf, yf = np.floor(x).astype(int), np.floor(y).astype(int)
+    out = np.zeros(p.shape[:-1] + img.shape[2:])
+    for dx in (0, 1):
+        for dy in (0, 1):
+            xi, yi = xf + dx, yf + dy
+            wgt = (1 - np.abs(x - xi)) * (1 - np.abs(y - yi))
+            ok = (xi >= 0) & (xi < w) & (yi >= 0) & (yi < h)
+            v = np.zeros(out.shape)
+            v[ok] = img[yi[ok], xi[ok]]
+            out += (wgt * ok)[..., None] * v if img.ndim == 3 else wgt * ok * v
+    return out
+
+
+def test_cv2_crop_matches_numpy_bilinear_and_nearest_references():
+    s = _synthetic(40, 60, seed=4)
+    box = torch.tensor([7.3, 3.1, 41.9, 30.2])
+    size = (36, 48)
+    out = crop_resize(s, box, size)
+    validate_sample(out)
+    p = _source_index(box, size)
+    ref = _bilinear_ref(s["image"].permute(1, 2, 0).numpy().astype(np.float64), p)
+    assert np.abs(out["image"].permute(1, 2, 0).numpy() - np.rint(ref)).max() <= 1  # OpenCV weighs in 1/32
+    # nearest: the source pixel whose centre is nearest (away from exact ties), zero outside the image
+    r = np.floor(p + 0.5).astype(int)
+    tie = (np.abs(p - np.floor(p) - 0.5) < 0.01).any(-1)
+    inside = (r[..., 0] >= 0) & (r[..., 0] < 60) & (r[..., 1] >= 0) & (r[..., 1] < 40)
+    seg = np.where(inside, s["segmentation"].numpy()[r[..., 1].clip(0, 39), r[..., 0].clip(0, 59)], 0)
+    dep = np.where(inside, s["depth"][0].numpy()[r[..., 1].clip(0, 39), r[..., 0].clip(0, 59)], 0)
+    assert (out["segmentation"].numpy() == seg)[~tie].all() and out["segmentation"].dtype == torch.int32
+    assert (out["depth"][0].numpy() == dep)[~tie].all()
+    lin = crop_resize(s, box, size, depth_mode="linear")["depth"][0].numpy()
+    assert np.abs(lin - _bilinear_ref(s["depth"][0].numpy().astype(np.float64), p)).max() < 1e-4
+
+
+def test_cv2_crop_shrinking_averages_blocks_and_keeps_keypoints_on_the_pixels():
+    g = np.random.default_rng(0)
+    img = g.integers(0, 256, (300, 400, 3), dtype=np.uint8)
+    s = make_sample(image=torch.from_numpy(img).permute(2, 0, 1), K=torch.eye(3), world_to_cam=torch.eye(4),
+                    body=None, bbox=torch.tensor([20.0, 10.0, 220.0, 160.0]), dataset="x", sequence="s", frame=0)
+    out = crop_resize(s, torch.tensor([20.0, 10.0, 220.0, 160.0]), (30, 40))  # 5x smaller: blocks of 5 x 5
+    blocks = img[10:160, 20:220].reshape(30, 5, 40, 5, 3).astype(np.float64).mean((1, 3))
+    assert np.abs(out["image"].permute(1, 2, 0).numpy() - blocks).max() <= 1
+    assert not bool(out["has_depth"]) and out["depth"].shape == (1, 30, 40) and out["depth"].eq(0).all()
+    # a bright dot at a keypoint lands on the keypoint's new position at a non-integer shrink (3.3x)
+    dot = np.zeros((300, 400, 3), np.uint8)
+    dot[118:127, 250:259] = 250  # centre (254.5, 122.5) in continuous pixels
+    kp = torch.zeros(18, 3)
+    kp[0] = torch.tensor([254.5, 122.5, 1.0])
+    s2 = make_sample(image=torch.from_numpy(dot).permute(2, 0, 1), K=torch.eye(3), world_to_cam=torch.eye(4),
+                     body=None, bbox=torch.tensor([150.0, 40.0, 350.0, 240.0]), dataset="x", sequence="s", frame=0,
+                     keypoints2d=kp)
+    box = torch.tensor([131.0, 21.0, 368.6, 258.6])
+    o2 = crop_resize(s2, box, (72, 72))
+    got = marker_centroid(o2["image"], o2["keypoints2d"][0, :2].numpy(), radius=4, thresh=5.0)
+    assert np.abs(got - o2["keypoints2d"][0, :2].numpy()).max() < 0.15
+    assert torch.allclose(o2["keypoints2d"][0, :2], (kp[0, :2] - box[:2]) * 72 / (box[2:] - box[:2]))
