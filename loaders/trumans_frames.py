@@ -51,7 +51,9 @@ Example::
 
 from __future__ import annotations
 
+import warnings
 import zlib
+from collections import OrderedDict
 from collections.abc import Callable, Sequence
 from pathlib import Path
 
@@ -60,10 +62,16 @@ import torch
 from torch.utils.data import Dataset
 
 from trumans_vision._checks import DataError, UsageError, check_choice
+from trumans_vision.rendered_format import ANNOTATIONS_VERSION, MODALITIES, SMPLX_BLOCKS
 
-from .trumans_store import SMPLX_BLOCKS, FileSource, FrameIndex, Row, open_source, slim_manifest
+from .trumans_store import FileSource, FrameIndex, Row, open_source, slim_manifest
 
-__all__ = ["TrumansFrames"]
+__all__ = ["TrumansFrames", "StaleRenderWarning"]
+
+
+class StaleRenderWarning(UserWarning):
+    """A rendered folder made before a row the loader reads was stored: it is computed per sample, slower;
+    ``trumans-vision migrate`` adds it."""
 
 SPLITS = ("all", "train", "val")
 
@@ -85,23 +93,28 @@ class TrumansFrames(Dataset):
         body_model: ``"smplx"`` (native) or ``"smpl"`` (approximate, see the module docstring).
         model_path: folder of licensed body-model files (default: the mannequins).
         views: view names to serve (``follow``, ``ego``, ``orbit_0`` ...); all must be rendered.
-        modalities: subset of the rendered modalities; ``rgb`` is always read (it is the image).
+        modalities: subset of the rendered modalities; only their files are decoded. ``image`` is always
+            given: the rendered rgb, or for a render without rgb (``--modalities depth,seg``) the follow
+            view's frame of the source release's video (see :meth:`image`).
         segments: optional list of segment names to keep.
         contact_threshold: re-threshold the stored signed distances (m, below the stored clamp);
             None uses the stored labels.
         bbox: ``"auto"`` / ``"segmentation"``: box of the visible human pixels when segmentation was
             rendered (no box, ``has_bbox`` False, when the person is not visible, e.g. in most ego
             frames), else of the projected vertices; ``"vertices"``: always the projected posed vertices.
-        keypoints: give ``keypoints2d`` (poses the body model per sample).
+        keypoints: give ``keypoints2d`` (read from the stored rows).
         transfer_contact: allow contact labels rendered on the mannequin to be moved onto the body
             model of ``model_path`` (else a different model is refused).
+        release: the source TRUMANS release (default: the manifest's ``source_release``); only read for
+            the image of a render without rgb.
     """
 
     def __init__(self, root: str | Path, split: str | None = "all", *, transform: Callable | None = None,
                  body_model: str = "smplx", model_path: str | Path | None = None,
                  views: Sequence[str] = ("follow",), modalities: Sequence[str] = ("rgb", "depth", "seg"),
                  segments: Sequence[str] | None = None, contact_threshold: float | None = None,
-                 bbox: str = "auto", keypoints: bool = True, transfer_contact: bool = False):
+                 bbox: str = "auto", keypoints: bool = True, transfer_contact: bool = False,
+                 release: str | Path | None = None):
         self.root = Path(root)
         self.model_path = None if model_path is None else str(model_path)
         man, self._source = open_source(self.root)
@@ -117,8 +130,10 @@ class TrumansFrames(Dataset):
             check_choice("views", v, man["views"])
         mods = tuple(dict.fromkeys(("rgb",) + tuple(modalities)))
         for m in mods:
-            check_choice("modalities", m, man["modalities"])
+            if m != "rgb":
+                check_choice("modalities", m, man["modalities"])
         self.modalities = mods
+        self._video_root = None if "rgb" in man["modalities"] else self._video_source(man, release)
         self.has_contact = bool(man.get("contact"))
         if contact_threshold is not None:
             clamp = float(man.get("contact_clamp", 0.1))
@@ -142,6 +157,11 @@ class TrumansFrames(Dataset):
         self._index = FrameIndex.from_manifest(man, segs, self.views)
         self.manifest = slim_manifest(man)  # frame ids live in the numpy index only
         self._cache: dict = {}  # per process, filled lazily
+        self.stored_labels = man.get("annotations") == ANNOTATIONS_VERSION
+        if not self.stored_labels and len(self._index):
+            warnings.warn(f"{self.root}: rendered before the per-view annotation rows, so keypoints and boxes are "
+                          f"computed per sample (a body posed each time); run: trumans-vision migrate "
+                          f"{self.root}", StaleRenderWarning, stacklevel=2)
 
     def __len__(self) -> int:
         return len(self._index)
@@ -223,23 +243,6 @@ class TrumansFrames(Dataset):
                       if k != "gender"})
         return out.vertices[0].numpy().astype(np.float64), out.joints[0].numpy().astype(np.float64)
 
-    def _keypoints(self, params: dict, posed, K, hw, depth, where) -> np.ndarray:
-        """(18, 3) COCO-18 of the posed body in this view (see the module docstring)."""
-        from trumans_vision.keypoints import coco18_from_parts, coco18_points, coco18_vertex_ids, project_keypoints
-
-        if posed is not None:
-            pts = coco18_points(posed[0][None], posed[1][None], "smplx")[0]
-        else:  # joints and 5 face vertices only: a fraction of a full pose
-            with torch.no_grad():
-                j, v = self._body_model_x().joints_and_vertices(
-                    {k: torch.from_numpy(np.asarray(x, np.float32))[None] for k, x in params.items() if k != "gender"},
-                    coco18_vertex_ids("smplx"))
-            pts = coco18_from_parts(j.double().numpy(), v.double().numpy())[0]
-        d = depth
-        if d is None and "depth" in self.manifest["modalities"]:
-            d = self._decode(*where, "depth")[:, :, 0]
-        return project_keypoints(pts, K, hw, depth=d)
-
     def posed_vertices(self, i: int) -> np.ndarray:
         """(V, 3) float64 metres: sample ``i``'s SMPL-X vertices in its camera frame, posed as rendered."""
         seg, view, t, _ = self._index.locate(int(i) % len(self))
@@ -255,29 +258,102 @@ class TrumansFrames(Dataset):
     # ---- one sample ---------------------------------------------------------------------------------
     @staticmethod
     def _body(row: Row, T_wc: np.ndarray) -> dict:
-        """World-frame parameters of the row moved into the camera ``T_wc`` by
-        :func:`trumans_vision.geometry.move_body_to_camera` (float64)."""
-        from trumans_vision.geometry import move_body_to_camera
+        """World-frame parameters of the row in the camera ``T_wc``: the stored ``ann.<view>`` camera-frame
+        ``global_orient`` / ``transl`` when the render has them, else
+        :func:`trumans_vision.view_labels.camera_params` (what the job stored them from)."""
+        if row.ann is not None:
+            params = {k: np.asarray(row.body[k], np.float32) for k in SMPLX_BLOCKS if k in row.body}
+            params["global_orient"], params["transl"] = row.ann["global_orient"], row.ann["transl"]
+        else:
+            from trumans_vision.view_labels import camera_params
 
-        j0 = np.asarray(row.pelvis_rest, np.float64)
-        params = {k: np.asarray(row.body[k], np.float32) for k in SMPLX_BLOCKS if k in row.body}
-        f64 = lambda x: torch.from_numpy(np.asarray(x, np.float64))  # noqa: E731
-        go, tr = move_body_to_camera(f64(params["global_orient"]), f64(params["transl"]), f64(T_wc), f64(j0))
-        params["global_orient"], params["transl"] = go.numpy().astype(np.float32), tr.numpy().astype(np.float32)
+            params = camera_params(row.body, T_wc, row.pelvis_rest)
         params["gender"] = row.gender if row.gender in ("neutral", "male", "female") else "neutral"
         return params
 
     def _decode(self, seg: str, view: str, t: int, fid: int, modality: str):
-        """A frame file decoded: from its path (rendered folder) or its bytes (tar shard)."""
-        from trumans_vision.io import read_exr, read_png16, read_rgb
-        from trumans_vision.io.decode import decode_exr, decode_png16, decode_rgb
-
+        """A frame file decoded (:data:`trumans_vision.rendered_format.MODALITIES`): from its path (rendered
+        folder) or its bytes (tar shard)."""
         src = self._source.read(seg, view, t, fid, modality)
         if isinstance(src, str):
-            return {"rgb": read_rgb, "seg": read_png16, "depth": read_exr, "normal": read_exr}[modality](src)
+            return MODALITIES[modality].read(src)
         name, data = src
-        return {"rgb": decode_rgb, "seg": decode_png16, "depth": decode_exr, "normal": decode_exr}[modality](
-            data, name)
+        return MODALITIES[modality].decode(data, name)
+
+    def _video_source(self, man: dict, release) -> Path:
+        """The release whose videos give the follow view's image of a render without rgb (checked now:
+        other views, or no release at hand, are a one-line error saying how to get the images)."""
+        src = Path(release) if release is not None else Path(man.get("source_release", ""))
+        rendered = ",".join(["rgb"] + [m for m in man["modalities"] if m != "rgb"])
+        how = (f"render them: trumans-vision render {src if str(src) else 'RELEASE'} NEW_OUT --views "
+               f"{','.join(man['views'])} --modalities {rendered}")
+        others = [v for v in self.views if v != "follow"]
+        if others:
+            raise DataError(f"{self.root / 'manifest.json'}: no rgb rendered, and the {others[0]} view has no video "
+                            f"to take its image from; {how}")
+        if self.views and not (src / "video_render").is_dir():
+            raise FileNotFoundError(f"{src / 'video_render'}: no rgb rendered in {self.root}, and the source "
+                                    f"release's videos (the follow view's image) are not at hand; pass release=, "
+                                    f"or {how}")
+        return src
+
+    def image(self, seg: str, view: str, t: int, fid: int) -> torch.Tensor:
+        """The sample's (3, H, W) uint8 image: the rendered rgb, or (render without rgb) the release video's
+        frame ``fid`` resized to the view's size with ``cv2.INTER_AREA``, as the job writes it before JPEG
+        encoding. Video readers stay open per process, one per segment (the last four), and the decoded
+        frames of the last 32 samples are kept, so reading a segment in order decodes forward."""
+        if self._video_root is None:
+            return self._decode(seg, view, t, fid, "rgb")
+        frames = self._cache.setdefault("video_frames", OrderedDict())
+        key = (seg, int(fid))
+        if key not in frames:
+            readers = self._cache.setdefault("videos", OrderedDict())
+            if seg not in readers:
+                from trumans_vision.release import TrumansRelease
+
+                readers[seg] = TrumansRelease(self._video_root).video(seg)
+                while len(readers) > 4:
+                    readers.popitem(last=False)[1].close()
+            readers.move_to_end(seg)
+            rgb = readers[seg].read(int(fid))
+            h, w = (int(x) for x in self.manifest["image_size"][view])
+            if rgb.shape[:2] != (h, w):
+                import cv2
+
+                rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
+            frames[key] = rgb
+            while len(frames) > 32:
+                frames.popitem(last=False)
+        frames.move_to_end(key)
+        return torch.from_numpy(frames[key]).permute(2, 0, 1)
+
+    def _labels(self, row: Row, params: dict, where, hw, depth, seg_np) -> tuple:
+        """(keypoints2d or None, box or None, posed or None) of the sample: the stored rows, or (a render made
+        before them) computed here the way the job computes them (:mod:`trumans_vision.view_labels`)."""
+        use_seg = "seg" in self.manifest["modalities"] and self.bbox_mode in ("auto", "segmentation")
+        if row.ann is not None:
+            box = row.ann["box_seg"] if use_seg else row.ann["box_vertices"]
+            box = None if np.isnan(box).any() else box
+            return (row.ann["keypoints2d"] if self.keypoints else None), box, None
+        from trumans_vision.view_labels import frame_labels, human_ids, pose_in_camera, seg_box
+
+        if use_seg and seg_np is None:
+            seg_np = self._decode(*where, "seg")
+        posed = None
+        if self.keypoints or not use_seg:
+            posed = pose_in_camera(self._body_model_x(), params)
+        kp = None
+        if self.keypoints:
+            if depth is None and "depth" in self.manifest["modalities"]:
+                depth = self._decode(*where, "depth")[:, :, 0]
+            kp = frame_labels(params, posed[0], posed[1], row.K, hw, depth=depth)["keypoints2d"]
+        if use_seg:
+            box = seg_box(seg_np, human_ids(row.instances))
+        else:
+            from trumans_vision.view_labels import vertex_box
+
+            box = vertex_box(posed[0], row.K, hw)
+        return kp, box, posed
 
     def __getitem__(self, i: int) -> dict:
         from trumans_vision.sample import make_sample
@@ -287,16 +363,14 @@ class TrumansFrames(Dataset):
         seg, view, t, fid = self._index.locate(int(i) % len(self))
         row = self._source.row(seg, view, t, signed=self.contact_threshold is not None)
         K, T = row.K, row.world_to_cam
-        image = self._decode(seg, view, t, fid, "rgb")
-        depth = seg_img = None
+        image = self.image(seg, view, t, fid)
+        depth_np = seg_np = depth = seg_img = None
         if "depth" in self.modalities:
-            depth = torch.from_numpy(self._decode(seg, view, t, fid, "depth")[:, :, 0]).unsqueeze(0)
-        use_seg = "seg" in self.manifest["modalities"] and self.bbox_mode in ("auto", "segmentation")
-        if "seg" in self.modalities or use_seg:
-            seg_np = self._decode(seg, view, t, fid, "seg").astype(np.int32)
-            if "seg" in self.modalities:
-                seg_img = torch.from_numpy(seg_np)
-        instances = row.instances
+            depth_np = self._decode(seg, view, t, fid, "depth")[:, :, 0]
+            depth = torch.from_numpy(depth_np).unsqueeze(0)
+        if "seg" in self.modalities:
+            seg_np = self._decode(seg, view, t, fid, "seg")
+            seg_img = torch.from_numpy(seg_np.astype(np.int32))
         params = self._body(row, T)
         contact = None
         if self.has_contact:
@@ -306,21 +380,7 @@ class TrumansFrames(Dataset):
                 contact = (np.asarray(row.signed, np.float32) < self.contact_threshold).astype(np.float32)
             if self._contact_source is not None:
                 contact = self._contact_transfer().labels(torch.from_numpy(contact)).numpy().astype(np.float32)
-        posed = self._pose(params) if (self.bbox_mode == "vertices" or not use_seg) else None
-        kp = None
-        if self.keypoints:
-            kp = self._keypoints(params, posed, K, image.shape[-2:], depth, (seg, view, t, fid))
-        # person box
-        box = None
-        if use_seg:
-            human = [int(k) for k, v in instances.items() if v.get("class") == "human"]
-            mask = seg_np == human[0] if len(human) == 1 else np.isin(seg_np, human)
-            rows, cols = np.flatnonzero(mask.any(1)), np.flatnonzero(mask.any(0))
-            ys, xs = (rows, cols) if len(rows) else (np.zeros(0, int), np.zeros(0, int))
-            if len(xs):
-                box = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], np.float32)
-        else:
-            box = self._vertex_box(posed[0], K, image.shape[-2:])
+        kp, box, _ = self._labels(row, params, (seg, view, t, fid), tuple(image.shape[-2:]), depth_np, seg_np)
         if self.body_model == "smpl":
             from trumans_vision.body import convert_body
 
@@ -329,20 +389,19 @@ class TrumansFrames(Dataset):
             params = convert_body(params, "smplx", "smpl", gender=params["gender"], model_path=self.model_path)
         sample = make_sample(image=image, K=K, world_to_cam=T, body=params, bbox=box, dataset="trumans",
                              sequence=seg, frame=fid, view=view, body_model=self.body_model, depth=depth,
-                             segmentation=seg_img, instances=instances, contact=contact, keypoints2d=kp)
+                             segmentation=seg_img, instances=row.instances, contact=contact, keypoints2d=kp)
         if "normal" in self.modalities:
             n = self._decode(seg, view, t, fid, "normal")
             sample["normal"] = torch.from_numpy(np.ascontiguousarray(n.transpose(2, 0, 1)))
         return self.transform(sample) if self.transform is not None else sample
 
-    def _vertex_box(self, verts: np.ndarray, K: np.ndarray, hw) -> np.ndarray | None:
-        """xyxy box of posed camera-frame vertices (V, 3) projected with K, clipped (None: none in front)."""
-        v = verts[verts[:, 2] > 1e-3]
-        if not len(v):
-            return None
-        uv = v @ np.asarray(K, np.float64).T
-        uv = uv[:, :2] / uv[:, 2:3]
-        h, w = int(hw[0]), int(hw[1])
-        x0, y0 = np.clip(uv.min(0), 0, [w, h])
-        x1, y1 = np.clip(uv.max(0), 0, [w, h])
-        return np.array([x0, y0, x1, y1], np.float32)
+    def annotations(self, i: int) -> dict:
+        """Sample ``i``'s stored per-view rows (:data:`trumans_vision.view_labels.LABEL_FIELDS` -> arrays:
+        camera-frame ``global_orient`` / ``transl``, ``keypoints2d``, ``box_seg`` / ``box_vertices`` (NaN:
+        none) and ``visible_fraction`` (NaN: unknown)); DataError for a render made before them."""
+        seg, view, t, _ = self._index.locate(int(i) % len(self))
+        row = self._source.row(seg, view, t)
+        if row.ann is None:
+            raise DataError(f"{self.root}: no annotation rows (rendered before them); run: trumans-vision migrate "
+                            f"{self.root}")
+        return dict(row.ann)

@@ -27,16 +27,21 @@ from pathlib import Path
 import numpy as np
 
 from trumans_vision._checks import DataError, UsageError
+from trumans_vision.rendered_format import (
+    EXT,
+    FORMAT,
+    MEMBER_OF,
+    SHARDS_FORMAT,
+    SMPLX_BLOCKS,
+    frame_path,
+    npz_bytes,
+    row_name,
+)
+from trumans_vision.view_labels import LABEL_FIELDS
 
 __all__ = ["FrameIndex", "Row", "FileSource", "ShardSource", "SMPLX_BLOCKS", "EXT", "MEMBER_OF", "open_source",
            "slim_manifest", "SHARDS_FORMAT", "row_to_npz", "row_from_npz"]
 
-SMPLX_BLOCKS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression",
-                "betas", "transl")
-EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
-# tar member extension per modality in a shard (WebDataset keys: <key>.jpg, <key>.depth.exr, ...)
-MEMBER_OF = {"rgb": "jpg", "depth": "depth.exr", "seg": "seg.png", "normal": "normal.exr"}
-SHARDS_FORMAT = "trumans-vision-shards"
 _LRU = 8  # v1: segments whose .npz archives stay loaded per process
 
 
@@ -98,7 +103,8 @@ class Row:
 
     K (3, 3) float32; world_to_cam (4, 4) float32; body: block -> (n,) float32 world frame;
     pelvis_rest (3,) float64 m; labels (ceil(V/8),) uint8 bit-packed or None; signed (V,) float16 m
-    or None; instances: id (str) -> {"name", "class"}.
+    or None; instances: id (str) -> {"name", "class"}; ann: the view's annotation rows
+    (:data:`trumans_vision.view_labels.LABEL_FIELDS` -> arrays; None for a render made before them).
     """
 
     K: np.ndarray
@@ -110,24 +116,20 @@ class Row:
     labels: np.ndarray | None
     signed: np.ndarray | None
     instances: dict
+    ann: dict | None = None
 
 
 def row_to_npz(row: Row) -> bytes:
-    """A row as the ``.npz`` member of a tar shard (uncompressed, no pickles, deterministic bytes)."""
-    import zipfile
-
+    """A row as the ``.npz`` member of a tar shard (:func:`trumans_vision.rendered_format.npz_bytes`:
+    uncompressed, no pickles, deterministic bytes); the annotation rows as ``ann.<field>``."""
     arrays = {"K": row.K, "world_to_cam": row.world_to_cam, "pelvis_rest": row.pelvis_rest,
               "num_vertices": np.int64(row.num_vertices), "gender": np.array(row.gender)}
     arrays.update({f"body.{k}": v for k, v in row.body.items()})
     if row.labels is not None:
         arrays["contact.labels"], arrays["contact.signed"] = row.labels, row.signed
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
-        for name in sorted(arrays):
-            b = io.BytesIO()
-            np.lib.format.write_array(b, np.asanyarray(arrays[name]), allow_pickle=False)
-            zf.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)), b.getvalue())
-    return buf.getvalue()
+    if row.ann is not None:
+        arrays.update({f"ann.{k}": v for k, v in row.ann.items()})
+    return npz_bytes(arrays)
 
 
 def row_from_npz(data: bytes, instances: dict, name: str) -> Row:
@@ -137,8 +139,9 @@ def row_from_npz(data: bytes, instances: dict, name: str) -> Row:
     except Exception as e:  # noqa: BLE001 (zip / npy errors of a damaged member)
         raise DataError(f"{name}: not a readable .npz member ({e})") from None
     body = {k[5:]: a[k] for k in sorted(a) if k.startswith("body.")}
+    ann = {f: a[f"ann.{f}"] for f in LABEL_FIELDS} if f"ann.{LABEL_FIELDS[0]}" in a else None
     return Row(a["K"], a["world_to_cam"], body, a["pelvis_rest"], str(a["gender"]), int(a["num_vertices"]),
-               a.get("contact.labels"), a.get("contact.signed"), instances)
+               a.get("contact.labels"), a.get("contact.signed"), instances, ann)
 
 
 class FileSource:
@@ -157,7 +160,7 @@ class FileSource:
         return d
 
     def path(self, seg: str, view: str, modality: str, frame_id: int) -> str:
-        return f"{self._root_str}/{seg}/{view}/{modality}/{int(frame_id):06d}.{EXT[modality]}"
+        return frame_path(self._root_str, seg, view, modality, frame_id)
 
     def read(self, seg: str, view: str, t: int, frame_id: int, modality: str) -> str:
         """What the decoders take for a frame file: here its path."""
@@ -197,9 +200,12 @@ class FileSource:
         if self.has_contact:
             labels = a.row("contact.labels", t)
             sd = a.row("contact.signed", t) if signed else None
+        ann = None
+        if "annotations" in m:
+            ann = {f: a.row(row_name(f"ann.{{view}}.{f}", view), t) for f in LABEL_FIELDS}
         return Row(np.asarray(m["K"][view], np.float32), a.row(f"cam.{view}.world_to_cam", t).astype(np.float32),
                    a.body_row(t), np.asarray(m["pelvis_rest"], np.float64), m.get("gender", "male"),
-                   int(m.get("num_vertices", 0)), labels, sd, self.instances(seg, view))
+                   int(m.get("num_vertices", 0)), labels, sd, self.instances(seg, view), ann)
 
     def _row_v1(self, seg: str, view: str, t: int, signed: bool) -> Row:
         from trumans_vision.io import safe_load_npz
@@ -317,7 +323,7 @@ def open_source(root: Path):
         man = json.loads(man_path.read_text())
     except json.JSONDecodeError:
         raise DataError(f"{man_path}: not a valid manifest (JSON)") from None
-    if man.get("format") != "trumans-vision-rendered":
+    if man.get("format") != FORMAT:
         raise DataError(f"{man_path}: not a trumans-vision rendered dataset (format {man.get('format')!r})")
     if int(man.get("format_version", 0)) not in (1, 2):
         raise DataError(f"{man_path}: format version {man.get('format_version')} not supported (expected 1 or 2)")

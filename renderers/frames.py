@@ -22,21 +22,11 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .outputs import JPEG_QUALITY, frame_file
+from trumans_vision.rendered_format import MODALITIES, frame_file
+
 from .scene import SegmentScene
 
 __all__ = ["SegmentRenderer"]
-
-
-def _write_jpeg(path: Path, rgb: np.ndarray) -> None:
-    import cv2
-
-    from trumans_vision.io import atomic_write
-
-    with atomic_write(path) as tmp:
-        if not cv2.imwrite(str(tmp), cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR),
-                           [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
-            raise OSError(f"{path}: cannot write JPEG")
 
 
 class SegmentRenderer:
@@ -83,14 +73,16 @@ class SegmentRenderer:
                                         body_vertices.to(device=dev, dtype=torch.float32)))
 
     # --------------------------------------------------------------------------------------- views
-    def render(self, k: int, fid: int, body_vertices: torch.Tensor, rgb_video=None, appearance=None) -> None:
+    def render(self, k: int, fid: int, body_vertices: torch.Tensor, rgb_video=None, appearance=None) -> dict:
         """Render frame ``k`` (index into the segment's rendered frames, release frame id ``fid``) with the
-        posed body ``body_vertices`` (V, 3) float32 world m, writing the missing modality files;
+        posed body ``body_vertices`` (V, 3) float32 world m, writing the missing modality files (encoders of
+        :data:`trumans_vision.rendered_format.MODALITIES`);
         ``rgb_video``: a callable giving the follow view's video frame (H, W, 3) uint8 RGB, or None;
         ``appearance``: a :class:`~trumans_vision.renderers.appearance.FrameAppearance` for the non-follow
-        RGB (None: flat Lambert); depth, seg and normals never depend on it."""
-        from trumans_vision.io import write_exr, write_png16
+        RGB (None: flat Lambert); depth, seg and normals never depend on it.
 
+        Returns view -> {"depth": (H, W) float32 m, "seg": (H, W) ids} of the maps written now (what the
+        annotation rows are computed from; a map whose file existed is not in it)."""
         from .raster import rasterize
         from .shading import normal_map, pixel_normals, segmentation_image, shade_lambert
 
@@ -98,10 +90,12 @@ class SegmentRenderer:
         faces, inst, cols = self._soup(layout)
         v_world = self._vertices(layout, k, body_vertices)
         seg = self.sc.segment
+        maps: dict = {}
         for name, cam in self.views.items():
             todo = [m for m in self.modalities if not frame_file(self.out, seg, name, m, fid).is_file()]
             if not todo:
                 continue
+            maps[name] = {}
             T = torch.from_numpy(cam.world_to_cam[k].astype(np.float32)).to(self.device)
             v_cam = v_world @ T[:3, :3].T + T[:3, 3]
             size = tuple(int(x) for x in cam.image_size)
@@ -129,14 +123,17 @@ class SegmentRenderer:
                             import cv2
 
                             rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
-                    self._write(_write_jpeg, path, rgb)
+                    self._write(MODALITIES["rgb"].write, path, rgb)
                 elif m == "depth":
-                    self._write(write_exr, path, frags.depth.cpu().numpy().astype(np.float32))
+                    maps[name]["depth"] = d = frags.depth.cpu().numpy().astype(np.float32)
+                    self._write(MODALITIES["depth"].write, path, d)
                 elif m == "seg":
-                    self._write(write_png16, path, segmentation_image(inst, frags).cpu().numpy().astype(np.uint16))
+                    maps[name]["seg"] = ids = segmentation_image(inst, frags).cpu().numpy().astype(np.uint16)
+                    self._write(MODALITIES["seg"].write, path, ids)
                 elif m == "normal":
                     n = normal_map(frags, v_cam, faces, normals=normals).permute(1, 2, 0).cpu().numpy()
-                    self._write(write_exr, path, n, half=True)
+                    self._write(MODALITIES["normal"].write, path, n)
+        return maps
 
     def _write(self, fn, *args, **kwargs) -> None:
         if self.pool is None:

@@ -9,11 +9,14 @@ Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on dis
     <out>/manifest.json                 format + version, source release, views, modalities, contact
                                         threshold/clamp, every, image size, intrinsics, complete segments
     <out>/manifest.d/<seg>.json         one entry per complete segment (the manifest is their merge)
-    <out>/<seg>/arrays/*.npy, meta.json format version 2 (trumans_vision.io.segment_arrays): one .npy per
+    <out>/<seg>/arrays/*.npy, meta.json format version 2 (trumans_vision.rendered_format.ROWS): one .npy per
                                         array, one frame's rows read alone: contact.labels (T, 1310) uint8
                                         bit-packed, contact.signed (T, 10475) float16 m clamped, body (T, D)
                                         float32 world frame, cam.<view>.world_to_cam (T, 4, 4), frame_ids,
-                                        frames; meta.json: K / image size per view, pelvis_rest, gender
+                                        frames, and per view the annotations (.labels, view_labels):
+                                        ann.<view>.global_orient / transl (camera frame), keypoints2d
+                                        (T, 18, 3), box_seg / box_vertices (T, 4), visible_fraction (T,);
+                                        meta.json: K / image size per view, pelvis_rest, gender, annotations
     <out>/<seg>/<view>/instances.json   instance id -> {"name", "class"}
     <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded (flat
                                                   colours, or textures / palettes / room light: .appearance)
@@ -218,6 +221,7 @@ def _render_segment(run: RunContext, seg, frames) -> int:
     """Render one segment's frames, then (all its files written) its contact / body arrays and its
     ``manifest.d`` entry. Returns the number of frames rendered."""
     from .frames import SegmentRenderer
+    from .labels import SegmentLabels
     from .scene import load_segment_scene
 
     s, rel, out, header, pool = run.settings, run.release, run.out, run.header, run.pool
@@ -240,6 +244,7 @@ def _render_segment(run: RunContext, seg, frames) -> int:
     params = rel.body_params(frames)
     video = rel.video(seg.name) if ("follow" in views_k and "rgb" in s.modalities) else None
     renderer = SegmentRenderer(sc, views_k, s.modalities, out, device=s.device, pool=pool)
+    labels = SegmentLabels(out, seg.name, views_k, s.modalities, params, run.pelvis, run.body_model, sc.instances)
     num_vertices, clamp, chunk = run.body_model.num_vertices, s.clamp, s.body_chunk
     signed_all = np.zeros((len(frames), num_vertices), np.float16)
     try:
@@ -249,8 +254,10 @@ def _render_segment(run: RunContext, seg, frames) -> int:
                 for j in range(len(verts)):
                     k = a + j
                     rgb_video = (lambda v=video, f=int(fids[k]): v.read(f)) if video is not None else None
-                    renderer.render(k, int(fids[k]), verts[j], rgb_video,
-                                    None if app is None else app.frame(sc, k))
+                    maps = renderer.render(k, int(fids[k]), verts[j], rgb_video,
+                                           None if app is None else app.frame(sc, k))
+                    for name in views_k:  # the annotation rows, from the maps just rendered (or their files)
+                        labels.frame(k, int(fids[k]), name, **maps.get(name, {}))
                     if s.contact:
                         signed_all[k] = np.clip(renderer.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
                     run.bar.update(1)
@@ -260,7 +267,7 @@ def _render_segment(run: RunContext, seg, frames) -> int:
     pool.flush()  # every frame file of the segment exists before its arrays and entry
     write_segment(seg_dir, views_k, params, frames, fids, signed=signed_all if s.contact else None,
                   threshold=s.threshold, clamp=clamp, num_vertices=num_vertices,
-                  pelvis_rest=run.pelvis, gender=header["gender"])
+                  pelvis_rest=run.pelvis, gender=header["gender"], labels=labels)
     write_segment_entry(out, seg, fids, s.view_names, appearance=None if app is None else app.record())
     merge_manifest(out, header)
     return len(frames)

@@ -9,12 +9,11 @@ import json
 from pathlib import Path
 
 from trumans_vision._checks import DataError, UsageError
+from trumans_vision.rendered_format import ANNOTATIONS_VERSION, FORMAT, FORMAT_VERSION
 
 __all__ = ["FORMAT", "FORMAT_VERSION", "HEADER_KEYS", "job_header", "read_manifest", "merge_manifest",
            "check_header", "merge_header_views", "write_json", "write_segment_entry"]
 
-FORMAT = "trumans-vision-rendered"
-FORMAT_VERSION = 2  # 2: per-array .npy segment files (issue 11); TrumansFrames still reads 1
 HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
                "contact", "contact_threshold", "contact_clamp", "every", "scale",
                "appearance")
@@ -30,7 +29,9 @@ def job_header(release_root, settings, *, body_model) -> dict:
 
     The body model is recorded by :func:`trumans_vision.body.provenance.model_record`: ``body_model``
     (type), ``gender``, ``num_vertices``, ``mannequin``, ``body_model_file`` (name),
-    ``body_model_sha256`` and ``flat_hand_mean`` (how the hand poses were read).
+    ``body_model_sha256`` and ``flat_hand_mean`` (how the hand poses were read). ``annotations``: the
+    version of the per-view annotation rows every segment holds
+    (:data:`~trumans_vision.rendered_format.ANNOTATIONS_VERSION`).
     """
     from trumans_vision.body.provenance import model_record
 
@@ -39,7 +40,7 @@ def job_header(release_root, settings, *, body_model) -> dict:
         "format": FORMAT, "format_version": FORMAT_VERSION, "source_release": str(Path(release_root).resolve()),
         "rotation": s.rotation, "views": s.view_names, "view_spec": s.views,
         "modalities": list(s.modalities), "contact": s.contact, "contact_threshold": s.threshold,
-        "contact_clamp": s.clamp, "every": s.every, "scale": s.scale,
+        "contact_clamp": s.clamp, "every": s.every, "scale": s.scale, "annotations": ANNOTATIONS_VERSION,
         **model_record(body_model),
     }
     if s.active_appearance is not None:
@@ -101,6 +102,10 @@ def check_header(out: Path, header: dict) -> None:
     old = read_manifest(out)
     if old is None:
         return
+    if old.get("annotations") != header.get("annotations"):
+        raise UsageError(f"{out / 'manifest.json'}: output was rendered before the per-view annotation rows "
+                         f"(version {old.get('annotations')}, this run writes {header.get('annotations')}); run "
+                         f"trumans-vision migrate {out} first, then resume")
     why = model_mismatch(old, header)
     if why is not None:
         raise UsageError(f"{out / 'manifest.json'}: output was rendered with the {describe_model(old)} body "

@@ -1,37 +1,46 @@
-"""Rewrite a rendered dataset of format version 1 into version 2 in place (``trumans-vision migrate``).
+"""Bring a rendered dataset up to the current format in place (``trumans-vision migrate``), resumably.
 
-Per segment, the v1 archives (``contact.npz``, ``body.npz``, ``<view>/cameras.npz``) become the v2
-per-array files (:mod:`trumans_vision.io.segment_arrays`, ``arrays/meta.json`` written last); when every
-segment has them, ``manifest.json`` is re-merged with ``format_version`` 2, and only then are the v1
-archives deleted. Each step is atomic and a re-run continues where a killed run stopped: until the
-manifest says 2 the folder still reads as version 1, afterwards as version 2. Frame files are untouched.
+1. Format version 1 -> 2: per segment, the v1 archives (``contact.npz``, ``body.npz``,
+   ``<view>/cameras.npz``) become the v2 per-array files (:mod:`trumans_vision.io.segment_arrays`,
+   ``arrays/meta.json`` written last); when every segment has them, ``manifest.json`` is re-merged with
+   ``format_version`` 2, and only then are the v1 archives deleted. Until the manifest says 2 the folder
+   still reads as version 1, afterwards as version 2.
+2. Per-view annotation rows (``ann.<view>.*``, :mod:`.labels`): per segment without them, computed from
+   its arrays and frame files exactly as the job computes them while rendering (the body posed in each
+   view with the manifest's body model, the rendered depth and segmentation read back), added beside the
+   other rows, ``meta.json`` rewritten last; when every segment has them, ``manifest.json`` gets
+   ``annotations``. On the CPU the folder is then byte-identical to a fresh render of the same settings.
+
+Each step is atomic and a re-run continues where a killed run stopped. Frame files are untouched.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import DataError
+from trumans_vision._checks import DataError, UsageError
+from trumans_vision.rendered_format import ANNOTATIONS_VERSION, SMPLX_BLOCKS
 
 from .manifest import read_manifest, write_json
 
-__all__ = ["migrate_to_v2", "MigrateSummary"]
+__all__ = ["migrate", "migrate_to_v2", "add_annotations", "MigrateSummary"]
 
-_BLOCKS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression", "betas",
-           "transl")
+_BLOCKS = SMPLX_BLOCKS
 
 
 @dataclass
 class MigrateSummary:
-    """Segments rewritten now, found already rewritten, and v1 files removed."""
+    """Segments rewritten now (v1 -> v2), found already rewritten, v1 files removed, segments given their
+    annotation rows now."""
 
     out: Path
     migrated: list[str]
     skipped: list[str]
     removed: int
+    annotated: list[str] = field(default_factory=list)
 
 
 def _v1_files(seg_dir: Path, views) -> list[Path]:
@@ -88,3 +97,82 @@ def migrate_to_v2(root: str | Path, *, progress: bool = True) -> MigrateSummary:
                 p.unlink()
                 removed += 1
     return MigrateSummary(root, migrated, skipped, removed)
+
+
+@dataclass
+class _Camera:
+    K: np.ndarray
+    world_to_cam: np.ndarray
+    image_size: tuple
+
+
+def _annotate_segment(root: Path, seg: str, man: dict, body_model) -> None:
+    from trumans_vision.io.segment_arrays import SegmentArrays, add_segment_rows
+
+    from .labels import SegmentLabels, annotation_record
+
+    a = SegmentArrays(root / seg)
+    m = a.meta
+    views = {v: _Camera(np.asarray(m["K"][v], np.float64), a.array(f"cam.{v}.world_to_cam").read(),
+                        tuple(int(x) for x in m["image_size"][v])) for v in man["views"]}
+    full = a.array("body").read()
+    body = {k: full[:, i:j] for k, (i, j) in m["body_blocks"].items()}
+    p = root / seg / man["views"][0] / "instances.json"
+    if not p.is_file():
+        raise FileNotFoundError(f"{p}: instance table not found")
+    import json
+
+    labels = SegmentLabels(root, seg, views, man["modalities"], body, m["pelvis_rest"], body_model,
+                           json.loads(p.read_text()))
+    fids = a.array("frame_ids").read()
+    for k, fid in enumerate(fids):
+        for v in views:
+            labels.frame(k, int(fid), v)
+    add_segment_rows(root / seg, labels.arrays(), {"annotations": annotation_record(man["modalities"])})
+
+
+def _body_model_of(man: dict, root: Path, model_path):
+    """The SMPL-X model the frames were rendered with (the manifest's record; UsageError, one line, when
+    ``model_path`` resolves to another file)."""
+    from trumans_vision.body import BodyModel, resolve_model_file
+    from trumans_vision.body.provenance import describe_model, file_sha256
+
+    gender = man.get("gender", "male")
+    path, _ = resolve_model_file("smplx", gender, model_path)
+    want = man.get("body_model_sha256")
+    if want is not None and file_sha256(path) != want:
+        raise UsageError(f"{root / 'manifest.json'}: rendered with the {describe_model(man)} body model, {path} is "
+                         "another file; pass --model-path with the model the frames were rendered with")
+    return BodyModel("smplx", gender=gender, model_path=model_path, flat_hand_mean=bool(man.get("flat_hand_mean",
+                                                                                                 True)))
+
+
+def add_annotations(root: str | Path, *, model_path=None, progress: bool = True) -> list[str]:
+    """Step 2 of the module docstring on a version 2 folder; returns the segments annotated now."""
+    from tqdm import tqdm
+
+    root = Path(root)
+    man = read_manifest(root)
+    if man is None:
+        raise FileNotFoundError(f"{root / 'manifest.json'}: rendered dataset manifest not found")
+    if man.get("annotations") == ANNOTATIONS_VERSION:
+        return []
+    bm = None
+    done = []
+    for seg in tqdm(sorted(man.get("segments", {})), desc="annotate", unit="segment", disable=not progress):
+        from trumans_vision.io.segment_arrays import SegmentArrays
+
+        if "annotations" in SegmentArrays(root / seg).meta:
+            continue
+        bm = bm or _body_model_of(man, root, model_path)
+        _annotate_segment(root, seg, man, bm)
+        done.append(seg)
+    write_json(root / "manifest.json", dict(man, annotations=ANNOTATIONS_VERSION))  # last: the folder is current
+    return done
+
+
+def migrate(root: str | Path, *, model_path=None, progress: bool = True) -> MigrateSummary:
+    """Both steps of the module docstring (format 1 -> 2, then the annotation rows); resumable."""
+    s = migrate_to_v2(root, progress=progress)
+    s.annotated = add_annotations(root, model_path=model_path, progress=progress)
+    return s

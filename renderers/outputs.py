@@ -1,48 +1,25 @@
-"""Writers of the rendered dataset's files (format: ``renderers/job.py``'s docstring and ARCHITECTURE.md):
-per-frame rgb / depth / seg / normal files of every view, ``<view>/instances.json``, and the segment's
-per-frame arrays in format version 2 (:mod:`trumans_vision.io.segment_arrays`: contact labels and signed
-distances, world-frame body parameters, world_to_cam per view, one ``.npy`` each). Every file goes
-through :func:`trumans_vision.io.atomic_write` (temporary name, then rename)."""
+"""Writers of the rendered dataset's files (the format is :mod:`trumans_vision.rendered_format`, which the
+loaders read with): ``<view>/instances.json`` and the segment's per-frame arrays in format version 2
+(contact labels and signed distances, world-frame body parameters, world_to_cam per view and the per-view
+annotation rows, one ``.npy`` each). The frame files are written by :mod:`.frames` through the format's
+encoders. Every file goes through :func:`trumans_vision.io.atomic_write` (temporary name, then rename)."""
 
 from __future__ import annotations
 
-import io
-import zipfile
 from pathlib import Path
 
 import numpy as np
 
 from trumans_vision.contact.sdf import pack_labels
+from trumans_vision.rendered_format import JPEG_QUALITY, frame_file, save_npz
+from trumans_vision.rendered_format import MODALITIES as _FORMAT_MODALITIES
 
 from .manifest import write_json
 
 __all__ = ["MODALITIES", "JPEG_QUALITY", "frame_file", "save_npz", "write_view_files",
            "write_segment", "remove_stale_temporaries"]
 
-MODALITIES = ("rgb", "depth", "seg", "normal")
-_EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
-JPEG_QUALITY = 95
-
-
-def frame_file(out: Path, segment: str, view: str, modality: str, frame_id: int) -> Path:
-    """Path of one frame's file in the rendered dataset."""
-    return Path(out) / segment / view / modality / f"{int(frame_id):06d}.{_EXT[modality]}"
-
-
-def save_npz(path: Path, **arrays) -> Path:
-    """Write an uncompressed ``.npz`` atomically and byte-deterministically (fixed zip timestamps)."""
-    from trumans_vision.io import atomic_write
-
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
-        for name in sorted(arrays):
-            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
-            b = io.BytesIO()
-            np.lib.format.write_array(b, np.asanyarray(arrays[name]), allow_pickle=False)
-            zf.writestr(info, b.getvalue())
-    with atomic_write(path) as tmp:
-        tmp.write_bytes(buf.getvalue())
-    return Path(path)
+MODALITIES = tuple(_FORMAT_MODALITIES)  # ("rgb", "depth", "seg", "normal"): the names the job accepts
 
 
 def write_view_files(seg_dir: Path, views: dict, frames, frame_ids, instances: dict) -> None:
@@ -54,17 +31,23 @@ def write_view_files(seg_dir: Path, views: dict, frames, frame_ids, instances: d
 
 
 def write_segment(seg_dir: Path, views: dict, params: dict, frames, frame_ids, *, signed: np.ndarray | None,
-                  threshold: float, clamp: float, num_vertices: int, pelvis_rest: np.ndarray, gender: str) -> None:
+                  threshold: float, clamp: float, num_vertices: int, pelvis_rest: np.ndarray, gender: str,
+                  labels=None) -> None:
     """The segment's per-frame arrays, format version 2 (``<seg>/arrays/``, ``meta.json`` last): world-frame
-    SMPL-X parameters (T, n) float32, K + world_to_cam (T, 4, 4) + image size per view, and with ``signed``
-    (T, V) float16 clamped distances the contact labels (signed < threshold) bit-packed."""
-    from trumans_vision.io.segment_arrays import write_segment_arrays
+    SMPL-X parameters (T, n) float32, K + world_to_cam (T, 4, 4) + image size per view, with ``signed``
+    (T, V) float16 clamped distances the contact labels (signed < threshold) bit-packed, and with
+    ``labels`` (a :class:`~.labels.SegmentLabels`) the ``ann.<view>.*`` rows and their ``annotations`` record."""
+    from trumans_vision.rendered_format import write_segment_arrays
 
-    labels = None if signed is None else pack_labels(signed.astype(np.float32) < threshold)
+    from .labels import annotation_record
+
+    bits = None if signed is None else pack_labels(signed.astype(np.float32) < threshold)
+    extra = {} if labels is None else {"rows": labels.arrays(),
+                                       "meta_extra": {"annotations": annotation_record(labels.modalities)}}
     write_segment_arrays(seg_dir, frame_ids=frame_ids, frames=frames, body=params, pelvis_rest=pelvis_rest,
                          cameras={n: (c.K, c.world_to_cam, c.image_size) for n, c in views.items()},
-                         gender=gender, labels=labels, signed=signed, num_vertices=num_vertices,
-                         threshold=threshold, clamp=clamp)
+                         gender=gender, labels=bits, signed=signed, num_vertices=num_vertices,
+                         threshold=threshold, clamp=clamp, **extra)
 
 
 def remove_stale_temporaries(seg_dir: Path) -> None:

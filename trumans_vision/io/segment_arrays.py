@@ -42,7 +42,7 @@ from trumans_vision._checks import DataError, UsageError
 
 from .npy_header import read_npy_header_file
 
-__all__ = ["ARRAYS_VERSION", "NpyRows", "write_npy", "write_segment_arrays", "SegmentArrays"]
+__all__ = ["ARRAYS_VERSION", "NpyRows", "write_npy", "write_segment_arrays", "add_segment_rows", "SegmentArrays"]
 
 ARRAYS_VERSION = 2
 
@@ -119,7 +119,8 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
                          cameras: Mapping[str, tuple], gender: str = "male", body_model: str = "smplx",
                          labels: np.ndarray | None = None, signed: np.ndarray | None = None,
                          num_vertices: int | None = None, threshold: float | None = None,
-                         clamp: float | None = None) -> Path:
+                         clamp: float | None = None, rows: Mapping[str, np.ndarray] | None = None,
+                         meta_extra: Mapping | None = None) -> Path:
     """Write a segment's per-frame arrays in format version 2 (see the module docstring).
 
     Args:
@@ -128,6 +129,9 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
         pelvis_rest: (3,) m, the body model's rest pelvis (moves bodies into cameras).
         cameras: view -> (K (3, 3), world_to_cam (T, 4, 4), image_size (h, w)).
         labels: (T, ceil(V / 8)) uint8 bit-packed contact labels; signed: (T, V) float16 m.
+        rows: further rows, name -> (T, ...) array; each must be a row of
+            :data:`trumans_vision.rendered_format.ROWS` (stored in its dtype, its shape checked).
+        meta_extra: keys added to ``meta.json`` (e.g. the annotation record).
     Returns the ``arrays`` folder.
     """
     d = Path(seg_dir) / "arrays"
@@ -156,10 +160,41 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
         write_npy(d / "contact.signed.npy", np.asarray(signed, np.float16))
         meta.update(num_vertices=int(num_vertices), contact_threshold=float(threshold),
                     contact_clamp=float(clamp))
+    _write_rows(d, rows or {}, T, meta.get("num_vertices"))
+    meta.update(meta_extra or {})
+    _write_meta(d, meta)
+    return d
+
+
+def add_segment_rows(seg_dir: str | Path, rows: Mapping[str, np.ndarray], meta_extra: Mapping) -> Path:
+    """Add ``rows`` (checked as in :func:`write_segment_arrays`) to a complete segment's ``arrays``, then
+    rewrite its ``meta.json`` with ``meta_extra`` merged in (last: until then the segment reads as before).
+    The result equals :func:`write_segment_arrays` called with the same rows and keys."""
+    d = Path(seg_dir) / "arrays"
+    meta = SegmentArrays(seg_dir).meta
+    _write_rows(d, rows, int(meta["num_frames"]), meta.get("num_vertices"))
+    _write_meta(d, {**meta, **dict(meta_extra)})
+    return d
+
+
+def _write_meta(d: Path, meta: Mapping) -> None:
     from .atomic import atomic_write_text
 
     atomic_write_text(d / "meta.json", json.dumps(meta, indent=1, sort_keys=True) + "\n")
-    return d
+
+
+def _write_rows(d: Path, rows: Mapping[str, np.ndarray], T: int, num_vertices) -> None:
+    from trumans_vision.rendered_format import row_spec
+
+    for name in sorted(rows):
+        spec = row_spec(name)
+        a = np.asarray(rows[name])
+        dims = {"V": num_vertices, "V8": None if num_vertices is None else -(-int(num_vertices) // 8)}
+        want = (T,) + tuple(dims.get(x, x) if isinstance(x, str) else x for x in spec.shape)
+        ok = a.ndim == len(want) and all(not isinstance(w, int) or w == g for w, g in zip(want, a.shape))
+        if not ok:
+            raise UsageError(f"rows[{name!r}]: expected shape {want}, got {a.shape}")
+        write_npy(d / f"{name}.npy", a.astype(spec.dtype, copy=False))
 
 
 class SegmentArrays:
