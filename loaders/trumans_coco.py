@@ -1,7 +1,9 @@
 """COCO instance + keypoint annotations of a rendered dataset (``trumans-vision export-coco``).
 
 One COCO image per rendered frame and view (``file_name`` = ``<seg>/<view>/rgb/<frame:06d>.jpg``,
-relative to the dataset root; ``segment``, ``view``, ``frame`` added). One annotation per instance
+relative to ``info.image_root``: the dataset root, or for a render without rgb the folder
+``<json stem>_images/`` beside the JSON, into which the follow view's frames of the source release's video
+are written; ``segment``, ``view``, ``frame`` added). One annotation per instance
 visible in the frame's instance PNG: ``segmentation`` = COCO RLE of ``seg == id`` (pycocotools,
 compressed counts as str), ``bbox`` (x, y, w, h) and ``area`` from the RLE, ``iscrowd`` 0,
 ``category_id``: 1 ``person`` (class ``human``), 2 ``scene``, then the object classes of the
@@ -112,8 +114,10 @@ def export_coco(root: str | Path, out: str | Path, *, views: Sequence[str] | Non
     if "seg" not in man["modalities"]:
         raise UsageError(f"{root / 'manifest.json'}: no seg modality rendered; COCO export needs instance masks")
     views = tuple(views) if views else tuple(man["views"])
-    mods = ("rgb", "seg") + (("depth",) if "depth" in man["modalities"] else ())
+    mods = ("seg",) + (("depth",) if "depth" in man["modalities"] else ())
     ds = TrumansFrames(root, views=views, modalities=mods, keypoints=False)  # posed below, COCO-17
+    # a render without rgb: the images are the source video's frames, written beside the JSON
+    image_dir = None if ds._video_root is None else Path(out).with_name(Path(out).stem + "_images")
     src = ds._source
     tables = [src.instances(s, v) for s in ds.segments for v in views]
     cats = _categories(tables)
@@ -126,7 +130,12 @@ def export_coco(root: str | Path, out: str | Path, *, views: Sequence[str] | Non
         seg = s["segmentation"].numpy()
         h, w = seg.shape
         img_id = i + 1
-        images.append({"id": img_id, "file_name": f"{m['sequence']}/{m['view']}/rgb/{int(m['frame']):06d}.jpg",
+        name = f"{m['sequence']}/{m['view']}/rgb/{int(m['frame']):06d}.jpg"
+        if image_dir is not None:
+            from trumans_vision.rendered_format import write_jpeg
+
+            write_jpeg(image_dir / name, s["image"].permute(1, 2, 0).numpy())
+        images.append({"id": img_id, "file_name": name,
                        "width": int(w), "height": int(h), "segment": m["sequence"], "view": m["view"],
                        "frame": int(m["frame"])})
         inst = json.loads(m["instances"])
@@ -148,7 +157,8 @@ def export_coco(root: str | Path, out: str | Path, *, views: Sequence[str] | Non
                 ann["keypoints"] = [float(x) if j % 3 != 2 else int(x) for j, x in enumerate(kp.ravel())]
                 ann["num_keypoints"] = int((kp[:, 2] > 0).sum())
             anns.append(ann)
-    coco = {"info": {"description": f"trumans-vision export of {root}", "version": "1.0"},
+    image_root = str(root.resolve() if image_dir is None else image_dir.resolve())
+    coco = {"info": {"description": f"trumans-vision export of {root}", "version": "1.0", "image_root": image_root},
             "licenses": [], "images": images, "annotations": anns, "categories": cats}
     atomic_write_text(out, json.dumps(coco))
     return {"images": len(images), "annotations": len(anns), "categories": len(cats)}

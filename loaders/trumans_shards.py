@@ -3,13 +3,15 @@
 One tar member group per sample, keyed ``<segment>/<view>/<frame_id:06d>`` (dots in names become
 ``_``, since WebDataset splits the extension at the first dot)::
 
-    <key>.jpg          the rgb file, byte for byte
+    <key>.jpg          the rgb file, byte for byte (a render without rgb: the follow view's video frame,
+                       JPEG-encoded at the job's quality)
     <key>.depth.exr    the depth EXR, byte for byte           (when rendered)
     <key>.seg.png      the 16-bit instance PNG, byte for byte  (when rendered)
     <key>.normal.exr   the normal EXR, byte for byte           (when rendered)
     <key>.json         {"segment", "view", "row", "frame", "instances"}
     <key>.npz          K (3, 3) float32, world_to_cam (4, 4) float32, world-frame ``body.<block>`` rows,
-                       pelvis_rest (3,), gender, num_vertices, ``contact.labels`` bits + ``contact.signed``
+                       pelvis_rest (3,), gender, num_vertices, ``contact.labels`` bits + ``contact.signed``,
+                       the view's annotation rows ``ann.<field>`` (when the render has them)
 
     <out>/shard-000000.tar ...      shards of at most ``shard_size`` bytes plus the tar record padding
                                     (< 10 KiB); a sample never straddles two, a bigger one gets its own
@@ -78,12 +80,28 @@ def _key(seg: str, view: str, fid: int) -> str:
     return f"{seg.replace('.', '_')}/{view.replace('.', '_')}/{int(fid):06d}"
 
 
+def _jpeg_bytes(image) -> bytes:
+    """(3, H, W) uint8 RGB -> JPEG bytes at the format's quality (what the job writes for rgb)."""
+    import cv2
+
+    from trumans_vision.rendered_format import JPEG_QUALITY
+
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(image.permute(1, 2, 0).numpy()),
+                                                cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    if not ok:
+        raise DataError("cannot encode a JPEG member")
+    return buf.tobytes()
+
+
 def _sample_members(ds, src: FileSource, i: int, members: list[str]) -> tuple[str, dict]:
     seg, view, t, fid = ds._index.locate(i)
     row = src.row(seg, view, t, signed=True)
     out = {}
     for m, ext in MEMBER_OF.items():
         if ext in members:
+            if m == "rgb" and ds._video_root is not None:  # a render without rgb: the video's frame
+                out[ext] = _jpeg_bytes(ds.image(seg, view, t, fid))
+                continue
             with open(src.path(seg, view, m, fid), "rb") as f:
                 out[ext] = f.read()
     out["json"] = json.dumps({"segment": seg, "view": view, "row": t, "frame": fid,
@@ -138,9 +156,9 @@ def pack_rendered(root: str | Path, out: str | Path, *, shard_size: int | str = 
     TrumansFrames(root, views=(), modalities=())  # validates the folder (one-line errors)
     man = json.loads((root / "manifest.json").read_text())  # with the frame ids, for the shard index
     mods = [m for m in man["modalities"] if m in MEMBER_OF]
-    if "rgb" not in mods:
-        raise DataError(f"{root / 'manifest.json'}: no rgb rendered; nothing to pack")
+    # without rgb the image comes from the source release's video (or a one-line error on how to get it)
     ds = TrumansFrames(root, views=tuple(man["views"]), modalities=tuple(mods))
+    mods = ["rgb"] + [m for m in mods if m != "rgb"]
     src = ds._source
     members = [MEMBER_OF[m] for m in mods] + ["json", "npz"]
     out.mkdir(parents=True, exist_ok=True)
