@@ -4,7 +4,8 @@ frame by frame by the regeneration job (from the depth and segmentation it just 
 so a migrated render equals a fresh one byte for byte (on the CPU).
 
 Only what the render holds is used: the depth map when the depth modality is rendered, the segmentation
-when seg is; the body is posed in each view's camera (batch of one) and, for the visible fraction,
+when seg is; the body is posed in each view's camera (batch of one, moved there with the float32
+``world_to_cam`` a sample serves and projected with its float32 ``K``) and, for the visible fraction,
 rasterized alone in the view (:func:`~trumans_vision.renderers.rasterize`).
 """
 
@@ -69,8 +70,10 @@ class SegmentLabels:
 
         cam = self.views[view]
         hw = tuple(int(x) for x in cam.image_size)
-        params = camera_params({b: v[k] for b, v in self.body.items()}, np.asarray(cam.world_to_cam[k]),
-                               self.pelvis)
+        # the K and world_to_cam a sample serves (float32): labels that a user reproduces from the sample
+        K = np.asarray(cam.K, np.float32)
+        params = camera_params({b: v[k] for b, v in self.body.items()},
+                               np.asarray(cam.world_to_cam[k], np.float32), self.pelvis)
         verts, joints = pose_in_camera(self.bm, params)
         if depth is None and "depth" in self.modalities:
             depth = self._read(view, "depth", fid)
@@ -80,8 +83,8 @@ class SegmentLabels:
         if seg is not None:
             v = torch.from_numpy(verts.astype(np.float32)).to(self.bm.device)
             pixels = int((rasterize(v, self._faces, self._K[view], image_size=hw).face_id >= 0).sum())
-        labs = frame_labels(params, verts, joints, np.asarray(cam.K, np.float64), hw, depth=depth, seg=seg,
-                            human=self.human, body_pixels=pixels)
+        labs = frame_labels(params, verts, joints, K, hw, depth=depth, seg=seg, human=self.human,
+                            body_pixels=pixels)
         for f in LABEL_FIELDS:
             self.rows[view][f][k] = labs[f]
 
