@@ -240,6 +240,18 @@ def crop_box(bbox: torch.Tensor, size: tuple[int, int], scale: float = 1.2, scal
     return torch.cat([c - half, c + half], -1)
 
 
+def _crop_box_np(bb: np.ndarray, size: tuple[int, int], scale: float) -> np.ndarray:
+    """:func:`crop_box` of one (4,) float32 box without jitter, in numpy (the same float32 operations)."""
+    out_h, out_w = size
+    c = (bb[:2] + bb[2:]) / np.float32(2)
+    side = np.maximum(bb[2:] - bb[:2], np.float32(1)).max() * np.float32(scale)
+    if out_w >= out_h:
+        half = np.array([side * np.float32(out_w) / np.float32(out_h), side], np.float32) / np.float32(2)
+    else:
+        half = np.array([side, side * np.float32(out_h) / np.float32(out_w)], np.float32) / np.float32(2)
+    return np.concatenate([c - half, c + half]).astype(np.float32)
+
+
 def _whole_image_box(hw, size) -> torch.Tensor:
     """(4,) xyxy: the smallest box with the aspect of ``size`` (H, W) holding the whole image, centred."""
     h, w = float(hw[0]), float(hw[1])
@@ -477,6 +489,13 @@ class CropAroundBox:
         self.scale, self.scale_jitter, self.shift_jitter = scale, scale_jitter, shift_jitter
 
     def __call__(self, sample: dict) -> dict:
+        img = sample["image"]
+        if img.ndim == 3 and img.device.type == "cpu" and not (self.scale_jitter or self.shift_jitter):
+            # one CPU sample (a DataLoader worker): the same box in numpy float32, no torch op per number
+            bb = sample["bbox"].numpy().astype(np.float32)
+            has = bool(sample["has_bbox"]) if "has_bbox" in sample else bool(bb[2] > bb[0] and bb[3] > bb[1])
+            box = _crop_box_np(bb, self.size, self.scale) if has else _whole_image_box(img.shape[-2:], self.size)
+            return crop_resize(sample, box, self.size)
         box = crop_box(sample["bbox"], self.size, self.scale, self.scale_jitter, self.shift_jitter)
         has = _has_bbox(sample)
         if not bool(has.all()):

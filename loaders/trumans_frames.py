@@ -385,7 +385,7 @@ class TrumansFrames(Dataset):
             from trumans_vision.body import convert_body
 
             if contact is not None:
-                contact = self._smpl_transfer().labels(torch.from_numpy(contact)).numpy().astype(np.float32)
+                contact = self._smpl_transfer().labels(contact)  # scipy CSR @ vector: ~50 us, torch sparse ~2 ms
             params = convert_body(params, "smplx", "smpl", gender=params["gender"], model_path=self.model_path)
         sample = make_sample(image=image, K=K, world_to_cam=T, body=params, bbox=box, dataset="trumans",
                              sequence=seg, frame=fid, view=view, body_model=self.body_model, depth=depth,

@@ -162,12 +162,15 @@ def _expect(cond: bool, key: str, want: str, got) -> None:
 
 def _tensor(sample: Mapping, key: str, shape: tuple, dtype: torch.dtype, where: str = "") -> torch.Tensor:
     name = where or key
-    x = sample[key] if not where else sample[key]
-    _expect(isinstance(x, torch.Tensor), name, "a tensor", type(x).__name__)
-    _expect(x.dtype == dtype, name, f"dtype {str(dtype)[6:]}", str(x.dtype)[6:])
-    ok = len(x.shape) == len(shape) and all(s is None or s == g for s, g in zip(shape, x.shape))
-    want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
-    _expect(ok, name, f"shape {want}", tuple(x.shape))
+    x = sample[key]
+    if not isinstance(x, torch.Tensor):
+        _expect(False, name, "a tensor", type(x).__name__)
+    if x.dtype != dtype:
+        _expect(False, name, f"dtype {str(dtype)[6:]}", str(x.dtype)[6:])
+    got = x.shape
+    if len(got) != len(shape) or not all(s is None or s == g for s, g in zip(shape, got)):  # message only then
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+        _expect(False, name, f"shape {want}", tuple(got))
     return x
 
 
@@ -196,8 +199,11 @@ def validate_sample(sample: Mapping) -> None:
     for k, shape in BODY_SHAPES[model].items():
         _expect(k in body, f"body.{k}", "the key to be present", "nothing")
         _tensor(body, k, shape, torch.float32, where=f"body.{k}")
-        _expect(bool(torch.isfinite(body[k]).all()) or not bool(sample["has_body"]), f"body.{k}",
-                "finite values", "NaN or inf")
+    if bool(sample["has_body"]):  # one finiteness test for all blocks; the block is named only on failure
+        blocks = [body[k].reshape(-1) for k in BODY_SHAPES[model]]
+        if not bool(torch.isfinite(torch.cat(blocks)).all()):
+            bad = next(k for k in BODY_SHAPES[model] if not bool(torch.isfinite(body[k]).all()))
+            _expect(False, f"body.{bad}", "finite values", "NaN or inf")
     _tensor(sample, "contact", (NUM_VERTICES[model],), torch.float32)
     meta = sample["meta"]
     _expect(isinstance(meta, Mapping), "meta", "a dict", type(meta).__name__)

@@ -66,6 +66,7 @@ class NpyRows:
     def __init__(self, path: str | Path):
         self.path = str(path)
         self._hdr: tuple[int, tuple, np.dtype] | None = None
+        self._row_bytes = 0
 
     def _header(self) -> tuple[int, tuple, np.dtype]:
         if self._hdr is None:
@@ -75,6 +76,7 @@ class NpyRows:
             if h.fortran_order or h.dtype.hasobject:
                 raise DataError(f"{self.path}: expected a C-order array without objects")
             self._hdr = (h.data_offset, h.shape, h.dtype)
+            self._row_bytes = int(np.prod(h.shape[1:], dtype=np.int64)) * h.dtype.itemsize
         return self._hdr
 
     @property
@@ -94,16 +96,17 @@ class NpyRows:
         n = int(shape[0])
         if not 0 <= start <= stop <= n:
             raise IndexError(f"{self.path}: rows {start}:{stop} out of range for {n} rows")
-        row_bytes = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize
+        row_bytes = self._row_bytes
         want = (stop - start) * row_bytes
+        buf = bytearray(want)  # read straight into a writable buffer: the array needs no copy
         fd = os.open(self.path, os.O_RDONLY)
         try:
-            buf = os.pread(fd, want, off + start * row_bytes)
+            got = os.preadv(fd, [buf], off + start * row_bytes) if want else 0
         finally:
             os.close(fd)
-        if len(buf) != want:
+        if got != want:
             raise DataError(f"{self.path}: truncated (row {stop - 1} of {n} is past the end of the file)")
-        return np.frombuffer(buf, dtype).reshape((stop - start,) + shape[1:]).copy()
+        return np.frombuffer(buf, dtype).reshape((stop - start,) + shape[1:])
 
     def row(self, i: int) -> np.ndarray:
         """Row ``i`` (shape ``shape[1:]``), reading only its bytes."""
