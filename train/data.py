@@ -1,10 +1,18 @@
-"""Datasets for a recipe: loaders by name or import path, a fixed-size crop, one topology per batch.
+"""Datasets for a recipe: loaders by name or import path, a fixed-size crop, one topology per batch, and
+where augmentation runs.
 
 Mixed batches need one image size and one body topology, so every dataset of a recipe gets the
 transform :class:`RecipeTransform`: ``trumans_vision.loaders.transforms.CropAroundBox`` (a crop around
-the person box resized to the recipe's ``image_size``; K, bbox and keypoints follow), then a check
-that the body is in the recipe's ``body_model`` (converting the parameters if a loader could not).
-Loaders are asked for the recipe's topology themselves (``body_model=`` in the recipe's ``args``).
+the person box resized to the recipe's ``image_size``, with OpenCV in the worker; K, bbox and keypoints
+follow), then a check that the body is in the recipe's ``body_model`` (converting the parameters if a
+loader could not). Loaders are asked for the recipe's topology themselves (``body_model=`` in the
+recipe's ``args``).
+
+The recipe's ``augment`` (off by default) chooses where augmentation runs: ``where: worker`` jitters the
+crop box and applies colour jitter and flips per sample in the DataLoader workers (inside
+:class:`RecipeTransform`); ``where: device`` keeps the workers' crop fixed and :class:`BatchAugment`
+applies, on the training device and batched with kornia, a further random crop of the batch (scale /
+shift jitter inside the fixed crop), colour jitter and flips (K, boxes, keypoints, bodies, contact follow).
 """
 
 from __future__ import annotations
@@ -18,7 +26,8 @@ from trumans_vision._checks import DataError, UsageError
 from trumans_vision.body import convert_body
 from trumans_vision.sample import NUM_VERTICES, validate_sample
 
-__all__ = ["to_body_model", "RecipeTransform", "resolve_loader", "make_dataset", "build_datasets", "LOADERS"]
+__all__ = ["to_body_model", "RecipeTransform", "BatchAugment", "resolve_loader", "make_dataset", "build_datasets",
+           "LOADERS"]
 
 LOADERS = ("PW3D", "RICH", "DAMON", "TrumansFrames")
 
@@ -49,18 +58,29 @@ def to_body_model(sample: dict, body_model: str, *, task: str = "mesh") -> dict:
 
 
 class RecipeTransform:
-    """Crop/resize to ``size`` and move the body to ``body_model``; then the optional ``then(sample)``."""
+    """Crop/resize to ``size`` and move the body to ``body_model``; with ``augment`` (a recipe's ``augment``
+    whose ``where`` is ``worker``) jittered per sample; then the optional ``then(sample)``."""
 
     def __init__(self, size: tuple[int, int], body_model: str, task: str = "mesh", scale: float = 1.2,
-                 then=None, validate: bool = False):
-        from trumans_vision.loaders.transforms import CropAroundBox
+                 then=None, validate: bool = False, augment: Mapping | None = None, model_path=None):
+        from trumans_vision.loaders.transforms import ColorJitter, CropAroundBox, RandomHorizontalFlip
 
         self.size, self.body_model, self.task, self.scale, self.then = tuple(size), body_model, task, scale, then
         self.validate = validate
-        self.crop = CropAroundBox(self.size, scale=scale)
+        a = augment if augment is not None and augment.get("where") == "worker" else None
+        self.crop = CropAroundBox(self.size, scale=scale, scale_jitter=float(a["scale_jitter"]) if a else 0.0,
+                                  shift_jitter=float(a["shift_jitter"]) if a else 0.0)
+        self.after = []
+        if a and any(float(x) for x in a["color_jitter"]):
+            self.after.append(ColorJitter(*[float(x) for x in a["color_jitter"]]))
+        if a and float(a["hflip"]) > 0:
+            self.after.append(RandomHorizontalFlip(float(a["hflip"]), model_path=model_path))
 
     def __call__(self, sample: dict) -> dict:
-        s = to_body_model(self.crop(sample), self.body_model, task=self.task)
+        s = self.crop(sample)
+        for t in self.after:
+            s = t(s)
+        s = to_body_model(s, self.body_model, task=self.task)
         if self.then is not None:
             s = self.then(s)
         if self.validate:
@@ -69,6 +89,45 @@ class RecipeTransform:
 
     def __repr__(self) -> str:
         return f"RecipeTransform(size={self.size}, body_model={self.body_model!r}, scale={self.scale})"
+
+
+class BatchAugment:
+    """A recipe's ``augment`` with ``where: device``, applied to a collated batch on its device (kornia):
+    a random re-crop inside the batch's images (side ``1 + u * scale_jitter`` of theirs, shifted by up to
+    ``shift_jitter``, resized back), colour jitter, horizontal flips with probability ``hflip``.
+    ``BatchAugment.from_recipe(recipe)`` is None when the recipe augments nothing on the device."""
+
+    def __init__(self, augment: Mapping, *, model_path=None):
+        self.cfg = dict(augment)
+        self.model_path = model_path
+
+    @classmethod
+    def from_recipe(cls, recipe: Mapping, *, model_path=None):
+        a = recipe.get("augment") or {}
+        on = a.get("where") == "device" and (float(a.get("hflip", 0)) > 0 or float(a.get("scale_jitter", 0)) > 0
+                                             or float(a.get("shift_jitter", 0)) > 0
+                                             or any(float(x) for x in a.get("color_jitter", ())))
+        return cls(a, model_path=model_path) if on else None
+
+    def __call__(self, batch: dict) -> dict:
+        from trumans_vision.loaders.transforms import RandomHorizontalFlip, color_jitter, crop_box, crop_resize_batch
+
+        a = self.cfg
+        img = batch["image"]
+        b, h, w = img.shape[0], img.shape[-2], img.shape[-1]
+        if float(a["scale_jitter"]) > 0 or float(a["shift_jitter"]) > 0:
+            whole = torch.tensor([0.0, 0.0, float(w), float(h)], device=img.device).expand(b, 4)
+            s = float(a["scale_jitter"])
+            box = crop_box(whole, (h, w), 1.0 - s, s / (1.0 - s) if s else 0.0, float(a["shift_jitter"]))
+            batch = crop_resize_batch(batch, box, (h, w))
+        if any(float(x) for x in a["color_jitter"]):
+            batch = color_jitter(batch, *[float(x) for x in a["color_jitter"]])
+        if float(a["hflip"]) > 0:
+            batch = RandomHorizontalFlip(float(a["hflip"]), model_path=self.model_path)(batch)
+        return batch
+
+    def __repr__(self) -> str:
+        return f"BatchAugment({self.cfg})"
 
 
 def resolve_loader(name: str):
@@ -100,7 +159,8 @@ def make_dataset(recipe: dict, name: str, spec: Mapping, *, roots: Mapping[str, 
     if model_path is not None:
         kwargs.setdefault("model_path", str(model_path))
     if transform is None:
-        transform = RecipeTransform(recipe["image_size"], recipe["body_model"], recipe["task"])
+        transform = RecipeTransform(recipe["image_size"], recipe["body_model"], recipe["task"],
+                                    augment=recipe.get("augment"), model_path=model_path)
     return resolve_loader(spec["loader"])(dataset_root(recipe, name, roots), transform=transform, **kwargs)
 
 
@@ -115,7 +175,8 @@ def build_datasets(recipe: dict, *, split: str | None = None, names=None,
     from trumans_vision.train.recipe import dataset_root
 
     out = {}
-    tf = RecipeTransform(recipe["image_size"], recipe["body_model"], recipe["task"])
+    tf = RecipeTransform(recipe["image_size"], recipe["body_model"], recipe["task"], augment=recipe.get("augment"),
+                         model_path=model_path)
     for name in names or recipe["datasets"]:
         if name not in recipe["datasets"]:
             raise UsageError(f"dataset: {name!r} is not in the recipe; known: {', '.join(recipe['datasets'])}")

@@ -166,6 +166,9 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
                         collate_fn=collate, generator=gen, pin_memory=dev.type == "cuda", persistent_workers=False,
                         multiprocessing_context="spawn" if nw > 0 and dev.type == "cuda" else None)
 
+    from trumans_vision.train.data import BatchAugment
+
+    augment = BatchAugment.from_recipe(recipe, model_path=model_path)
     margs = dict(recipe["model"].get("args") or {})
     mname = recipe["model"].get("name")
     model = build_model(task, bmodel, mname, **margs).to(dev)
@@ -224,6 +227,8 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
             t_data = time.perf_counter()
             for batch in loader:
                 batch = to_device(batch, dev)
+                if augment is not None:  # recipe augment.where: device (batched, kornia)
+                    batch = augment(batch)
                 t_model = time.perf_counter()
                 lr = lr_at(step, cfg)
                 for g in opt.param_groups:

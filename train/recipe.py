@@ -25,7 +25,7 @@ import yaml
 from trumans_vision._checks import DataError, UsageError, check_choice
 
 __all__ = ["load_recipe", "apply_overrides", "recipe_dir", "list_recipes", "dataset_root", "env_var",
-           "DEFAULTS", "DEFAULT_SCHEDULE", "BUILTIN_NAMES", "validate_recipe"]
+           "DEFAULTS", "DEFAULT_SCHEDULE", "BUILTIN_NAMES", "validate_recipe", "validate_augment"]
 
 # the learning-rate schedule a recipe gets when it names none (train/schedule.py reads it)
 DEFAULT_SCHEDULE = {"name": "constant", "warmup_steps": 0, "min_lr_ratio": 0.0, "milestones": [], "gamma": 0.1}
@@ -47,6 +47,10 @@ DEFAULTS: dict = {
               "log_every": 10, "ckpt_every": 500, "grad_clip": 0.0,
               "schedule": copy.deepcopy(DEFAULT_SCHEDULE)},
     "loss": {"rot": 1.0, "betas": 0.01, "joints3d": 5.0, "contact": 1.0, "contact_pos_weight": 1.0},
+    # augmentation (train.data): off by default; ``where`` runs it per sample in the DataLoader workers or
+    # batched on the training device (kornia) after the workers' fixed crop
+    "augment": {"where": "device", "hflip": 0.0, "color_jitter": [0.0, 0.0, 0.0, 0.0], "scale_jitter": 0.0,
+                "shift_jitter": 0.0},
     "eval": {"dataset": None, "split": "test", "protocol": None, "batch_size": 32, "geodesic": "edges"},
 }
 
@@ -131,12 +135,35 @@ def validate_recipe(r: dict) -> dict:
         v = r["train"][key]
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
             raise UsageError(f"recipe train.{key}: expected a positive integer, got {v!r}")
+    validate_augment(r["augment"])
     size = r["image_size"]
     if isinstance(size, int):
         r["image_size"] = [size, size]
     if not (isinstance(r["image_size"], list) and len(r["image_size"]) == 2):
         raise UsageError(f"recipe image_size: expected an int or [H, W], got {size!r}")
     return r
+
+
+def validate_augment(a: Mapping) -> None:
+    """``augment``: ``where`` worker|device, ``hflip`` a probability, ``color_jitter`` 4 non-negative
+    numbers (brightness, contrast, saturation, hue <= 0.5), ``scale_jitter`` / ``shift_jitter`` >= 0."""
+    if not isinstance(a, Mapping):
+        raise UsageError(f"recipe augment: expected a mapping, got {a!r}")
+    check_choice("recipe augment.where", a.get("where"), ("worker", "device"))
+
+    def number(key, v, lo, hi=None):
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or v < lo or (hi is not None and v > hi):
+            rng = f">= {lo}" if hi is None else f"in [{lo}, {hi}]"
+            raise UsageError(f"recipe augment.{key}: expected a number {rng}, got {v!r}")
+
+    number("hflip", a.get("hflip"), 0.0, 1.0)
+    number("scale_jitter", a.get("scale_jitter"), 0.0, 0.9)
+    number("shift_jitter", a.get("shift_jitter"), 0.0)
+    cj = a.get("color_jitter")
+    if not isinstance(cj, (list, tuple)) or len(cj) != 4:
+        raise UsageError(f"recipe augment.color_jitter: expected [brightness, contrast, saturation, hue], got {cj!r}")
+    for name, v in zip(("brightness", "contrast", "saturation", "hue"), cj):
+        number(f"color_jitter {name}", v, 0.0, 0.5 if name == "hue" else None)
 
 
 def load_recipe(recipe: str | Path | Mapping, overrides: Sequence[str] = ()) -> dict:

@@ -353,3 +353,11 @@ def test_cv2_crop_shrinking_averages_blocks_and_keeps_keypoints_on_the_pixels():
     got = marker_centroid(o2["image"], o2["keypoints2d"][0, :2].numpy(), radius=4, thresh=5.0)
     assert np.abs(got - o2["keypoints2d"][0, :2].numpy()).max() < 0.15
     assert torch.allclose(o2["keypoints2d"][0, :2], (kp[0, :2] - box[:2]) * 72 / (box[2:] - box[:2]))
+
+
+def test_crop_around_box_of_one_sample_uses_the_batched_paths_box():
+    s = _synthetic()
+    out = CropAroundBox((48, 64), scale=1.3)(s)  # box computed in numpy for one CPU sample
+    ref = crop_resize(s, crop_box(s["bbox"], (48, 64), 1.3), (48, 64))
+    for k in ("image", "K", "keypoints2d", "bbox", "depth", "segmentation"):
+        assert torch.equal(out[k], ref[k]), k
