@@ -16,9 +16,11 @@ so the writer and the reader cannot drift.
 
 Adding a row (e.g. a fit stored beside the SMPL-X parameters): add its :class:`RowSpec` to :data:`ROWS`
 (``{view}`` in the name for a per-view row), hand the (T, ...) array to :func:`write_segment_arrays` in
-``rows=``, read it with ``SegmentArrays.row(name, t)``; pack and the shard reader carry every row of a
-sample whose name is in :data:`ROWS` (``Row.extra``). A row the writer gets that is not registered here is
-refused (one line), so a reader can rely on the table.
+``rows=`` (and a record of it in ``meta_extra=`` if readers must tell old segments from new ones), give
+``migrate`` a step that adds it to older renders (``io.segment_arrays.add_segment_rows``), read it with
+``SegmentArrays.row(name, t)`` in ``loaders/trumans_store.py`` (a ``Row`` field) and carry it in the shard
+member (``row_to_npz`` / ``row_from_npz``). A row the writer gets that is not registered here is refused
+(one line), so a reader can rely on the table.
 
 Example::
 
