@@ -160,11 +160,17 @@ class TrumansFrames(Dataset):
         self.stored_labels = man.get("annotations") == ANNOTATIONS_VERSION
         if not self.stored_labels and len(self._index):
             warnings.warn(f"{self.root}: rendered before the per-view annotation rows, so keypoints and boxes are "
-                          f"computed per sample (a body posed each time); run: trumans-vision migrate "
-                          f"{self.root}", StaleRenderWarning, stacklevel=2)
+                          f"computed per sample (a body posed each time); {self._migrate_hint()}",
+                          StaleRenderWarning, stacklevel=2)
 
     def __len__(self) -> int:
         return len(self._index)
+
+    def _migrate_hint(self) -> str:
+        if isinstance(self._source, FileSource):
+            return f"run: trumans-vision migrate {self.root}"
+        return ("pack them again from the migrated rendered folder: trumans-vision migrate RENDERED, then "
+                f"trumans-vision pack RENDERED {self.root}_new")
 
     def __repr__(self) -> str:
         from ._repr import dataset_repr
@@ -402,6 +408,5 @@ class TrumansFrames(Dataset):
         seg, view, t, _ = self._index.locate(int(i) % len(self))
         row = self._source.row(seg, view, t)
         if row.ann is None:
-            raise DataError(f"{self.root}: no annotation rows (rendered before them); run: trumans-vision migrate "
-                            f"{self.root}")
+            raise DataError(f"{self.root}: no annotation rows (rendered before them); {self._migrate_hint()}")
         return dict(row.ann)
