@@ -116,13 +116,14 @@ def make_sample(
     h, w = int(image.shape[-2]), int(image.shape[-1])
     nv = NUM_VERTICES[body_model]
     gender = (body or {}).get("gender", "neutral") or "neutral"
-    full_body = zero_body(body_model, gender)
-    if body is not None:
-        for k, shape in BODY_SHAPES[body_model].items():
-            if k in body and body[k] is not None:
-                full_body[k] = _f32(body[k], shape, f"body.{k}")
+    full_body = {}
+    for k, shape in BODY_SHAPES[body_model].items():  # a missing block is zeros (zero_body's)
+        v = None if body is None else body.get(k)
+        full_body[k] = torch.zeros(shape, dtype=torch.float32) if v is None else _f32(v, shape, f"body.{k}")
+    full_body["body_model"], full_body["gender"] = body_model, gender
     box = torch.zeros(4) if bbox is None else _f32(bbox, (4,), "bbox")
-    has_box = bool(box[2] > box[0]) and bool(box[3] > box[1])
+    b = box.tolist()
+    has_box = b[2] > b[0] and b[3] > b[1]
     sample = {
         "image": image,
         # absent maps: zeros as an expanded view of one element (no H x W allocation per sample; read-only)
