@@ -21,7 +21,8 @@ Definitions (pixels: continuous, centres at integer + 0.5; camera: OpenCV axes):
 * box_vertices (4,): xyxy of the posed vertices in front of the camera (z > 1 mm), projected, clipped to
   the image; NaN when none is in front;
 * visible_fraction (): human pixels of the segmentation / pixels the body covers when rasterized alone
-  in the view (the caller rasterizes: the core cannot); NaN when either is unknown or zero.
+  in the view (the caller rasterizes: the core cannot; not when the vertex box is empty); NaN when no
+  segmentation was rendered or the body covers no pixel.
 
 Example::
 
@@ -99,23 +100,26 @@ def vertex_box(verts: np.ndarray, K, hw) -> np.ndarray | None:
     return np.array([x0, y0, x1, y1], np.float32)
 
 
-def frame_labels(params: Mapping[str, np.ndarray], verts: np.ndarray, joints: np.ndarray, K, hw, *,
+def frame_labels(params: Mapping[str, np.ndarray], verts: np.ndarray, joints: np.ndarray | None, K, hw, *,
                  depth: np.ndarray | None = None, seg: np.ndarray | None = None, human: Sequence[int] = (),
-                 body_pixels: int | None = None) -> dict[str, np.ndarray]:
+                 points: np.ndarray | None = None, body_pixels=None) -> dict[str, np.ndarray]:
     """The labels of one (frame, view) (see the module docstring): ``params`` camera-frame blocks,
-    ``verts`` / ``joints`` the posed body (camera frame), ``depth`` (H, W) m and ``seg`` (H, W) instance
-    ids when rendered, ``human`` the person's instance ids, ``body_pixels`` the body's pixel count alone.
-    Returns :data:`LABEL_FIELDS` -> float32 arrays."""
+    ``verts`` / ``joints`` the posed body (camera frame; ``points`` (18, 3) the COCO-18 points instead of
+    ``joints``), ``depth`` (H, W) m and ``seg`` (H, W) instance ids when rendered, ``human`` the person's
+    instance ids, ``body_pixels`` the body's pixel count alone (an int, or a callable asked only when the
+    vertex box is not empty). Returns :data:`LABEL_FIELDS` -> float32 arrays."""
     from .keypoints import coco18_points, project_keypoints
 
-    pts = coco18_points(verts[None], joints[None], "smplx")[0]
+    pts = points if points is not None else coco18_points(verts[None], joints[None], "smplx")[0]
     kp = project_keypoints(pts, K, hw, depth=depth)
     bs = None if seg is None else seg_box(seg, human)
     bv = vertex_box(verts, K, hw)
     vis = np.float32(np.nan)
-    if seg is not None and body_pixels:
+    if seg is not None and body_pixels is not None:
         n = int(np.isin(seg, list(human)).sum()) if human else 0
-        vis = np.float32(min(n / float(body_pixels), 1.0))
+        in_view = bv is not None and bv[2] > bv[0] and bv[3] > bv[1]  # else no pixel to rasterize
+        px = (body_pixels() if callable(body_pixels) else int(body_pixels)) if in_view else 0
+        vis = np.float32(min(n / float(px), 1.0)) if px else np.float32(np.nan)
     return {"global_orient": np.asarray(params["global_orient"], np.float32),
             "transl": np.asarray(params["transl"], np.float32), "keypoints2d": kp.astype(np.float32),
             "box_seg": _NAN4 if bs is None else bs, "box_vertices": _NAN4 if bv is None else bv,
