@@ -4,9 +4,10 @@ PyTorch dataset emitting the shared sample schema (:mod:`trumans_vision.sample`)
 Expected folder tree (ARCHITECTURE.md, "Rendered dataset on disk"), format version 2::
 
     <root>/manifest.json                      views, modalities, contact threshold, complete segments
-    <root>/<seg>/arrays/*.npy, meta.json      per-frame arrays, one .npy each (trumans_vision.io.segment_arrays):
+    <root>/<seg>/arrays/*.npy, meta.json      per-frame arrays, one .npy each (trumans_vision.rendered_format.ROWS):
                                               contact labels bit-packed, signed distances float16 m,
-                                              world-frame SMPL-X parameters, world_to_cam per view
+                                              world-frame SMPL-X parameters, world_to_cam per view and
+                                              the per-view annotation rows ann.<view>.*
     <root>/<seg>/<view>/instances.json        id -> {"name", "class"}
     <root>/<seg>/<view>/rgb/<frame:06d>.jpg   depth/<frame:06d>.exr   seg/<frame:06d>.png   normal/...
 
@@ -14,10 +15,14 @@ Format version 1 (``contact.npz``, ``body.npz``, ``<view>/cameras.npz``) is stil
 segment's archives load whole. ``root`` may also be a folder of tar shards written by
 ``trumans-vision pack`` (it holds ``shards.json``): the samples are identical.
 
-One item = one (segment, view, frame). Body parameters are moved from the TRUMANS world into the
-view's camera with the rest-pelvis formula (``global_orient -> R global_orient``,
-``transl -> R (J0 + transl) + t - J0``, J0 = the rest pelvis stored with the segment), so posing them with
-the same body model in camera coordinates reproduces the rendered body.
+One item = one (segment, view, frame). A sample reads its rows and decodes the files of the asked
+modalities (and its image); it computes nothing per frame: the job stored, per view, the body
+parameters in the view's camera (the rest-pelvis formula ``global_orient -> R global_orient``,
+``transl -> R (J0 + transl) + t - J0``, J0 = the rest pelvis stored with the segment, so posing them with
+the same body model in camera coordinates reproduces the rendered body), the keypoints, both boxes and
+the visible fraction (:mod:`trumans_vision.view_labels`; :meth:`TrumansFrames.annotations`). On a render
+made before those rows a :class:`StaleRenderWarning` says to run ``trumans-vision migrate`` and they are
+computed per sample, as before.
 
 ``body_model="smpl"`` is an approximation (documented, use with care): contact labels move to SMPL
 through :class:`~trumans_vision.contact.transfer.VertexTransfer` (SMPL-X -> SMPL) and the parameters
@@ -35,7 +40,11 @@ through the nearest-surface correspondence of the two rest templates (aligned at
 
 ``keypoints2d``: the 18 OpenPose COCO-18 points (:mod:`trumans_vision.keypoints`) of the posed
 SMPL-X body projected into the view, confidence 0 for points behind the camera, outside the image or
-hidden in the rendered depth map (read when depth was rendered); ``keypoints=False`` skips the posing.
+hidden in the rendered depth map (when depth was rendered); ``keypoints=False`` leaves them out.
+
+``image``: the rendered rgb, or for a render without rgb the follow view's frame of the source release's
+video (:meth:`TrumansFrames.image`; other views, or no release at hand, are a one-line error at
+construction saying how to render the images).
 
 ``__init__`` reads the manifest only and keeps the sample index in numpy arrays
 (:class:`~trumans_vision.loaders.trumans_store.FrameIndex`, ~4 bytes per frame); every file opens

@@ -17,6 +17,8 @@ per-sample cost does not depend on the segment's length::
     <seg>/arrays/contact.labels.npy           (T, ceil(V / 8)) uint8, labels bit-packed (np.packbits)
     <seg>/arrays/contact.signed.npy           (T, V) float16 signed distances, m, clamped
     <seg>/arrays/cam.<view>.world_to_cam.npy  (T, 4, 4) float64, TRUMANS world -> OpenCV camera
+    <seg>/arrays/<row>.npy                    further rows of trumans_vision.rendered_format.ROWS, e.g. the
+                                              per-view annotations ann.<view>.keypoints2d (T, 18, 3) ...
 
 ``meta.json`` is written last: a segment folder without it is incomplete. Every file goes through
 :func:`trumans_vision.io.atomic_write`.
