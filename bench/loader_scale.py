@@ -37,7 +37,7 @@ import torch
 
 VIEWS = "follow,orbit:3"
 MODS = ("rgb", "depth", "seg")
-_EXT = {"rgb": "jpg", "depth": "exr", "seg": "png"}
+from trumans_vision.rendered_format import EXT as _EXT  # noqa: E402
 
 
 def render_base(work: Path, scale: float, frames: int) -> Path:
