@@ -110,7 +110,9 @@ def test_rest_pelvis_errors_name_the_argument():
 
 
 def test_peer_datasets_build_no_model_in_init(tmp_path):
-    """DataLoader workers get the dataset pickled: its ``__init__`` must not build (or hold) a body model."""
+    """DataLoader workers get the dataset pickled: its ``__init__`` must not build (or hold) a body model.
+    The first construction builds the annotation index (issue 19: bodies posed once, in batches, into the
+    cache folder); from then on ``__init__`` reads it and touches no model."""
     from trumans_vision.body import shared as shared_mod
     from trumans_vision.loaders import DAMON, PW3D, RICH
     from trumans_vision.synthetic import write_damon, write_pw3d, write_rich
@@ -120,6 +122,7 @@ def test_peer_datasets_build_no_model_in_init(tmp_path):
     write_damon(tmp_path / "damon", file="hot_dca_test.npz")
     for make in (lambda: PW3D(tmp_path / "pw3d", "test"), lambda: RICH(tmp_path / "rich", "train"),
                  lambda: DAMON(tmp_path / "damon", "test")):
+        make()  # the annotation index, built once
         before = shared_mod._build.cache_info()
         ds = make()
         after = shared_mod._build.cache_info()
