@@ -343,13 +343,13 @@ def crop_resize_cv2(sample: dict, box, size: tuple[int, int], *, antialias: bool
         d = np.ascontiguousarray(sample["depth"][0].numpy(), np.float32)
         flag = cv2.INTER_LINEAR if depth_mode == "linear" else cv2.INTER_NEAREST
         out["depth"] = torch.from_numpy(_warp(d, A, (out_h, out_w), flag))[None]
-    else:
-        out["depth"] = torch.zeros(1, out_h, out_w)
+    else:  # absent: an expanded view of one zero, as make_sample gives it
+        out["depth"] = torch.zeros(()).expand(1, out_h, out_w)
     if bool(sample.get("has_segmentation", True)):
         sg = sample["segmentation"].numpy().astype(np.float32)
         out["segmentation"] = torch.from_numpy(_warp(sg, A, (out_h, out_w), cv2.INTER_NEAREST).astype(np.int32))
     else:
-        out["segmentation"] = torch.zeros(out_h, out_w, dtype=torch.int32)
+        out["segmentation"] = torch.zeros((), dtype=torch.int32).expand(out_h, out_w)
     extra = sample.get("extra")
     masks = [k for k, v in extra.items() if k.endswith("_mask") and isinstance(v, torch.Tensor) and v.ndim == 2] \
         if isinstance(extra, dict) else []
