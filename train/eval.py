@@ -4,9 +4,12 @@ Protocols: mesh ``3dpw-official`` / ``h36m-14`` (see :mod:`trumans_vision.metric
 ``bstro`` (the empty-set semantics of :func:`~trumans_vision.metrics.contact_prf`). Geodesic errors use
 one of :data:`trumans_vision.contact.geodesic.METHODS`, printed in the table's column headers:
 ``geodesic`` (argument), else ``"matrix"`` when ``geodesic_matrix`` is given, else the recipe's
-``eval.geodesic``, else ``"edges"``. The paper's Table 5 numbers (BSTRO on RICH, DECO on DAMON) come
-from the SMPL geodesic matrix that came with RICH (``"matrix"``, SMPL topology only); on SMPL-X,
-``"exact"`` (exact surface geodesics) is the like-for-like measure, ``"edges"`` reads 6-8% longer.
+``eval.geodesic``, else ``"edges"``. ``"auto"`` (the contact recipes' default) resolves to
+``"matrix"`` on SMPL when the body-model folder holds ``smpl_neutral_geodesic_dist.npy``
+(:func:`~trumans_vision.contact.geodesic.find_distance_matrix`), else to ``"exact"``; the result's
+``geodesic_source`` and the table's note say which matrix or mesh was used. The paper's Table 5
+numbers (BSTRO on RICH, DECO on DAMON) come from that SMPL matrix (``"matrix"``, SMPL topology only);
+on SMPL-X, ``"exact"`` (exact surface geodesics) is the like-for-like measure, ``"edges"`` reads 6-8% longer.
 
 Mesh numbers pose predicted and GT parameters with :class:`trumans_vision.body.BodyModel` (GT with its
 gender, predictions neutral, both without translation) and are root-relative; frames count when
@@ -26,7 +29,7 @@ import torch
 
 from trumans_vision._checks import UsageError, check_choice
 
-__all__ = ["evaluate", "format_table", "PROTOCOL_TASK", "DEFAULT_LOADERS"]
+__all__ = ["evaluate", "format_table", "resolve_geodesic", "PROTOCOL_TASK", "DEFAULT_LOADERS", "GEODESIC_CHOICES"]
 
 PROTOCOL_TASK = {"3dpw-official": "mesh", "h36m-14": "mesh", "deco": "contact", "bstro": "contact"}
 DEFAULT_LOADERS = {"3dpw": "PW3D", "rich": "RICH", "damon": "DAMON", "trumans": "TrumansFrames"}
@@ -40,6 +43,27 @@ GEODESIC_NOTES = {
     "exact": "geodesic = exact surface geodesics on the model mesh (the paper used the RICH SMPL matrix)",
     "matrix": "geodesic = the given (V, V) matrix (the RICH / DECO SMPL matrix: the paper's numbers)",
 }
+
+
+GEODESIC_CHOICES = ("auto", "edges", "exact", "matrix")  # recipe eval.geodesic / eval --geodesic
+
+
+def resolve_geodesic(method: str | None, body_model: str, geodesic_matrix=None, model_path=None):
+    """``(method, matrix)`` for a requested geodesic method: ``None`` -> ``"matrix"`` with a given matrix
+    (else ``"edges"``); ``"auto"`` -> ``"matrix"`` with the given matrix or, on SMPL, the
+    ``smpl_neutral_geodesic_dist.npy`` found in the body-model folder (``model_path``, then
+    ``$TRUMANS_VISION_BODY_MODELS``), else ``"exact"``. ``matrix``: the given one, the found path, or None."""
+    from trumans_vision.contact.geodesic import find_distance_matrix
+
+    if method is None:
+        method = "matrix" if geodesic_matrix is not None else "edges"
+    check_choice("geodesic", method, GEODESIC_CHOICES)
+    if method != "auto":
+        return method, geodesic_matrix
+    if geodesic_matrix is not None:
+        return "matrix", geodesic_matrix
+    found = find_distance_matrix(model_path) if body_model == "smpl" else None
+    return ("matrix", found) if found is not None else ("exact", None)
 
 
 _AVERAGING = {
@@ -108,17 +132,18 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
     per: dict[str, list] = {}
     batch_means: dict[str, list] = {}
     bms: dict[str, object] = {}
-    faces = rest = method = None
+    faces = rest = method = source = None
     if task == "contact":
-        from trumans_vision.contact.geodesic import METHODS, load_distance_matrix
+        from trumans_vision.contact.geodesic import load_distance_matrix
         from trumans_vision.sample import NUM_VERTICES
 
-        method = geodesic or ("matrix" if geodesic_matrix is not None else recipe["eval"].get("geodesic", "edges"))
-        check_choice("geodesic", method, METHODS)
+        asked = geodesic or ("matrix" if geodesic_matrix is not None else recipe["eval"].get("geodesic", "edges"))
+        method, geodesic_matrix = resolve_geodesic(asked, bmodel, geodesic_matrix, model_path)
         if method == "matrix":
             if geodesic_matrix is None:
                 raise UsageError("geodesic 'matrix' needs a (V, V) matrix file (--geodesic-matrix, e.g. the RICH / "
                                  "DECO smpl_neutral_geodesic_dist.npy); or use --geodesic exact")
+            source = str(geodesic_matrix) if isinstance(geodesic_matrix, (str, Path)) else "the given (V, V) matrix"
             if isinstance(geodesic_matrix, (str, Path)):
                 geodesic_matrix = load_distance_matrix(geodesic_matrix)
             if geodesic_matrix.shape[0] != NUM_VERTICES[bmodel]:
@@ -132,6 +157,7 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
                 raise UsageError("contact evaluation needs trumans_vision.body for the mesh (or --geodesic-matrix)")
             faces = bm.faces.cpu().numpy()
             rest = _rest_vertices(bm, bmodel)
+            source = f"the {bmodel} mesh of {bm.model_file}"
     for batch in tqdm(loader, disable=not progress, desc=f"eval {recipe['name']} on {dataset}", unit="batch"):
         batch = to_device(batch, dev)
         with torch.no_grad():
@@ -186,6 +212,7 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
               "protocol": protocol, "dataset": dataset, "split": split, "n": n, "step": int(ckpt["step"])}
     if method is not None:
         result["geodesic"] = method
+        result["geodesic_source"] = source
     result.update({k: float(v.mean()) for k, v in merged.items()})
     result.update({k: float(np.mean(v)) for k, v in batch_means.items()})
     return result
@@ -227,5 +254,6 @@ def format_table(results: list[dict]) -> str:
         lines.append("  ".join([r["title"].ljust(label_w)] + cells) + f"  {r['n']:>6d}")
     lines.append(_AVERAGING[task])
     if geo:
-        lines.append(GEODESIC_NOTES[geo])
+        sources = sorted({str(r["geodesic_source"]) for r in results if r.get("geodesic_source")})
+        lines.append(GEODESIC_NOTES[geo] + (f"; from {', '.join(sources)}" if sources else ""))
     return "\n".join(lines)

@@ -124,9 +124,9 @@ def validate_recipe(r: dict) -> dict:
         raise UsageError(f"ratios: no weight for dataset {missing[0]!r} (recipe datasets: {', '.join(r['datasets'])})")
     if r.get("epoch_of") is not None and r["epoch_of"] not in r["datasets"]:
         raise UsageError(f"recipe epoch_of: unknown dataset {r['epoch_of']!r}; known: {', '.join(r['datasets'])}")
-    from trumans_vision.contact.geodesic import METHODS
+    from trumans_vision.train.eval import GEODESIC_CHOICES
 
-    check_choice("recipe eval.geodesic", r["eval"].get("geodesic", "edges"), METHODS)
+    check_choice("recipe eval.geodesic", r["eval"].get("geodesic", "edges"), GEODESIC_CHOICES)
     for key in ("steps", "batch_size"):
         v = r["train"][key]
         if not isinstance(v, int) or isinstance(v, bool) or v <= 0:

@@ -195,3 +195,38 @@ def test_contact_per_sample_and_per_batch_by_hand(tmp_path, protocol):
     assert table.splitlines()[3].split()[-6:-3] == [f"{np.mean(per['precision']):.3f}",
                                                     f"{np.mean(per['recall']):.3f}", "0.583"]
     assert "mean over samples, per sample" in table and "_batch_mean" in table
+
+
+def test_auto_geodesic_reads_the_smpl_matrix_of_the_body_model_folder(tmp_path, monkeypatch):
+    """``geodesic: auto`` (the contact recipes' default): the SMPL matrix when the body-model folder holds
+    ``smpl_neutral_geodesic_dist.npy`` (same numbers as passing it), else exact geodesics; the result and
+    the table say which."""
+    from trumans_vision.train.eval import resolve_geodesic
+
+    monkeypatch.delenv("TRUMANS_VISION_BODY_MODELS", raising=False)
+    folder = tmp_path / "models"
+    (folder / "smpl").mkdir(parents=True)
+    matrix = path_metric(tmp_path)
+    matrix.rename(folder / "smpl" / "smpl_neutral_geodesic_dist.npy")
+    found = folder / "smpl" / "smpl_neutral_geodesic_dist.npy"
+    assert resolve_geodesic("auto", "smpl", None, folder) == ("matrix", found)
+    assert resolve_geodesic("auto", "smplx", None, folder) == ("exact", None)   # an SMPL matrix only
+    assert resolve_geodesic("auto", "smpl", None, tmp_path / "elsewhere") == ("exact", None)
+    assert resolve_geodesic("auto", "smpl", "given.npy", None) == ("matrix", "given.npy")
+    assert resolve_geodesic(None, "smpl", None, folder) == ("edges", None)
+    monkeypatch.setenv("TRUMANS_VISION_BODY_MODELS", str(folder))
+    assert resolve_geodesic("auto", "smpl", None, None) == ("matrix", found)
+    monkeypatch.delenv("TRUMANS_VISION_BODY_MODELS")
+
+    ck = checkpoint(tmp_path, "contact", "smpl", "deco", {"pred": PRED})
+    auto = evaluate(ck, dataset="tiny", dataset_obj=Tiny(CONTACT_SPECS, "smpl"), batch_size=2, geodesic="auto",
+                    model_path=folder, progress=False, device="cpu")
+    given = evaluate(ck, dataset="tiny", dataset_obj=Tiny(CONTACT_SPECS, "smpl"), batch_size=2,
+                     geodesic_matrix=str(found), progress=False, device="cpu")
+    assert auto["geodesic"] == "matrix" and auto["geodesic_source"] == str(found)
+    assert auto["geo_fn_cm"] == given["geo_fn_cm"] and auto["geo_fp_cm"] == given["geo_fp_cm"]
+    assert f"from {found}" in format_table([auto]).splitlines()[-1]
+    exact = evaluate(ck, dataset="tiny", dataset_obj=Tiny(CONTACT_SPECS, "smpl"), batch_size=2, geodesic="auto",
+                     progress=False, device="cpu")                    # the mannequins' folder has no matrix
+    assert exact["geodesic"] == "exact" and exact["geodesic_source"].startswith("the smpl mesh of ")
+    assert "geodesic = exact surface geodesics" in format_table([exact])

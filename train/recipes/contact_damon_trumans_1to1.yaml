@@ -3,11 +3,13 @@
 #   TRUMANS rendered frames (follow view, every segment of the
 #   rendered folder)), the mix (DAMON : TRUMANS = 1 : 1, exact in every batch),
 #   and the metrics (precision / recall / F1 at 0.5 with DECO's empty-set semantics, protocol deco;
-#   geodesic false-positive / false-negative errors in cm).
-# Does NOT mirror: the topology (SMPL-X here, TRUMANS' own; DECO and the paper use SMPL; DAMON's SMPL-X
-#   labels are the release's linear map of its SMPL labels, thresholded at 0.5),
-#   the geodesic distances (on the SMPL-X mesh by trumans_vision.contact.geodesic unless eval
-#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model
+#   geodesic false-positive / false-negative errors in cm), the topology (SMPL, 6890 vertices, as DECO and the
+#   paper: DAMON's native SMPL labels; TRUMANS bodies are SMPL fitted to each rendered SMPL-X frame by the render job (--smpl-fit)
+#   with their own contact from the fitted mesh, same signed-distance rule and threshold) and, when the
+#   body-model folder holds smpl_neutral_geodesic_dist.npy (the RICH SMPL matrix DECO / BSTRO read), the
+#   geodesic distances (eval.geodesic auto; without the file: exact surface geodesics on the SMPL mesh,
+#   and the table says which).
+# Does NOT mirror: the model
 #   (built-in: a ResNet-18 with a per-vertex linear head from random weights, not DECO), the schedule and optimiser (here AdamW 1e-4,
 #   constant, 20k steps of 32), the image size (224 here), augmentation. Which TRUMANS frames and views
 #   the paper trained on, and which of its mixes gave the target below, are not in our notes.
@@ -17,15 +19,15 @@
 #   (model: {name: package.module:factory, args: {...}}, contract in train/contract.py) to compare.
 # trumans-vision train contact_damon_trumans_1to1 --root damon=/data/DAMON --root trumans=/data/trumans_rendered --out runs/contact_damon_trumans_1to1
 # Roots may also come from $TRUMANS_VISION_DAMON_ROOT / $TRUMANS_VISION_TRUMANS_ROOT.
-# Geodesic: eval.geodesic exact (exact surface geodesics on SMPL-X). To compare with the paper's numbers
-# (the RICH SMPL matrix DECO / BSTRO read): body_model: smpl and eval --geodesic-matrix smpl_neutral_geodesic_dist.npy.
+# SMPL-X instead (TRUMANS' own topology): --set body_model=smplx and body_model: smplx in every dataset's args;
+#   geodesics then exact on SMPL-X (no SMPL-X matrix exists).
 title: "DAMON + TRUMANS (1:1)"
 task: contact
-body_model: smplx
+body_model: smpl
 image_size: 224
 datasets:
-  damon: {loader: DAMON, split: train, root: null, args: {body_model: smplx}}
-  trumans: {loader: TrumansFrames, root: null, args: {views: [follow], modalities: [rgb], body_model: smplx}}
+  damon: {loader: DAMON, split: train, root: null, args: {body_model: smpl}}
+  trumans: {loader: TrumansFrames, root: null, args: {views: [follow], modalities: [rgb], body_model: smpl}}
 ratios: "damon:1,trumans:1"
 epoch_of: damon
 model: {name: builtin, args: {backbone: resnet18, backbone_weights: null}}
@@ -33,4 +35,4 @@ train: {steps: 20000, batch_size: 32, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0,
         log_every: 50, ckpt_every: 1000, grad_clip: 0.0, optimizer: adamw,
         schedule: {name: constant, warmup_steps: 0}}
 loss: {contact: 1.0, contact_pos_weight: 3.0}
-eval: {dataset: damon, split: test, protocol: deco, batch_size: 64, geodesic: exact}
+eval: {dataset: damon, split: test, protocol: deco, batch_size: 64, geodesic: auto}

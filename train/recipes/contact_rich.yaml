@@ -2,11 +2,12 @@
 # Mirrors the paper: datasets (RICH: the official RICH train / test splits;
 #   no TRUMANS: the baseline row),
 #   and the metrics (precision / recall / F1 at 0.5 with BSTRO's empty-set semantics, protocol bstro;
-#   geodesic false-positive / false-negative errors in cm).
-# Does NOT mirror: the topology (SMPL-X here, TRUMANS' own; BSTRO and the paper use SMPL; RICH's SMPL-X
-#   labels are the release's own, the green vertices of its .obj files),
-#   the geodesic distances (on the SMPL-X mesh by trumans_vision.contact.geodesic unless eval
-#   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model
+#   geodesic false-positive / false-negative errors in cm), the topology (SMPL, 6890 vertices, as BSTRO and the
+#   paper: RICH's native SMPL labels) and, when the
+#   body-model folder holds smpl_neutral_geodesic_dist.npy (the RICH SMPL matrix DECO / BSTRO read), the
+#   geodesic distances (eval.geodesic auto; without the file: exact surface geodesics on the SMPL mesh,
+#   and the table says which).
+# Does NOT mirror: the model
 #   (built-in: a ResNet-18 with a per-vertex linear head from random weights, not BSTRO), the schedule and optimiser (here AdamW 1e-4,
 #   constant, 20k steps of 32), the image size (224 here), augmentation.
 # Target, the paper's Table 5: RICH (BSTRO) geodesic error 10.27 cm alone -> 9.46 cm with TRUMANS mixed in
@@ -15,14 +16,14 @@
 #   (model: {name: package.module:factory, args: {...}}, contract in train/contract.py) to compare.
 # trumans-vision train contact_rich --root rich=/data/RICH --out runs/contact_rich
 # Roots may also come from $TRUMANS_VISION_RICH_ROOT.
-# Geodesic: eval.geodesic exact (exact surface geodesics on SMPL-X). To compare with the paper's numbers
-# (the RICH SMPL matrix DECO / BSTRO read): body_model: smpl and eval --geodesic-matrix smpl_neutral_geodesic_dist.npy.
+# SMPL-X instead (TRUMANS' own topology): --set body_model=smplx and body_model: smplx in every dataset's args;
+#   geodesics then exact on SMPL-X (no SMPL-X matrix exists).
 title: "RICH (BSTRO)"
 task: contact
-body_model: smplx
+body_model: smpl
 image_size: 224
 datasets:
-  rich: {loader: RICH, split: train, root: null, args: {body_model: smplx}}
+  rich: {loader: RICH, split: train, root: null, args: {body_model: smpl}}
 ratios: "rich:1"
 epoch_of: rich
 model: {name: builtin, args: {backbone: resnet18, backbone_weights: null}}
@@ -30,4 +31,4 @@ train: {steps: 20000, batch_size: 32, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0,
         log_every: 50, ckpt_every: 1000, grad_clip: 0.0, optimizer: adamw,
         schedule: {name: constant, warmup_steps: 0}}
 loss: {contact: 1.0, contact_pos_weight: 3.0}
-eval: {dataset: rich, split: test, protocol: bstro, batch_size: 64, geodesic: exact}
+eval: {dataset: rich, split: test, protocol: bstro, batch_size: 64, geodesic: auto}

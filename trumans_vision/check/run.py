@@ -95,6 +95,13 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
         res.notes.append("the other scores are skipped: the sample breaks the schema")
         return res, None, None
 
+    fit = sample.get("smpl_fit_mm")
+    if fit is not None:  # TRUMANS with the SMPL fit: (mean, max) mm of the frame's fitted SMPL
+        mean_mm, max_mm = (float(x) for x in np.asarray(fit, np.float64).reshape(2))
+        res.scores["smpl_fit"], res.raw["smpl_fit"] = S.smpl_fit_score(mean_mm)
+        if res.scores["smpl_fit"] < S.SCORES["smpl_fit"].threshold:
+            res.notes.append(f"SMPL fit residual: mean {mean_mm:.1f} mm, max {max_mm:.1f} mm")
+
     image = torch.as_tensor(sample["image"])
     h0, w0 = int(image.shape[-2]), int(image.shape[-1])
     img = image.numpy()
@@ -306,8 +313,9 @@ def run_check(samples: Iterable[dict], out_dir: str | Path, *, bad_frames=None, 
     """Check every sample of ``samples`` and write the HTML report under ``out_dir``.
 
     samples: any iterable of schema dicts (:mod:`trumans_vision.sample`); a sample may also carry
-    ``bad_frame`` (bool) and ``world_body`` (a body dict in the world frame, posed and moved by
-    ``world_to_cam`` to check the in-camera body). bad_frames: a set of ``(sequence, frame)`` pairs or
+    ``bad_frame`` (bool), ``world_body`` (a body dict in the world frame, posed and moved by
+    ``world_to_cam`` to check the in-camera body) and ``smpl_fit_mm`` ((mean, max) mm residual of the
+    frame's fitted SMPL, scored as ``smpl_fit``). bad_frames: a set of ``(sequence, frame)`` pairs or
     a callable ``meta -> bool``. floor: ``"auto"`` (world y = 0 for TRUMANS datasets), ``"y0"`` or None.
     contact_views: how many of the worst frames with contact labels also get front and back renders
     of the labelled body (two rasterizations each). max_size: long side (pixels) frames are checked at.

@@ -19,7 +19,7 @@ import numpy as np
 __all__ = [
     "ScoreSpec", "SCORES", "silhouette_iou", "depth_agreement", "intrinsics_fit", "contact_support",
     "contact_coherence", "floor_contact", "colour_scores", "colour_features", "camera_consistency",
-    "distance_score", "vertex_adjacency", "OCCLUSION_TOL", "CONTACT_MIN_SEEN",
+    "distance_score", "vertex_adjacency", "smpl_fit_score", "OCCLUSION_TOL", "CONTACT_MIN_SEEN", "SMPL_FIT_TOL",
 ]
 
 
@@ -39,6 +39,8 @@ OCCLUSION_TOL = 0.03
 nearer than the vertex by more than this (m)."""
 CONTACT_MIN_SEEN = 20
 """contact_support is n/a (None) with fewer seen labelled vertices than this."""
+SMPL_FIT_TOL = 0.005
+"""smpl_fit scores 0.5 at this mean fit residual (m): the bound the fit is tested to on posed frames."""
 
 
 SCORES: dict[str, ScoreSpec] = {s.name: s for s in (
@@ -62,6 +64,11 @@ SCORES: dict[str, ScoreSpec] = {s.name: s for s in (
     ScoreSpec("camera_consistency", "In-camera vs world",
               "TRUMANS: mean vertex distance between the in-camera pickle's body and the world body moved "
               "by the recovered camera; 1 - d / 4 cm, so 2 cm scores 0.5; raw = d", 0.5, "m"),
+    ScoreSpec("smpl_fit", "SMPL fit",
+              "TRUMANS rendered with the SMPL fit: mean distance between the frame's fitted SMPL mesh and the "
+              "SMPL-X mesh carried over by the SMPL-X -> SMPL correspondence (the render job's residual); "
+              f"1 - d / {2 * SMPL_FIT_TOL * 100:g} cm, so {SMPL_FIT_TOL * 1000:g} mm scores 0.5; raw = d "
+              "(the max is in the notes)", 0.5, "m"),
     ScoreSpec("contact_support", "Contact near a surface",
               "fraction of the contact-labelled vertices the camera sees that lie within 10 cm of an observed "
               "non-human surface (depth unprojected) or of the floor; a vertex counts as seen when it is on "
@@ -321,3 +328,11 @@ def camera_consistency(vertices_cam: np.ndarray, vertices_world: np.ndarray, wor
         return 0.0, d
     return distance_score(d, tol), d
 
+
+
+def smpl_fit_score(mean_mm: float, tol: float = SMPL_FIT_TOL):
+    """(score, mean residual m) of a fitted SMPL body from its mean fit residual ``mean_mm`` (mm)."""
+    d = float(mean_mm) / 1000.0
+    if not np.isfinite(d):
+        return 0.0, d
+    return distance_score(d, tol), d

@@ -20,9 +20,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--split", default="test", help="dataset split (default test)")
     parser.add_argument("--root", action="append", default=[], metavar="NAME=PATH", help="dataset root")
     parser.add_argument("--regressor", default=None, metavar="FILE", help="H36M regressor for h36m-14 (.npy/.npz)")
-    parser.add_argument("--geodesic", default=None, choices=("edges", "exact", "matrix"),
-                        help="geodesic errors: mesh-edge paths, exact surface geodesics, or --geodesic-matrix "
-                             "(default: matrix when given, else the recipe's eval.geodesic, else edges)")
+    parser.add_argument("--geodesic", default=None, choices=("auto", "edges", "exact", "matrix"),
+                        help="geodesic errors: mesh-edge paths, exact surface geodesics, or --geodesic-matrix; auto: "
+                             "the SMPL matrix smpl_neutral_geodesic_dist.npy when the body-model folder holds it, "
+                             "else exact (default: matrix when given, else the recipe's eval.geodesic, else edges)")
     parser.add_argument("--geodesic-matrix", default=None, metavar="FILE",
                         help="a (V, V) geodesic matrix (the RICH / DECO SMPL .npy: the paper's Table 5 numbers)")
     parser.add_argument("--model-path", default=None,

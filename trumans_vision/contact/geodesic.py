@@ -33,10 +33,11 @@ from scipy.sparse import csgraph
 
 from trumans_vision._checks import DataError, UsageError, check_file, check_shape
 
-__all__ = ["METHODS", "mesh_graph", "body_surface", "nearest_source_distance", "all_pairs_geodesic",
-           "load_distance_matrix", "ExactGeodesic", "exact_geodesic"]
+__all__ = ["METHODS", "MATRIX_FILE", "mesh_graph", "body_surface", "nearest_source_distance", "all_pairs_geodesic",
+           "load_distance_matrix", "find_distance_matrix", "ExactGeodesic", "exact_geodesic"]
 
 METHODS = ("edges", "exact", "matrix")
+MATRIX_FILE = "smpl_neutral_geodesic_dist.npy"  # the SMPL matrix of RICH that DECO and BSTRO read
 
 
 def _np(x) -> np.ndarray:
@@ -107,6 +108,27 @@ def nearest_source_distance(graph: sp.csr_matrix, sources) -> np.ndarray:
 def all_pairs_geodesic(faces, vertices) -> np.ndarray:
     """Dense (V, V) float64 matrix of edge-graph geodesics (metres); for small meshes or to write a file."""
     return csgraph.dijkstra(mesh_graph(faces, vertices), directed=False)
+
+
+def find_distance_matrix(model_path: str | Path | None = None) -> Path | None:
+    """The SMPL geodesic matrix file (:data:`MATRIX_FILE`) in the body-model folder, or None.
+
+    Looked for in ``model_path`` (a folder, or the folder of a model file) and then
+    ``$TRUMANS_VISION_BODY_MODELS``, each in the folder itself and its ``smpl/`` subfolder (where DECO
+    keeps it, ``data/smpl/``)."""
+    import os
+
+    roots = []
+    for value in (model_path, os.environ.get("TRUMANS_VISION_BODY_MODELS") or None):
+        if value is None:
+            continue
+        p = Path(value).expanduser()
+        roots += [p.parent, p.parent.parent] if p.is_file() else [p]
+    for root in roots:
+        for folder in (root, root / "smpl"):
+            if (folder / MATRIX_FILE).is_file():
+                return folder / MATRIX_FILE
+    return None
 
 
 def load_distance_matrix(path: str | Path) -> np.ndarray:
