@@ -18,6 +18,16 @@ per-sample cost does not depend on the segment's length::
     <seg>/arrays/contact.signed.npy           (T, V) float16 signed distances, m, clamped
     <seg>/arrays/cam.<view>.world_to_cam.npy  (T, 4, 4) float64, TRUMANS world -> OpenCV camera
 
+With the SMPL fit (``render --smpl-fit`` or ``migrate --smpl-fit``; ``meta["smpl"]`` says what is there)::
+
+    <seg>/arrays/smpl.body.npy                (T, 85) float32 world-frame fitted SMPL parameters, blocks side
+                                              by side: meta["smpl"]["body_blocks"] = {name: [start, stop]}
+    <seg>/arrays/smpl.pelvis_rest.npy         (T, 3) float64 m, SMPL's rest pelvis for the row's betas
+    <seg>/arrays/smpl.fit_mm.npy              (T, 2) float32 mm, fit residual: mean and max vertex distance
+                                              to the SMPL-X mesh carried over by the correspondence
+    <seg>/arrays/smpl.contact.labels.npy      (T, ceil(6890 / 8)) uint8, SMPL contact labels bit-packed
+    <seg>/arrays/smpl.contact.signed.npy      (T, 6890) float16 signed distances of the fitted mesh, m, clamped
+
 ``meta.json`` is written last: a segment folder without it is incomplete. Every file goes through
 :func:`trumans_vision.io.atomic_write`.
 
@@ -40,7 +50,7 @@ import numpy as np
 
 from trumans_vision._checks import DataError, UsageError
 
-__all__ = ["ARRAYS_VERSION", "NpyRows", "write_npy", "write_segment_arrays", "SegmentArrays"]
+__all__ = ["ARRAYS_VERSION", "NpyRows", "write_npy", "write_segment_arrays", "write_smpl_arrays", "SegmentArrays"]
 
 ARRAYS_VERSION = 2
 
@@ -124,7 +134,7 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
                          cameras: Mapping[str, tuple], gender: str = "male", body_model: str = "smplx",
                          labels: np.ndarray | None = None, signed: np.ndarray | None = None,
                          num_vertices: int | None = None, threshold: float | None = None,
-                         clamp: float | None = None) -> Path:
+                         clamp: float | None = None, smpl: Mapping | None = None) -> Path:
     """Write a segment's per-frame arrays in format version 2 (see the module docstring).
 
     Args:
@@ -133,6 +143,7 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
         pelvis_rest: (3,) m, the body model's rest pelvis (moves bodies into cameras).
         cameras: view -> (K (3, 3), world_to_cam (T, 4, 4), image_size (h, w)).
         labels: (T, ceil(V / 8)) uint8 bit-packed contact labels; signed: (T, V) float16 m.
+        smpl: the fitted SMPL rows (see :func:`write_smpl_arrays`), or None.
     Returns the ``arrays`` folder.
     """
     d = Path(seg_dir) / "arrays"
@@ -161,10 +172,51 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
         write_npy(d / "contact.signed.npy", np.asarray(signed, np.float16))
         meta.update(num_vertices=int(num_vertices), contact_threshold=float(threshold),
                     contact_clamp=float(clamp))
+    if smpl is not None:
+        meta["smpl"] = _write_smpl(d, smpl, T)
     from .atomic import atomic_write_text
 
     atomic_write_text(d / "meta.json", json.dumps(meta, indent=1, sort_keys=True) + "\n")
     return d
+
+
+def _write_smpl(d: Path, smpl: Mapping, T: int) -> dict:
+    body = smpl["body"]
+    cols, a, blocks = [], 0, {}
+    for k in sorted(body):
+        b = np.asarray(body[k], np.float32).reshape(T, -1)
+        blocks[k] = [a, a + b.shape[1]]
+        a += b.shape[1]
+        cols.append(b)
+    fit = np.asarray(smpl["fit_mm"], np.float32)
+    pelvis = np.asarray(smpl["pelvis_rest"], np.float64)
+    if fit.shape != (T, 2) or pelvis.shape != (T, 3):
+        raise UsageError(f"smpl: expected fit_mm ({T}, 2) and pelvis_rest ({T}, 3), got {fit.shape} and {pelvis.shape}")
+    write_npy(d / "smpl.body.npy", np.concatenate(cols, axis=1))
+    write_npy(d / "smpl.pelvis_rest.npy", pelvis)
+    write_npy(d / "smpl.fit_mm.npy", fit)
+    meta = {"body_blocks": blocks, "gender": str(smpl.get("gender", "neutral")), "num_vertices": 6890,
+            "correspondence": str(smpl.get("correspondence", "")), "contact": smpl.get("labels") is not None}
+    if smpl.get("labels") is not None:
+        write_npy(d / "smpl.contact.labels.npy", np.asarray(smpl["labels"], np.uint8))
+        write_npy(d / "smpl.contact.signed.npy", np.asarray(smpl["signed"], np.float16))
+    return meta
+
+
+def write_smpl_arrays(seg_dir: str | Path, smpl: Mapping) -> Path:
+    """Add fitted SMPL rows to a segment's complete v2 arrays (``meta.json`` rewritten last, with ``smpl``).
+
+    ``smpl``: ``body`` (block -> (T, n): betas, global_orient, body_pose (69), transl; world frame),
+    ``pelvis_rest`` (T, 3) m, ``fit_mm`` (T, 2) mean / max residual mm, ``gender``, ``correspondence`` (where
+    the SMPL-X -> SMPL map came from), and optionally ``labels`` (T, ceil(6890 / 8)) uint8 bit-packed with
+    ``signed`` (T, 6890) float16 m. Returns the ``arrays`` folder."""
+    from .atomic import atomic_write_text
+
+    arrays = SegmentArrays(seg_dir)
+    meta = dict(arrays.meta)
+    meta["smpl"] = _write_smpl(arrays.dir, smpl, int(meta["num_frames"]))
+    atomic_write_text(arrays.dir / "meta.json", json.dumps(meta, indent=1, sort_keys=True) + "\n")
+    return arrays.dir
 
 
 class SegmentArrays:
@@ -203,3 +255,15 @@ class SegmentArrays:
         """World-frame SMPL-X parameters of row ``t``: block -> (n,) float32 (one read)."""
         r = self.row("body", t)
         return {k: r[a:b] for k, (a, b) in sorted(self.meta["body_blocks"].items())}
+
+    @property
+    def has_smpl(self) -> bool:
+        """Whether the segment holds fitted SMPL rows (``smpl.*.npy``)."""
+        return "smpl" in self.meta
+
+    def smpl_body_row(self, t: int) -> dict[str, np.ndarray]:
+        """World-frame fitted SMPL parameters of row ``t``: block -> (n,) float32 (one read)."""
+        if not self.has_smpl:
+            raise DataError(f"{self.dir / 'meta.json'}: no fitted SMPL rows (render or migrate with --smpl-fit)")
+        r = self.row("smpl.body", t)
+        return {k: r[a:b] for k, (a, b) in sorted(self.meta["smpl"]["body_blocks"].items())}
