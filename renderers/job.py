@@ -75,7 +75,8 @@ class RunContext:
     """What one run builds once and every segment reads: its settings, the open release, the output folder,
     the manifest header (per-view intrinsics / image sizes added as segments render), the body model (where
     it is, for the cameras) and its copy on the job's device (for posing), the body faces (F, 3) int64, the
-    rest pelvis (3,) float64 m, the writer pool, the progress bar and the static-scene cache."""
+    rest pelvis (3,) float64 m, the writer pool, the progress bar, the static-scene cache and, with
+    ``smpl_fit``, the :class:`~trumans_vision.body.fit.SmplFitter` on the job's device."""
 
     settings: RenderSettings
     release: object
@@ -88,6 +89,7 @@ class RunContext:
     pool: object
     bar: object
     cache: dict = field(default_factory=dict)
+    smpl_fitter: object | None = None
 
 
 def preflight(release, seg, frames, views_needing_video: bool) -> None:
@@ -159,7 +161,13 @@ def render_release(release_root: str | Path, out: str | Path, *, settings: Rende
         import copy
 
         pose_model = copy.deepcopy(body_model).to(s.device)
-    header = job_header(release_root, s, body_model=body_model)
+    fitter = None
+    if s.smpl_fit:
+        from .smpl_fit import smpl_fitter_for, smpl_record
+
+        fitter = smpl_fitter_for(pose_model, s.device)
+    header = job_header(release_root, s, body_model=body_model,
+                        smpl_fit=None if fitter is None else smpl_record(fitter))
     check_header(out, header)
     done_dir = out / "manifest.d"
     todo, skipped = [], []
@@ -180,7 +188,7 @@ def render_release(release_root: str | Path, out: str | Path, *, settings: Rende
             run = RunContext(s, rel, out, header, body_model, pose_model,
                              body_faces=body_model.faces.to(torch.int64).cpu().numpy(),
                              pelvis=body_model.rest_joints()[0, 0].detach().cpu().numpy().astype(np.float64),
-                             pool=pool, bar=bar)
+                             pool=pool, bar=bar, smpl_fitter=fitter)
             for seg, frames in plans:
                 written += _render_segment(run, seg, frames)
                 rendered.append(seg.name)
@@ -242,6 +250,14 @@ def _render_segment(run: RunContext, seg, frames) -> int:
     renderer = SegmentRenderer(sc, views_k, s.modalities, out, device=s.device, pool=pool)
     num_vertices, clamp, chunk = run.body_model.num_vertices, s.clamp, s.body_chunk
     signed_all = np.zeros((len(frames), num_vertices), np.float16)
+    smpl = None
+    if run.smpl_fitter is not None:
+        from .smpl_fit import SegmentSmplFit
+
+        smpl = SegmentSmplFit(run.smpl_fitter, len(frames), s.contact)
+
+        def smpl_signed(k, v):
+            return np.clip(renderer.signed_distances(k, v, clamp=clamp), -clamp, clamp)
     try:
         for a in range(0, len(frames), chunk):
             with torch.no_grad():
@@ -254,13 +270,16 @@ def _render_segment(run: RunContext, seg, frames) -> int:
                     if s.contact:
                         signed_all[k] = np.clip(renderer.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
                     run.bar.update(1)
+            if smpl is not None:
+                smpl.add(a, {k: v[a:a + chunk] for k, v in params.items()}, verts, smpl_signed)
     finally:
         if video is not None:
             video.close()
     pool.flush()  # every frame file of the segment exists before its arrays and entry
     write_segment(seg_dir, views_k, params, frames, fids, signed=signed_all if s.contact else None,
                   threshold=s.threshold, clamp=clamp, num_vertices=num_vertices,
-                  pelvis_rest=run.pelvis, gender=header["gender"])
+                  pelvis_rest=run.pelvis, gender=header["gender"],
+                  smpl=None if smpl is None else smpl.rows(header["gender"]))
     write_segment_entry(out, seg, fids, s.view_names, appearance=None if app is None else app.record())
     merge_manifest(out, header)
     return len(frames)

@@ -17,12 +17,12 @@ FORMAT = "trumans-vision-rendered"
 FORMAT_VERSION = 2  # 2: per-array .npy segment files (issue 11); TrumansFrames still reads 1
 HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
                "contact", "contact_threshold", "contact_clamp", "every", "scale",
-               "appearance")
+               "appearance", "smpl_fit")
 """Keys that must match between a resumed run and the manifest already in ``out`` (and the body-model
 record's keys, :data:`trumans_vision.body.provenance.MODEL_KEYS`, compared apart for a clearer message)."""
 
 
-def job_header(release_root, settings, *, body_model) -> dict:
+def job_header(release_root, settings, *, body_model, smpl_fit: dict | None = None) -> dict:
     """The manifest header of one job (everything but the per-view intrinsics and image sizes), written from
     its :class:`~trumans_vision.renderers.settings.RenderSettings`: the settings that change the outputs
     (``rotation``, ``views`` names and ``view_spec``, ``modalities``, ``contact``, ``contact_threshold``,
@@ -30,7 +30,8 @@ def job_header(release_root, settings, *, body_model) -> dict:
 
     The body model is recorded by :func:`trumans_vision.body.provenance.model_record`: ``body_model``
     (type), ``gender``, ``num_vertices``, ``mannequin``, ``body_model_file`` (name),
-    ``body_model_sha256`` and ``flat_hand_mean`` (how the hand poses were read).
+    ``body_model_sha256`` and ``flat_hand_mean`` (how the hand poses were read). ``smpl_fit``: the SMPL fit's
+    record (:func:`~trumans_vision.renderers.smpl_fit.smpl_record`), stored only when the fit is on.
     """
     from trumans_vision.body.provenance import model_record
 
@@ -44,6 +45,8 @@ def job_header(release_root, settings, *, body_model) -> dict:
     }
     if s.active_appearance is not None:
         header["appearance"] = s.active_appearance.header()
+    if smpl_fit is not None:
+        header["smpl_fit"] = smpl_fit
     return header
 
 

@@ -17,7 +17,7 @@ from trumans_vision.contact.sdf import pack_labels
 from .manifest import write_json
 
 __all__ = ["MODALITIES", "JPEG_QUALITY", "frame_file", "save_npz", "write_view_files",
-           "write_segment", "remove_stale_temporaries"]
+           "write_segment", "smpl_with_labels", "remove_stale_temporaries"]
 
 MODALITIES = ("rgb", "depth", "seg", "normal")
 _EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
@@ -54,17 +54,27 @@ def write_view_files(seg_dir: Path, views: dict, frames, frame_ids, instances: d
 
 
 def write_segment(seg_dir: Path, views: dict, params: dict, frames, frame_ids, *, signed: np.ndarray | None,
-                  threshold: float, clamp: float, num_vertices: int, pelvis_rest: np.ndarray, gender: str) -> None:
+                  threshold: float, clamp: float, num_vertices: int, pelvis_rest: np.ndarray, gender: str,
+                  smpl: dict | None = None) -> None:
     """The segment's per-frame arrays, format version 2 (``<seg>/arrays/``, ``meta.json`` last): world-frame
     SMPL-X parameters (T, n) float32, K + world_to_cam (T, 4, 4) + image size per view, and with ``signed``
-    (T, V) float16 clamped distances the contact labels (signed < threshold) bit-packed."""
+    (T, V) float16 clamped distances the contact labels (signed < threshold) bit-packed; ``smpl``: the fitted
+    SMPL rows (:meth:`~.smpl_fit.SegmentSmplFit.rows`), their contact labels thresholded the same way."""
     from trumans_vision.io.segment_arrays import write_segment_arrays
 
     labels = None if signed is None else pack_labels(signed.astype(np.float32) < threshold)
+    smpl = smpl_with_labels(smpl, threshold)
     write_segment_arrays(seg_dir, frame_ids=frame_ids, frames=frames, body=params, pelvis_rest=pelvis_rest,
                          cameras={n: (c.K, c.world_to_cam, c.image_size) for n, c in views.items()},
                          gender=gender, labels=labels, signed=signed, num_vertices=num_vertices,
-                         threshold=threshold, clamp=clamp)
+                         threshold=threshold, clamp=clamp, smpl=smpl)
+
+
+def smpl_with_labels(smpl: dict | None, threshold: float) -> dict | None:
+    """``smpl`` rows with bit-packed ``labels`` (signed < threshold) when they hold signed distances."""
+    if smpl is None or smpl.get("signed") is None:
+        return smpl
+    return dict(smpl, labels=pack_labels(np.asarray(smpl["signed"]).astype(np.float32) < threshold))
 
 
 def remove_stale_temporaries(seg_dir: Path) -> None:

@@ -86,7 +86,12 @@ class RenderSettings:
         device: where body posing, rasterization, shading and contact run (``"cpu"``, ``"cuda"``, ...);
             stored as a ``torch.device``.
         writers: writer threads for encoding + fsync (0: write inline).
-        body_chunk: frames posed per body-model call, >= 1.
+        body_chunk: frames posed per body-model call, >= 1 (also the chunk the SMPL fit works on).
+        smpl_fit: also fit SMPL (pose, betas, transl) to every rendered frame's SMPL-X mesh
+            (:mod:`trumans_vision.body.fit`) and, with ``contact``, compute SMPL contact from the fitted mesh
+            (same rule and threshold); stored as ``smpl.*`` rows of the segment arrays. Needs the SMPL file
+            of the same gender beside the SMPL-X one (``<dir>/smpl/`` next to ``<dir>/smplx/``); recorded in
+            the manifest (``smpl_fit``: SMPL model, correspondence, fit settings).
     """
 
     views: str = "follow,ego,orbit:4"
@@ -107,6 +112,7 @@ class RenderSettings:
     device: str | torch.device = "cpu"
     writers: int = 2
     body_chunk: int = 16
+    smpl_fit: bool = False
 
     def __post_init__(self):
         from trumans_vision.release.conventions import ROTATION_CONVENTIONS
@@ -151,6 +157,7 @@ class RenderSettings:
             raise UsageError(f"writers: expected a count >= 0, got {self.writers}")
         if _count("body_chunk", self.body_chunk) < 1:
             raise UsageError(f"body_chunk: expected a positive frame count, got {self.body_chunk}")
+        put("smpl_fit", bool(self.smpl_fit))
         put("writers", int(self.writers))
         put("body_chunk", int(self.body_chunk))
         if self.appearance is not None:

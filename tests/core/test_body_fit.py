@@ -103,8 +103,8 @@ def test_registered_correspondence_matches_the_true_one(fitter, other):
 
 def test_normal_equations_match_autograd(other):
     """H = J^T J and g = J^T r of the analytic skinning Jacobian equal those of autograd's Jacobian of
-    BodyModel's own forward pass (smplx) under the local rotation increments (the mannequins have no
-    pose blend shapes, so the analytic Jacobian is exact here)."""
+    BodyModel's own forward pass (smplx) under world-frame rotation increments of each joint's subtree
+    (the mannequins have no pose blend shapes, so the analytic Jacobian is exact here)."""
     from trumans_vision.body.fit import _Skinning
     from trumans_vision.geometry import axis_angle_to_matrix, matrix_to_axis_angle
 
@@ -115,10 +115,14 @@ def test_normal_equations_match_autograd(other):
     transl = torch.as_tensor(rng.normal(0, 1, (2, 3)), dtype=torch.float32)
     ids = torch.arange(0, 6890, 37)
     target = torch.as_tensor(rng.normal(0, 0.5, (2, len(ids), 3)), dtype=torch.float32)
-    r, H, g = _Skinning(bs, betas, ids).normal_equations(pose, transl, target)
+    skin = _Skinning(bs, betas, ids)
+    r, H, g, rg = skin.normal_equations(pose, transl, target)
+    full = bs({"betas": betas, "global_orient": pose[:, :3], "body_pose": pose[:, 3:], "transl": transl})
+    assert torch.allclose(skin.vertices(pose, transl), full.vertices[:, ids], atol=1e-5)
     for b in range(2):
         def f(x, b=b):
-            rot = axis_angle_to_matrix(pose[b].reshape(24, 3)) @ axis_angle_to_matrix(x[:72].reshape(24, 3))
+            local = torch.einsum("kca,kc->ka", rg[b], x[:72].reshape(24, 3))       # R^g_k^T w_k
+            rot = axis_angle_to_matrix(pose[b].reshape(24, 3)) @ axis_angle_to_matrix(local)
             aa = matrix_to_axis_angle(rot).reshape(1, 72)
             out = bs({"betas": betas[b:b + 1], "global_orient": aa[:, :3], "body_pose": aa[:, 3:],
                       "transl": transl[b:b + 1] + x[72:]})

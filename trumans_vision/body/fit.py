@@ -168,7 +168,7 @@ def _registered(smplx_file: str, smpl_file: str):
     if cache.is_file():
         try:
             return VertexTransfer(load_correspondence(cache), source="smplx", target="smpl",
-                                  origin=f"registered templates (cached {cache})")
+                                  origin="registered templates")
         except (DataError, OSError, ValueError):
             pass  # a broken cache entry is recomputed
     bx, bs = BodyModel("smplx", model_path=smplx_file), BodyModel("smpl", model_path=smpl_file)
@@ -254,18 +254,13 @@ class _Skinning:
         self.posedirs = m.posedirs[:, cols]
         self.weights = m.lbs_weights[ids]                                   # (N, 24)
         self.parents = m.parents
-        nj = len(self.parents)
-        sub = torch.zeros(nj, nj, dtype=self.weights.dtype, device=self.weights.device)
-        par = self.parents.tolist()
-        for j in range(nj):  # sub[k, j] = 1: joint j is k or below k
-            k = j
-            while k >= 0:
-                sub[k, j] = 1.0
-                k = par[k] if k > 0 else -1
-        self.weights_below = sub[None] * self.weights[:, None, :]           # (N, k, j)
-        self.weight_sum_below = self.weights @ sub.T                        # (N, k)
+        self.parent_list = [int(p) for p in self.parents.tolist()]
+        below = self.weights.clone()                                        # (N, k): sum of w_ij, j below k
+        for j in range(len(self.parent_list) - 1, 0, -1):
+            below[:, self.parent_list[j]] += below[:, j]
+        self.weight_sum_below = below
 
-    def _skin(self, pose: torch.Tensor):
+    def _posed(self, pose: torch.Tensor):
         from smplx.lbs import batch_rigid_transform, batch_rodrigues
 
         b = len(pose)
@@ -273,55 +268,63 @@ class _Skinning:
         eye = torch.eye(3, dtype=rot.dtype, device=rot.device)
         posed = self.shaped + ((rot[:, 1:] - eye).reshape(b, -1) @ self.posedirs).reshape(b, -1, 3)
         joints, A = batch_rigid_transform(rot, self.joints.expand(b, -1, -1), self.parents, dtype=rot.dtype)
-        # per vertex, where each joint's transform puts it: (B, N, 24, 3)
-        per_joint = torch.einsum("bjcd,bnd->bnjc", A[..., :3, :3], posed) + A[:, None, :, :3, 3]
-        return per_joint, joints, A[..., :3, :3]
+        return posed, joints, A
 
     def vertices(self, pose: torch.Tensor, transl: torch.Tensor) -> torch.Tensor:
-        """(B, N, 3) posed vertices, m."""
-        per_joint, _, _ = self._skin(pose)
-        return torch.einsum("nj,bnjc->bnc", self.weights, per_joint) + transl[:, None]
+        """(B, N, 3) posed vertices, m (smplx's skinning: blended transforms applied to the posed rest)."""
+        posed, _, A = self._posed(pose)
+        T = (self.weights @ A.reshape(len(pose), -1, 16)).reshape(len(pose), -1, 4, 4)
+        return (T[..., :3, :3] @ posed[..., None])[..., 0] + T[..., :3, 3] + transl[:, None]
 
     def normal_equations(self, pose, transl, targets):
-        """Residual ``r = v - targets`` (B, N, 3), ``H = J^T J`` (B, 75, 75) and ``g = J^T r`` (B, 75) of the
-        vertices with respect to a local rotation increment ``d_k`` of every joint (``R_k <- R_k exp([d_k]x)``,
-        72) and ``transl`` (3). A joint's increment turns every vertex part below it about the posed joint
-        ``X_k`` by ``w = R^g_k d_k``: ``dv_i = w x u_ik`` with ``u_ik = sum_{j below k} w_ij (A_j p_i - X_k)``.
+        """Residual ``r = v - targets`` (B, N, 3), ``H = J^T J`` (B, 75, 75), ``g = J^T r`` (B, 75) and the joints'
+        world rotations ``R^g`` (B, 24, 3, 3) of the
+        vertices with respect to a world-frame rotation increment ``w_k`` of every joint's subtree (72:
+        ``R^g_k <- exp([w_k]x) R^g_k``, i.e. the local rotation times ``exp([R^g_k^T w_k]x)``) and ``transl`` (3).
+        The increment turns every vertex part below joint k about the posed joint ``X_k``:
+        ``dv_i = w_k x u_ik`` with ``u_ik = sum_{j below k} w_ij (A_j p_i - X_k)``, so ``J_ik = -[u_ik]x``.
         The pose blend shapes' change with the pose is left out of J (Gauss-Newton on an approximate
-        Jacobian; the cost itself is exact, and the step is accepted only when it lowers it)."""
-        per_joint, joints, rg = self._skin(pose)
-        b, n = per_joint.shape[:2]
-        v = torch.einsum("nj,bnjc->bnc", self.weights, per_joint) + transl[:, None]
+        Jacobian; the cost itself is exact, and a step is accepted only when it lowers it)."""
+        posed, joints, A = self._posed(pose)
+        b, n = posed.shape[:2]
+        # where each joint's transform puts each vertex, weighted: (B, 24, N, 3)
+        wy = self.weights.T[None, :, :, None] * (torch.einsum("bjcd,bnd->bjnc", A[..., :3, :3], posed)
+                                                 + A[:, :, None, :3, 3])
+        v = wy.sum(1) + transl[:, None]
         r = v - targets
-        u = torch.einsum("nkj,bnjc->bnkc", self.weights_below, per_joint) \
-            - self.weight_sum_below[None, :, :, None] * joints[:, None]        # (B, N, 24, 3)
-        flat = u.reshape(b, n, -1)
-        G = (flat.transpose(1, 2) @ flat).reshape(b, 24, 3, 24, 3)            # sum_i u_ikc u_ild
+        for j in range(len(self.parent_list) - 1, 0, -1):                  # sum over the subtree of each joint
+            wy[:, self.parent_list[j]] += wy[:, j]
+        u = wy - self.weight_sum_below.T[None, :, :, None] * joints[:, :, None]   # (B, 24, N, 3)
+        flat = u.permute(0, 2, 1, 3).reshape(b, n, -1)
+        G = (flat.transpose(1, 2) @ flat).reshape(b, 24, 3, 24, 3)          # sum_i u_ikc u_ild
         eye = torch.eye(3, dtype=u.dtype, device=u.device)
-        trace = torch.diagonal(G, dim1=2, dim2=4).sum(-1)                      # (B, k, l)
-        M = trace[:, :, None, :, None] * eye[None, None, :, None, :] - G.permute(0, 3, 2, 1, 4)
-        H = torch.einsum("bkca,bkcld,bldf->bkalf", rg, M, rg).reshape(b, 72, 72)
-        su = u.sum(1)                                                          # (B, 24, 3)
-        Htk = torch.cross(rg, su[..., None].expand(-1, -1, -1, 3), dim=2)      # -[su]x R_k, (B, 24, 3, 3)
+        trace = torch.diagonal(G, dim1=2, dim2=4).sum(-1)                    # (B, k, l)
+        H = (trace[:, :, None, :, None] * eye[None, None, :, None, :] - G.transpose(2, 4)).reshape(b, 72, 72)
+        su = u.sum(2)                                                        # (B, 24, 3)
+        zero = torch.zeros_like(su[..., 0])
+        Htk = -torch.stack([torch.stack([zero, -su[..., 2], su[..., 1]], -1),  # -[su_k]x, rows of (3, 3)
+                            torch.stack([su[..., 2], zero, -su[..., 0]], -1),
+                            torch.stack([-su[..., 1], su[..., 0], zero], -1)], -2)
         Htk = Htk.permute(0, 2, 1, 3).reshape(b, 3, 72)
-        P = (flat.transpose(1, 2) @ r).reshape(b, 24, 3, 3)                    # sum_i u_ikc r_id
+        P = (flat.transpose(1, 2) @ r).reshape(b, 24, 3, 3)                  # sum_i u_ikc r_id
         ur = torch.stack([P[..., 1, 2] - P[..., 2, 1], P[..., 2, 0] - P[..., 0, 2], P[..., 0, 1] - P[..., 1, 0]], -1)
-        g = torch.cat([torch.einsum("bkca,bkc->bka", rg, ur).reshape(b, 72), r.sum(1)], 1)
+        g = torch.cat([ur.reshape(b, 72), r.sum(1)], 1)
         top = torch.cat([H, Htk.transpose(1, 2)], 2)
         bottom = torch.cat([Htk, n * eye.expand(b, 3, 3)], 2)
-        return r, torch.cat([top, bottom], 1), g
+        return r, torch.cat([top, bottom], 1), g, A[..., :3, :3]
 
 
 def fit_pose(smpl, targets: torch.Tensor, betas: torch.Tensor, init: dict, *, iterations: int = 10,
-             vertex_step: int = 4, tolerance: float = 1e-4) -> dict[str, torch.Tensor]:
+             vertex_step: int = 8, tolerance: float = 1e-3) -> dict[str, torch.Tensor]:
     """Fit SMPL ``global_orient`` (B, 3), ``body_pose`` (B, 69), ``transl`` (B, 3) with ``betas`` (B, 10)
     held, minimising the summed squared distance between every ``vertex_step``-th SMPL vertex and
     ``targets`` (B, 6890, 3) float32 m, from ``init`` (those three blocks).
 
-    Levenberg-Marquardt per frame (batched; frames are independent): Gauss-Newton steps on local
-    rotation increments of the 24 joints and ``transl`` (:meth:`_Skinning.normal_equations`), damping
-    raised until a step lowers the cost, lowered after it; at most ``iterations`` steps, stopping when no
-    frame's cost falls by more than ``tolerance`` (relative). Returns the blocks (B, n) float32."""
+    Levenberg-Marquardt per frame (batched; frames are independent): Gauss-Newton steps on rotation
+    increments of the 24 joints and ``transl`` (:meth:`_Skinning.normal_equations`); a step that
+    lowers the frame's cost is taken and its damping lowered (x 0.2), else the damping is raised (x 10).
+    At most ``iterations`` steps; stops when every frame's last step gained less than ``tolerance``
+    (relative cost) or was rejected 3 times in a row. Returns the blocks (B, n) float32."""
     from ..geometry import axis_angle_to_matrix, matrix_to_axis_angle
 
     check_shape("targets", targets, ("B", 6890, 3))
@@ -333,27 +336,24 @@ def fit_pose(smpl, targets: torch.Tensor, betas: torch.Tensor, init: dict, *, it
         pose = torch.cat([init["global_orient"], init["body_pose"]], 1).to(targets).clone()
         transl = init["transl"].to(targets).clone()
         damping = torch.full((b,), 1e-3, dtype=want.dtype, device=want.device)
-        cost = None
+        rejected = torch.zeros(b, dtype=torch.int64, device=want.device)
         for _ in range(int(iterations)):
-            r, H, g = skin.normal_equations(pose, transl, want)
+            r, H, g, rg = skin.normal_equations(pose, transl, want)
             cost = r.square().sum((1, 2))
             diag = torch.diag_embed(torch.diagonal(H, dim1=1, dim2=2) + 1e-9)
-            improved = torch.zeros(b, dtype=torch.bool, device=want.device)
-            gain = torch.zeros(b, dtype=want.dtype, device=want.device)
-            for _ in range(8):
-                step = torch.linalg.solve(H + damping[:, None, None] * diag, -g[..., None])[..., 0]
-                rot = axis_angle_to_matrix(pose.reshape(-1, 3)) @ axis_angle_to_matrix(step[:, :72].reshape(-1, 3))
-                new_pose, new_transl = matrix_to_axis_angle(rot).reshape(b, 72), transl + step[:, 72:]
-                new_cost = (skin.vertices(new_pose, new_transl) - want).square().sum((1, 2))
-                ok = (new_cost < cost) & ~improved
-                pose = torch.where(ok[:, None], new_pose, pose)
-                transl = torch.where(ok[:, None], new_transl, transl)
-                gain = torch.where(ok, (cost - new_cost) / cost.clamp_min(1e-30), gain)
-                improved |= ok
-                damping = torch.where(ok, damping * 0.2, torch.where(improved, damping, damping * 10)).clamp(1e-9, 1e9)
-                if bool(improved.all()):
-                    break
-            if bool((gain < tolerance).all()):
+            step = torch.linalg.solve(H + damping[:, None, None] * diag, -g[..., None])[..., 0]
+            local = torch.einsum("bkca,bkc->bka", rg, step[:, :72].reshape(b, 24, 3))
+            rot = axis_angle_to_matrix(pose.reshape(-1, 3)) @ axis_angle_to_matrix(local.reshape(-1, 3))
+            new_pose, new_transl = matrix_to_axis_angle(rot).reshape(b, 72), transl + step[:, 72:]
+            new_cost = (skin.vertices(new_pose, new_transl) - want).square().sum((1, 2))
+            ok = new_cost < cost
+            pose = torch.where(ok[:, None], new_pose, pose)
+            transl = torch.where(ok[:, None], new_transl, transl)
+            damping = torch.where(ok, damping * 0.2, damping * 10).clamp(1e-9, 1e9)
+            rejected = torch.where(ok, 0, rejected + 1)
+            gain = torch.where(ok, (cost - new_cost) / cost.clamp_min(1e-30), 0.0)
+            # a frame is done when its accepted step gained less than tolerance, or after 3 rejections
+            if bool(((ok & (gain < tolerance)) | (rejected >= 3)).all()):
                 break
     return {"global_orient": pose[:, :3].contiguous(), "body_pose": pose[:, 3:].contiguous(), "transl": transl}
 
@@ -382,7 +382,7 @@ class SmplFitter:
     """
 
     def __init__(self, smplx, smpl, correspondence=None, *, model_path: str | Path | None = None,
-                 iterations: int = 10, vertex_step: int = 4):
+                 iterations: int = 10, vertex_step: int = 8):
         if smplx.model_type != "smplx" or smpl.model_type != "smpl":
             raise UsageError(f"SmplFitter: expected an smplx and an smpl BodyModel, got {smplx.model_type!r} "
                              f"and {smpl.model_type!r}")
@@ -392,7 +392,6 @@ class SmplFitter:
         self.transfer = correspondence if correspondence is not None else smplx_to_smpl(smplx, smpl, model_path)
         self.iterations, self.vertex_step = int(iterations), int(vertex_step)
         self._shapes: dict[bytes, tuple[torch.Tensor, torch.Tensor]] = {}
-        self._j0x = smplx.rest_joints()[0, 0]
         self.reset()
 
     @property
@@ -432,9 +431,10 @@ class SmplFitter:
             targets = self.transfer.vertices(vertices_x.to(dev, torch.float32))
             betas, offset = self.shape(betas_x[:, : self.smplx.num_betas])
             j0s = self.smpl.rest_joints(betas)[:, 0]
+            j0x = self.smplx.rest_joints(betas_x[:, : self.smplx.num_betas])[:, 0]
             copy = copy_pose(p)
             transl_x = p.get("transl", torch.zeros(n, 3, device=dev))
-            copy["transl"] = _pelvis_aligned_transl(copy["global_orient"], transl_x, self._j0x, j0s, offset)
+            copy["transl"] = _pelvis_aligned_transl(copy["global_orient"], transl_x, j0x, j0s, offset)
             init = {k: v + self._correction[k] if self._correction is not None else v for k, v in copy.items()}
         fitted = fit_pose(self.smpl, targets, betas, init, iterations=self.iterations, vertex_step=self.vertex_step)
         with torch.no_grad():

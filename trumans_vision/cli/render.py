@@ -58,6 +58,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lighting", default="headlight", choices=("headlight", "room"),
                         help="headlight (default) or room: ambient + 1-2 seeded directional lights per segment")
     parser.add_argument("--appearance-seed", type=int, default=0, help="seed of palettes and lights (default 0)")
+    parser.add_argument("--smpl-fit", action="store_true",
+                        help="also fit SMPL to every frame's SMPL-X mesh and compute SMPL contact from it (needs "
+                             "the SMPL file beside the SMPL-X one; body_model=smpl loaders then serve the fits)")
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: up to 2)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -83,7 +86,8 @@ def settings_from_args(args: argparse.Namespace):
                           threshold=args.threshold, clamp=args.clamp, every=args.every, segments=args.segments,
                           shard=args.shard or None, rotation=args.rotation, scale=args.scale,
                           model_path=args.model_path, flat_hand_mean=args.flat_hand_mean, appearance=look,
-                          progress=not args.quiet, device=args.device, writers=args.writers)
+                          progress=not args.quiet, device=args.device, writers=args.writers,
+                          smpl_fit=args.smpl_fit)
 
 
 def run(args: argparse.Namespace) -> int:
