@@ -19,11 +19,18 @@ view's camera with the rest-pelvis formula (``global_orient -> R global_orient``
 ``transl -> R (J0 + transl) + t - J0``, J0 = the rest pelvis stored with the segment), so posing them with
 the same body model in camera coordinates reproduces the rendered body.
 
-``body_model="smpl"`` is an approximation (documented, use with care): contact labels move to SMPL
+``body_model="smpl"``: on a render made with ``--smpl-fit`` (manifest ``smpl_fit``) the samples carry the
+SMPL bodies the job fitted to each frame's SMPL-X mesh (:mod:`trumans_vision.body.fit`; moved into the
+camera about SMPL's own rest pelvis) and the SMPL contact the job computed from the fitted mesh (same
+rule and threshold; re-thresholded from its own signed distances with ``contact_threshold``). The SMPL
+model file must be the one the job fitted (manifest ``smpl_fit.body_model_sha256``; it is looked for
+beside the SMPL-X file, ``<dir>/smpl/``). Without the fit (older renders: ``trumans-vision migrate
+--smpl-fit`` adds it) it falls back to an approximation, with a warning: contact labels move to SMPL
 through :class:`~trumans_vision.contact.transfer.VertexTransfer` (SMPL-X -> SMPL) and the parameters
-through :func:`trumans_vision.body.convert_body` (``global_orient`` and the 21 shared body joints kept,
-SMPL's hand joints 22, 23 set to 0, betas copied (zero in TRUMANS), ``transl`` shifted so SMPL's rest
-pelvis lands where SMPL-X's was). Shapes of the two models differ, so vertices agree only roughly.
+through :func:`trumans_vision.body.convert_body` (pose of the 21 shared body joints copied, betas
+copied between two different shape spaces, ``transl`` shifted to SMPL's rest pelvis). Keypoints and
+boxes come from the SMPL-X body either way. :meth:`TrumansFrames.smpl_fit_residual` gives a sample's fit
+residual (mean, max mm).
 
 Body model: the dataset is posed with the hand convention it was rendered with (manifest
 ``flat_hand_mean``, True for manifests written before it was recorded). Contact labels are vertex ids
@@ -130,6 +137,9 @@ class TrumansFrames(Dataset):
         self.keypoints = bool(keypoints)
         self.flat_hand_mean = bool(man.get("flat_hand_mean", True))
         self._contact_source = self._check_model(self.root / "manifest.json", transfer_contact)
+        self.smpl_fitted = bool(man.get("smpl_fit"))
+        if body_model == "smpl":
+            self._check_smpl_model(self.root / "manifest.json")
         segs = sorted(man.get("segments", {}))
         if segments is not None:
             for s in segments:
@@ -187,6 +197,37 @@ class TrumansFrames(Dataset):
             raise DataError(f"{man_path}: transfer_contact needs the model the labels were computed on "
                             f"({describe_model(man)}); only labels rendered on this version's mannequin can be moved")
         return str(src)
+
+    def _check_smpl_model(self, man_path: Path) -> None:
+        """With fitted SMPL bodies: DataError (one line) when this loader's SMPL file is not the fitted one.
+        Without: a warning that the SMPL samples are approximate."""
+        import warnings
+
+        from trumans_vision.body import resolve_model_file
+        from trumans_vision.body.fit import smpl_folder_beside
+        from trumans_vision.body.provenance import describe_model, file_sha256
+
+        rec = self.manifest.get("smpl_fit")
+        if not rec:
+            warnings.warn(f"{man_path}: no fitted SMPL bodies (rendered without --smpl-fit): body_model='smpl' "
+                          "samples copy the SMPL-X pose and betas and transfer the contact labels (approximate); "
+                          "trumans-vision migrate --smpl-fit adds the fits", UserWarning, stacklevel=3)
+            return
+        gender = self.manifest.get("gender", "male")
+        x_file, _ = resolve_model_file("smplx", gender, self.model_path)
+        path, _ = resolve_model_file("smpl", gender, smpl_folder_beside(x_file))
+        if file_sha256(path) != rec.get("body_model_sha256"):
+            raise DataError(f"{man_path}: the SMPL bodies were fitted for the {describe_model(rec)} model, not for "
+                            f"{path}; pass the model_path the render used")
+
+    def smpl_fit_residual(self, i: int) -> np.ndarray | None:
+        """(2,) float32 mm: mean and max distance of sample ``i``'s fitted SMPL mesh to the SMPL-X mesh carried
+        over by the correspondence (None without the SMPL fit)."""
+        if not self.smpl_fitted:
+            return None
+        seg, view, t, _ = self._index.locate(int(i) % len(self))
+        row = self._source.row(seg, view, t, smpl=True)
+        return None if row.smpl_fit_mm is None else np.asarray(row.smpl_fit_mm, np.float32)
 
     def _contact_transfer(self):
         """VertexTransfer from the recorded mannequin onto this loader's SMPL-X (``transfer_contact``)."""
@@ -254,13 +295,14 @@ class TrumansFrames(Dataset):
 
     # ---- one sample ---------------------------------------------------------------------------------
     @staticmethod
-    def _body(row: Row, T_wc: np.ndarray) -> dict:
-        """World-frame parameters of the row moved into the camera ``T_wc`` by
-        :func:`trumans_vision.geometry.move_body_to_camera` (float64)."""
+    def _body(row: Row, T_wc: np.ndarray, smpl: bool = False) -> dict:
+        """World-frame parameters of the row (``smpl``: its fitted SMPL body) moved into the camera ``T_wc``
+        by :func:`trumans_vision.geometry.move_body_to_camera` about the model's rest pelvis (float64)."""
         from trumans_vision.geometry import move_body_to_camera
 
-        j0 = np.asarray(row.pelvis_rest, np.float64)
-        params = {k: np.asarray(row.body[k], np.float32) for k in SMPLX_BLOCKS if k in row.body}
+        body = row.smpl_body if smpl else row.body
+        j0 = np.asarray(row.smpl_pelvis_rest if smpl else row.pelvis_rest, np.float64)
+        params = {k: np.asarray(body[k], np.float32) for k in SMPLX_BLOCKS if k in body}
         f64 = lambda x: torch.from_numpy(np.asarray(x, np.float64))  # noqa: E731
         go, tr = move_body_to_camera(f64(params["global_orient"]), f64(params["transl"]), f64(T_wc), f64(j0))
         params["global_orient"], params["transl"] = go.numpy().astype(np.float32), tr.numpy().astype(np.float32)
@@ -285,7 +327,8 @@ class TrumansFrames(Dataset):
         if not -len(self) <= i < len(self):
             raise IndexError(f"index {i} out of range for {len(self)} samples")
         seg, view, t, fid = self._index.locate(int(i) % len(self))
-        row = self._source.row(seg, view, t, signed=self.contact_threshold is not None)
+        fitted = self.body_model == "smpl" and self.smpl_fitted
+        row = self._source.row(seg, view, t, signed=self.contact_threshold is not None, smpl=fitted)
         K, T = row.K, row.world_to_cam
         image = self._decode(seg, view, t, fid, "rgb")
         depth = seg_img = None
@@ -321,7 +364,18 @@ class TrumansFrames(Dataset):
                 box = np.array([xs.min(), ys.min(), xs.max() + 1, ys.max() + 1], np.float32)
         else:
             box = self._vertex_box(posed[0], K, image.shape[-2:])
-        if self.body_model == "smpl":
+        if fitted:
+            if row.smpl_body is None:
+                raise DataError(f"{self.root / seg / 'arrays'}: no fitted SMPL rows although the manifest says "
+                                "smpl_fit (incomplete migrate?)")
+            params = self._body(row, T, smpl=True)
+            if contact is not None and row.smpl_labels is None:
+                raise DataError(f"{self.root / seg / 'arrays'}: no SMPL contact rows although the render has contact")
+            if contact is not None and self.contact_threshold is None:
+                contact = np.unpackbits(row.smpl_labels, count=6890).astype(np.float32)
+            elif contact is not None:
+                contact = (np.asarray(row.smpl_signed, np.float32) < self.contact_threshold).astype(np.float32)
+        elif self.body_model == "smpl":
             from trumans_vision.body import convert_body
 
             if contact is not None:

@@ -80,7 +80,7 @@ def _key(seg: str, view: str, fid: int) -> str:
 
 def _sample_members(ds, src: FileSource, i: int, members: list[str]) -> tuple[str, dict]:
     seg, view, t, fid = ds._index.locate(i)
-    row = src.row(seg, view, t, signed=True)
+    row = src.row(seg, view, t, signed=True, smpl=True)
     out = {}
     for m, ext in MEMBER_OF.items():
         if ext in members:

@@ -98,7 +98,9 @@ class Row:
 
     K (3, 3) float32; world_to_cam (4, 4) float32; body: block -> (n,) float32 world frame;
     pelvis_rest (3,) float64 m; labels (ceil(V/8),) uint8 bit-packed or None; signed (V,) float16 m
-    or None; instances: id (str) -> {"name", "class"}.
+    or None; instances: id (str) -> {"name", "class"}. With the SMPL fit (read when asked, else None):
+    smpl_body: block -> (n,) float32 world frame; smpl_pelvis_rest (3,) float64 m; smpl_fit_mm (2,) float32
+    (mean, max residual mm); smpl_labels (862,) uint8 bit-packed; smpl_signed (6890,) float16 m or None.
     """
 
     K: np.ndarray
@@ -110,6 +112,11 @@ class Row:
     labels: np.ndarray | None
     signed: np.ndarray | None
     instances: dict
+    smpl_body: dict | None = None
+    smpl_pelvis_rest: np.ndarray | None = None
+    smpl_fit_mm: np.ndarray | None = None
+    smpl_labels: np.ndarray | None = None
+    smpl_signed: np.ndarray | None = None
 
 
 def row_to_npz(row: Row) -> bytes:
@@ -121,6 +128,11 @@ def row_to_npz(row: Row) -> bytes:
     arrays.update({f"body.{k}": v for k, v in row.body.items()})
     if row.labels is not None:
         arrays["contact.labels"], arrays["contact.signed"] = row.labels, row.signed
+    if row.smpl_body is not None:  # the SMPL fit, when the rendered folder has it
+        arrays.update({f"smpl.body.{k}": v for k, v in row.smpl_body.items()})
+        arrays["smpl.pelvis_rest"], arrays["smpl.fit_mm"] = row.smpl_pelvis_rest, row.smpl_fit_mm
+        if row.smpl_labels is not None:
+            arrays["smpl.contact.labels"], arrays["smpl.contact.signed"] = row.smpl_labels, row.smpl_signed
     buf = io.BytesIO()
     with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
         for name in sorted(arrays):
@@ -137,8 +149,10 @@ def row_from_npz(data: bytes, instances: dict, name: str) -> Row:
     except Exception as e:  # noqa: BLE001 (zip / npy errors of a damaged member)
         raise DataError(f"{name}: not a readable .npz member ({e})") from None
     body = {k[5:]: a[k] for k in sorted(a) if k.startswith("body.")}
+    smpl = {k[10:]: a[k] for k in sorted(a) if k.startswith("smpl.body.")} or None
     return Row(a["K"], a["world_to_cam"], body, a["pelvis_rest"], str(a["gender"]), int(a["num_vertices"]),
-               a.get("contact.labels"), a.get("contact.signed"), instances)
+               a.get("contact.labels"), a.get("contact.signed"), instances, smpl, a.get("smpl.pelvis_rest"),
+               a.get("smpl.fit_mm"), a.get("smpl.contact.labels"), a.get("smpl.contact.signed"))
 
 
 class FileSource:
@@ -182,13 +196,14 @@ class FileSource:
             lru.popitem(last=False)
         return lru[key]
 
-    def row(self, seg: str, view: str, t: int, *, signed: bool = False) -> Row:
-        """Row ``t`` of ``seg`` seen from ``view``; ``signed`` also reads the signed distances."""
+    def row(self, seg: str, view: str, t: int, *, signed: bool = False, smpl: bool = False) -> Row:
+        """Row ``t`` of ``seg`` seen from ``view``; ``signed`` also reads the signed distances, ``smpl`` the
+        fitted SMPL rows (when the segment has them; format version 2)."""
         if self.version >= 2:
-            return self._row_v2(seg, view, t, signed)
+            return self._row_v2(seg, view, t, signed, smpl)
         return self._row_v1(seg, view, t, signed)
 
-    def _row_v2(self, seg: str, view: str, t: int, signed: bool) -> Row:
+    def _row_v2(self, seg: str, view: str, t: int, signed: bool, smpl: bool = False) -> Row:
         from trumans_vision.io.segment_arrays import SegmentArrays
 
         a = self._lru(seg, lambda: SegmentArrays(self.root / seg), size=4096, name="arrays")  # headers only
@@ -197,9 +212,17 @@ class FileSource:
         if self.has_contact:
             labels = a.row("contact.labels", t)
             sd = a.row("contact.signed", t) if signed else None
-        return Row(np.asarray(m["K"][view], np.float32), a.row(f"cam.{view}.world_to_cam", t).astype(np.float32),
-                   a.body_row(t), np.asarray(m["pelvis_rest"], np.float64), m.get("gender", "male"),
-                   int(m.get("num_vertices", 0)), labels, sd, self.instances(seg, view))
+        row = Row(np.asarray(m["K"][view], np.float32), a.row(f"cam.{view}.world_to_cam", t).astype(np.float32),
+                  a.body_row(t), np.asarray(m["pelvis_rest"], np.float64), m.get("gender", "male"),
+                  int(m.get("num_vertices", 0)), labels, sd, self.instances(seg, view))
+        if smpl and a.has_smpl:
+            row.smpl_body = a.smpl_body_row(t)
+            row.smpl_pelvis_rest = a.row("smpl.pelvis_rest", t)
+            row.smpl_fit_mm = a.row("smpl.fit_mm", t)
+            if m["smpl"].get("contact"):
+                row.smpl_labels = a.row("smpl.contact.labels", t)
+                row.smpl_signed = a.row("smpl.contact.signed", t) if signed else None
+        return row
 
     def _row_v1(self, seg: str, view: str, t: int, signed: bool) -> Row:
         from trumans_vision.io import safe_load_npz
@@ -284,7 +307,7 @@ class ShardSource:
     def instances(self, seg: str, view: str) -> dict:
         return self.info["instances"][seg][view]
 
-    def row(self, seg: str, view: str, t: int, *, signed: bool = False) -> Row:
+    def row(self, seg: str, view: str, t: int, *, signed: bool = False, smpl: bool = False) -> Row:
         mem = self._members(seg, view, t)
         return row_from_npz(mem["npz"], self.instances(seg, view), f"{mem['_name']}.npz")
 

@@ -167,7 +167,7 @@ def render_release(release_root: str | Path, out: str | Path, *, settings: Rende
 
         fitter = smpl_fitter_for(pose_model, s.device)
     header = job_header(release_root, s, body_model=body_model,
-                        smpl_fit=None if fitter is None else smpl_record(fitter))
+                        smpl_fit=None if fitter is None else smpl_record(fitter, s.body_chunk))
     check_header(out, header)
     done_dir = out / "manifest.d"
     todo, skipped = [], []

@@ -22,13 +22,12 @@ __all__ = ["smpl_model_for", "smpl_fitter_for", "smpl_record", "SegmentSmplFit"]
 def smpl_model_for(body_model, device="cpu"):
     """The SMPL :class:`~trumans_vision.body.BodyModel` that goes with the job's SMPL-X ``body_model``: same
     gender, from the folder of its file (``<dir>/smpl/SMPL_<GENDER>.pkl`` beside ``<dir>/smplx/``, or the same
-    folder), on ``device``. A folder without an SMPL file is a one-line FileNotFoundError."""
-    from trumans_vision.body import BodyModel
+    folder; :func:`~trumans_vision.body.fit.smpl_folder_beside`), on ``device``: the process's shared,
+    read-only model (the fit only poses it). A folder without an SMPL file is a one-line FileNotFoundError."""
+    from trumans_vision.body import shared_body_model
+    from trumans_vision.body.fit import smpl_folder_beside
 
-    folder = Path(body_model.model_file).parent
-    if folder.name == "smplx":
-        folder = folder.parent
-    return BodyModel("smpl", gender=body_model.gender, model_path=folder, device=device)
+    return shared_body_model("smpl", body_model.gender, smpl_folder_beside(body_model.model_file), device)
 
 
 def smpl_fitter_for(pose_model, device="cpu"):
@@ -39,9 +38,10 @@ def smpl_fitter_for(pose_model, device="cpu"):
     return SmplFitter(pose_model, smpl, smplx_to_smpl(pose_model, smpl))
 
 
-def smpl_record(fitter) -> dict:
+def smpl_record(fitter, chunk: int) -> dict:
     """The manifest header's ``smpl_fit`` record: the SMPL model (:func:`~trumans_vision.body.provenance.model_record`),
-    where the correspondence came from, and the fit's settings."""
+    where the correspondence came from, and the fit's settings (``chunk``: frames fitted together, the
+    job's ``body_chunk``; the warm start runs from chunk to chunk, so it changes the rows)."""
     from trumans_vision.body.fit import REGISTRATION_VERSION
     from trumans_vision.body.provenance import file_sha256, model_record
 
@@ -51,7 +51,7 @@ def smpl_record(fitter) -> dict:
     else:
         corr = {"kind": "file", "file": Path(origin).name, "sha256": file_sha256(origin)}
     return {**model_record(fitter.smpl), "correspondence": corr,
-            "fit": {"iterations": fitter.iterations, "vertex_step": fitter.vertex_step}}
+            "fit": {"iterations": fitter.iterations, "vertex_step": fitter.vertex_step, "chunk": int(chunk)}}
 
 
 class SegmentSmplFit:

@@ -16,7 +16,7 @@ import pytest
 import scipy.sparse as sp
 import torch
 
-from tests.fixtures.models import OTHER_SMPL_DELTA, other_smpl_mixing, write_other_smpl
+from tests.fixtures.models import OTHER_SMPL_DELTA, other_smpl_mixing
 from trumans_vision._checks import UsageError
 from trumans_vision.body import BodyModel, convert_body
 from trumans_vision.body.fit import (
@@ -32,8 +32,8 @@ from trumans_vision.synthetic.motion import ANGLES, body_pose_from_angles
 
 
 @pytest.fixture(scope="module")
-def other(tmp_path_factory):
-    folder = write_other_smpl(tmp_path_factory.mktemp("other_smpl"))
+def other(other_smpl_models):
+    folder = other_smpl_models
     bx = BodyModel("smplx", "male", model_path=folder)
     bs = BodyModel("smpl", "male", model_path=folder)
     return folder, bx, bs

@@ -52,8 +52,8 @@ import torch
 
 from .._checks import UsageError, check_shape
 
-__all__ = ["SmplFit", "SmplFitter", "smplx_to_smpl", "register_templates", "rest_shape", "copy_pose",
-           "fit_pose", "fit_residual", "REGISTRATION_VERSION"]
+__all__ = ["SmplFit", "SmplFitter", "smplx_to_smpl", "smpl_folder_beside", "register_templates", "rest_shape",
+           "copy_pose", "fit_pose", "fit_residual", "REGISTRATION_VERSION"]
 
 REGISTRATION_VERSION = 1
 SMPL_BLOCKS = ("betas", "global_orient", "body_pose", "transl")
@@ -146,6 +146,13 @@ def rest_shape(smpl, rest_targets: torch.Tensor) -> tuple[torch.Tensor, torch.Te
 
 
 # ------------------------------------------------------------------------------------- correspondence
+def smpl_folder_beside(smplx_file: str | Path) -> Path:
+    """The body-model folder an SMPL-X file belongs to, where its SMPL is looked for: ``<dir>`` for
+    ``<dir>/smplx/SMPLX_*.npz`` (the ``smplx.create`` layout, SMPL in ``<dir>/smpl/``), else the file's folder."""
+    folder = Path(smplx_file).parent
+    return folder.parent if folder.name == "smplx" else folder
+
+
 def _registration_cache(smplx_file: Path, smpl_file: Path) -> Path:
     from ..contact.transfer import cache_dir
 
@@ -162,7 +169,7 @@ def _registered(smplx_file: str, smpl_file: str):
     from .._checks import DataError
     from ..contact.geodesic import body_surface
     from ..contact.transfer import VertexTransfer, correspondence_from_templates, load_correspondence
-    from .model import BodyModel
+    from .shared import shared_body_model
 
     cache = _registration_cache(Path(smplx_file), Path(smpl_file))
     if cache.is_file():
@@ -171,7 +178,7 @@ def _registered(smplx_file: str, smpl_file: str):
                                   origin="registered templates")
         except (DataError, OSError, ValueError):
             pass  # a broken cache entry is recomputed
-    bx, bs = BodyModel("smplx", model_path=smplx_file), BodyModel("smpl", model_path=smpl_file)
+    bx, bs = shared_body_model("smplx", model_path=smplx_file), shared_body_model("smpl", model_path=smpl_file)
     tv = bx.smplx.v_template.double().cpu().numpy()
     faces = bx.faces.cpu().numpy().astype(np.int64)
     keep = body_surface(faces, len(tv))

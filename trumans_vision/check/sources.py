@@ -1,6 +1,7 @@
 """Samples for the checker from each dataset on disk (used by ``trumans-vision check``).
 
-``trumans`` (rendered frames), ``3dpw``, ``rich`` and ``damon`` come from their loaders;
+``trumans`` (rendered frames; with the SMPL fit each sample also carries ``smpl_fit_mm``, its fit
+residual), ``3dpw``, ``rich`` and ``damon`` come from their loaders;
 ``trumans-release`` builds samples from the public release itself: the video frame, the in-camera
 pickle's body, the recovered video camera, the users' guessed intrinsics, and (for the
 in-camera-vs-world score) the world body from the frame arrays plus the ``bad_frames`` flag.
@@ -67,6 +68,8 @@ def open_samples(dataset: str, root: str | Path, *, split: str | None = None, ev
         kwargs["model_path"] = model_path
     ds = cls(root, **kwargs)
     idx = _indices(len(ds), every, limit)
+    if dataset == "trumans" and ds.smpl_fitted:  # the SMPL fit's residual is scored too (smpl_fit)
+        return (dict(ds[i], smpl_fit_mm=ds.smpl_fit_residual(i)) for i in idx), len(idx)
     return (ds[i] for i in idx), len(idx)
 
 
