@@ -1,6 +1,7 @@
 """Smoke run of every shipped recipe on synthetic data, written to docs/RESULTS.md.
 
-What it does: synthesises a small TRUMANS release, renders one segment (follow view, rgb + contact),
+What it does: synthesises a small TRUMANS release, renders one segment (follow view, rgb + contact, the
+SMPL fit),
 writes synthetic 3DPW, RICH and DAMON folders in their official layouts
 (:mod:`trumans_vision.synthetic.peers`), trains each shipped recipe for ``--steps`` steps on CPU through
 the real CLI (small images, small batches), evaluates each checkpoint under the recipe's protocol with
@@ -48,7 +49,7 @@ def build_data(out: Path) -> dict[str, Path]:
         rel = synth_release(out / "Data_release", frames=40, seed=0, overwrite=True)
         seg = rel.segments[0]["name"]
         run_cli(["render", str(rel.root), str(roots["trumans"]), "--views", "follow", "--modalities", "rgb",
-                 "--contact", "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"])
+                 "--contact", "--smpl-fit", "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"])
     if not roots["rich"].is_dir():
         write_rich(roots["rich"], "train")
         write_rich(roots["rich"], "test", seed=3)

@@ -159,3 +159,32 @@ def test_camera_consistency_distance():
     assert d == pytest.approx(0.0, abs=1e-12) and score == 1.0
     score, d = S.camera_consistency(v + [0.02, 0, 2.0], v, T)
     assert d == pytest.approx(0.02) and score == pytest.approx(0.5)
+
+
+def test_smpl_fit_score_maps_5_mm_to_half():
+    assert S.smpl_fit_score(0.0) == (1.0, 0.0)
+    assert S.smpl_fit_score(2.5)[0] == pytest.approx(0.75) and S.smpl_fit_score(2.5)[1] == pytest.approx(0.0025)
+    assert S.smpl_fit_score(5.0)[0] == pytest.approx(0.5)
+    assert S.smpl_fit_score(12.0)[0] == 0.0
+    assert S.smpl_fit_score(float("nan"))[0] == 0.0
+
+
+@pytest.mark.filterwarnings("ignore::UserWarning")
+def test_checker_scores_the_smpl_fit_residual(smpl_fit_render, other_smpl_models, tmp_path):
+    """``check --dataset trumans`` on a render with the SMPL fit: every frame gets the smpl_fit score from its
+    stored residual; a poor fit is flagged with a note."""
+    from trumans_vision.check import run_check
+    from trumans_vision.check.sources import open_samples
+    from trumans_vision.loaders import TrumansFrames
+
+    samples, n = open_samples("trumans", smpl_fit_render, model_path=other_smpl_models, limit=3)
+    samples = list(samples)
+    ds = TrumansFrames(smpl_fit_render, model_path=other_smpl_models)
+    bad = dict(samples[0], smpl_fit_mm=np.array([8.0, 30.0], np.float32))
+    report = run_check(samples + [bad], tmp_path / "check", model_path=other_smpl_models, pictures=False,
+                       progress=False, write=False)
+    for i, f in enumerate(report.frames[:3]):
+        assert f.raw["smpl_fit"] == pytest.approx(float(ds.smpl_fit_residual(i)[0]) / 1000, rel=1e-6)
+        assert f.scores["smpl_fit"] > 0.5 and "smpl_fit" not in f.flagged
+    assert "smpl_fit" in report.frames[3].flagged
+    assert any("SMPL fit residual: mean 8.0 mm, max 30.0 mm" in note for note in report.frames[3].notes)

@@ -22,14 +22,15 @@ pytestmark = pytest.mark.filterwarnings("ignore::UserWarning")
 
 @pytest.fixture(scope="module")
 def rendered(trumans_synth, tmp_path_factory):
-    """One segment of the synthetic release rendered by the CLI: follow view, RGB, SMPL-X contact."""
+    """One segment of the synthetic release rendered by the CLI: follow view, RGB, SMPL-X contact and the SMPL
+    fit (the contact recipes train on SMPL)."""
     out = tmp_path_factory.mktemp("trumans_rendered") / "rendered"
     seg = trumans_synth.segments[0]["name"]
     n = torch.get_num_threads()
     torch.set_num_threads(1)
     try:
         assert main(["render", str(trumans_synth.root), str(out), "--views", "follow", "--modalities", "rgb",
-                     "--contact", "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"]) == 0
+                     "--contact", "--smpl-fit", "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"]) == 0
     finally:
         torch.set_num_threads(n)
     return out
@@ -75,8 +76,12 @@ def test_contact_damon_trumans_1to1_trains_and_eval_prints_table5(rendered, tmp_
                  "--no-progress"]) == 0
     table = capsys.readouterr().out
     assert "Table 5 layout: contact estimation on damon (test), protocol deco" in table
-    assert "DAMON + TRUMANS (1:1)" in table and "FN geo. exact (cm)" in table  # the recipe says exact
-    assert "geodesic = exact surface geodesics" in table
+    # the recipe says auto: exact on SMPL, as the mannequins' folder holds no smpl_neutral_geodesic_dist.npy
+    assert "DAMON + TRUMANS (1:1)" in table and "FN geo. exact (cm)" in table
+    assert "geodesic = exact surface geodesics" in table and "the smpl mesh of" in table
+    from trumans_vision.train.loop import load_checkpoint
+
+    assert load_checkpoint(run / "checkpoint.pt")["recipe"]["body_model"] == "smpl"
     row = table.splitlines()[3].split()
     assert row[-1] == "3" and 0 <= float(row[-4]) <= 1  # 3 test images; F1 in [0, 1]
 

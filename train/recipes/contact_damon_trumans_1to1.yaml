@@ -18,7 +18,7 @@
 #   Numbers from the built-in model are not comparable to these; plug in your estimator
 #   (model: {name: package.module:factory, args: {...}}, contract in train/contract.py) to compare.
 # trumans-vision train contact_damon_trumans_1to1 --root damon=/data/DAMON --root trumans=/data/trumans_rendered --out runs/contact_damon_trumans_1to1
-# Roots may also come from $TRUMANS_VISION_DAMON_ROOT / $TRUMANS_VISION_TRUMANS_ROOT.
+# Render TRUMANS with --smpl-fit (SMPL bodies and contact fitted per frame). Roots may also come from $TRUMANS_VISION_DAMON_ROOT / $TRUMANS_VISION_TRUMANS_ROOT.
 # SMPL-X instead (TRUMANS' own topology): --set body_model=smplx and body_model: smplx in every dataset's args;
 #   geodesics then exact on SMPL-X (no SMPL-X matrix exists).
 title: "DAMON + TRUMANS (1:1)"

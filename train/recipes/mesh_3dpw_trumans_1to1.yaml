@@ -2,7 +2,9 @@
 # Mirrors the paper: datasets (3DPW train split + TRUMANS rendered frames (follow view, every segment of the rendered folder)),
 #   the mix (3DPW : TRUMANS = 1 : 1, exact in every batch),
 #   the 3DPW test split and the metrics / protocol (MPVE, MPJPE, PA-MPJPE in mm under 3dpw-official:
-#   24 SMPL joints of the gendered GT, frames with a valid camera pose and a detected 2D pose).
+#   24 SMPL joints of the gendered GT, frames with a valid camera pose and a detected 2D pose), and SMPL
+#   training targets for TRUMANS: SMPL fitted to each rendered SMPL-X frame by the render job
+#   (render --smpl-fit; without it the loader copies pose and betas between the two models and warns).
 # Does NOT mirror: the model (built-in: a ResNet-18 HMR regressor from random weights; the paper used a
 #   virtual-marker mesh estimator), the schedule and optimiser (here AdamW 1e-4,
 #   constant, 30k steps of 32; the paper's are not reproduced), the image size (224 here), augmentation.

@@ -2,7 +2,8 @@
 
 Steps: ``synth`` writes a small release in the official TRUMANS layout (two rooms; a mannequin that
 walks to a chair and sits, one that walks to a table and touches it); ``render`` regenerates the
-follow, ego and 4 orbit views (rgb, depth, seg) and per-vertex contact; ``TrumansFrames`` serves them
+follow, ego and 4 orbit views (rgb, depth, seg), per-vertex contact and the SMPL fit (SMPL bodies and
+their contact, which the SMPL contact recipe trains on); ``TrumansFrames`` serves them
 through a DataLoader with 2 workers; synthetic 3DPW and DAMON folders (official layouts) are written
 beside it and ``mesh_3dpw_trumans_2to1`` / ``contact_damon_trumans_1to1`` train a few steps and are
 evaluated, printing the Table 4 / 5 layouts (smoke numbers, not results); the label checker writes
@@ -57,12 +58,13 @@ def run(args: argparse.Namespace) -> int:
 
     t = time.perf_counter()
     rendered = out / "rendered"
-    print(f"[2/5] render {args.views} (rgb, depth, seg, contact) every {args.every} frames -> {rendered}")
+    print(f"[2/5] render {args.views} (rgb, depth, seg, contact, SMPL fit) every {args.every} frames -> {rendered}")
     from trumans_vision.release import TrumansRelease
 
     segs = [s.name for s in TrumansRelease(release).segments if args.all_segments or not s.is_augmented]
     summary = render_release(release, rendered, views=args.views, modalities=("rgb", "depth", "seg"),
-                             contact=True, every=args.every, scale=args.scale, segments=segs, progress=True)
+                             contact=True, every=args.every, scale=args.scale, segments=segs, progress=True,
+                             smpl_fit=True)
     times["render"] = time.perf_counter() - t
 
     t = time.perf_counter()
@@ -122,7 +124,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  release          {release}")
     print(f"  rendered dataset {rendered / 'manifest.json'}  ({summary.frames} frames rendered now, "
           f"{len(summary.skipped)} segments reused)")
-    print(f"  one segment      {rendered / seg}  (views: {', '.join(views)}; arrays/: contact, body, cameras)")
+    print(f"  one segment      {rendered / seg}  (views: {', '.join(views)}; arrays/: contact, body, cameras, "
+          "fitted SMPL + its contact)")
     print(f"  loader           {len(ds)} samples in {n_batches} batches; batch shapes {shapes}")
     if report_path is not None:
         print(f"  check report     {report_path}")
