@@ -13,7 +13,9 @@ Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on dis
                                         array, one frame's rows read alone: contact.labels (T, 1310) uint8
                                         bit-packed, contact.signed (T, 10475) float16 m clamped, body (T, D)
                                         float32 world frame, cam.<view>.world_to_cam (T, 4, 4), frame_ids,
-                                        frames; meta.json: K / image size per view, pelvis_rest, gender
+                                        frames; meta.json: K / image size per view, pelvis_rest, gender;
+                                        with ``smpl_fit`` also smpl.body (T, 85), smpl.pelvis_rest, smpl.fit_mm
+                                        (T, 2) mm, smpl.contact.labels / .signed (6890 vertices; .smpl_fit)
     <out>/<seg>/<view>/instances.json   instance id -> {"name", "class"}
     <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded (flat
                                                   colours, or textures / palettes / room light: .appearance)
