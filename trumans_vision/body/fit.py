@@ -198,12 +198,14 @@ def _registered(smplx_file: str, smpl_file: str):
 def smplx_to_smpl(smplx, smpl, model_path: str | Path | None = None):
     """The SMPL-X -> SMPL vertex map (:class:`~trumans_vision.contact.transfer.VertexTransfer`, (6890, 10475)).
 
-    The official file (``smplx2smpl_deftrafo_setup.pkl`` / ``smplx_to_smpl.pkl``, or a written
-    ``smplx2smpl.npz``) under ``model_path``, ``$TRUMANS_VISION_BODY_MODELS`` or the folder of ``smpl``'s
-    file; else computed from the two models' rest templates after registration (cached per pair of
-    model files, in-process and on disk next to the other computed correspondences). ``origin`` says which.
+    The official file (``smplx2smpl_deftrafo_setup.pkl`` / ``smplx_to_smpl.pkl``) under ``model_path``,
+    ``$TRUMANS_VISION_BODY_MODELS`` or the folder of ``smpl``'s file (and their usual sub-folders); else
+    computed from the two models' rest templates after registration (cached per pair of model files,
+    in-process and on disk next to the other computed correspondences). ``origin`` says which. A
+    ``smplx2smpl.npz`` written by ``trumans-vision models correspondence`` (unregistered templates) is not
+    used here.
     """
-    from ..contact.transfer import find_official_file
+    from ..contact.transfer import _SUBDIRS, OFFICIAL_FILES
 
     if smplx.model_type != "smplx" or smpl.model_type != "smpl":
         raise UsageError(f"smplx_to_smpl: expected an smplx and an smpl BodyModel, got {smplx.model_type!r} "
@@ -211,9 +213,13 @@ def smplx_to_smpl(smplx, smpl, model_path: str | Path | None = None):
     roots = [model_path, os.environ.get("TRUMANS_VISION_BODY_MODELS") or None, Path(smpl.model_file).parent.parent,
              Path(smpl.model_file).parent]
     for root in roots:
-        found = None if root is None else find_official_file("smplx", "smpl", root)
-        if found is not None:
-            return _official(str(found))
+        if root is None:
+            continue
+        for name in OFFICIAL_FILES[("smplx", "smpl")]:
+            for sub in _SUBDIRS:
+                found = Path(root) / sub / name
+                if found.is_file():
+                    return _official(str(found))
     return _registered(str(smplx.model_file), str(smpl.model_file))
 
 
