@@ -11,8 +11,10 @@
    two templates (cold, seconds; cached on disk afterwards).
 3. The render job's added cost: ``render_release`` of one segment with ``smpl_fit`` off and on, each in a
    fresh subprocess after a warm-up frame, runs interleaved off, on, off, on, ...; ms / frame of CPU time
-   (user + sys of the process: stable on a shared machine) and of wall time, and the added fraction
-   (on - off) / off. Config: ``--views`` / ``--scale`` (default: the job's default views
+   (user + sys of the process) and of wall time, and the added fraction (on - off) / off. On a shared
+   machine these end-to-end numbers move by +-30 % from run to run, so each fit-on run also times its
+   own fit (the bench wraps ``SegmentSmplFit.add``: fit + SMPL contact) against the rest of the same run:
+   that ratio is the added cost. Config: ``--views`` / ``--scale`` (default: the job's default views
    follow,ego,orbit:4 at full size, rgb + depth + seg + contact).
 
     python bench/smpl_fit.py [--frames 12] [--repeats 4] [--views follow,ego,orbit:4] [--scale 1.0]
@@ -45,12 +47,22 @@ kw = dict(views={views!r}, modalities=("rgb", "depth", "seg"), contact=True, sca
           smpl_fit={fit}, device={device!r})
 render_release({release!r}, {out!r} + "_warm", segments=[{warm!r}], every=10 ** 6, **kw)  # warm-up, untimed
 shutil.rmtree({out!r} + "_warm")
+from trumans_vision.renderers import smpl_fit as sf  # the bench times the fit's share of the run (no hook in the job)
+spent = [0.0]
+_add = sf.SegmentSmplFit.add
+def add(self, *a, **k):
+    t0 = time.perf_counter()
+    try:
+        return _add(self, *a, **k)
+    finally:
+        spent[0] += time.perf_counter() - t0
+sf.SegmentSmplFit.add = add
 import resource
 r0 = resource.getrusage(resource.RUSAGE_SELF)
 s = render_release({release!r}, {out!r}, segments=[{segment!r}], every={every}, **kw)
 r1 = resource.getrusage(resource.RUSAGE_SELF)
 cpu = (r1.ru_utime - r0.ru_utime) + (r1.ru_stime - r0.ru_stime)
-print(json.dumps({{"frames": s.frames, "seconds": s.seconds, "cpu": cpu}}))
+print(json.dumps({{"frames": s.frames, "seconds": s.seconds, "cpu": cpu, "fit_seconds": spent[0]}}))
 """
 
 
@@ -160,6 +172,7 @@ def job_cost(release_root: Path, out: Path, frames: int, repeats: int, views: st
     every = max(1, (seg.stop - seg.start) // frames)
     times = {False: [], True: []}
     cpu = {False: [], True: []}
+    share = []
     for r in range(repeats):
         for fit in (False, True):
             o = out / f"job_{fit}_{r}"
@@ -171,12 +184,14 @@ def job_cost(release_root: Path, out: Path, frames: int, repeats: int, views: st
             d = json.loads(res.stdout.strip().splitlines()[-1])
             times[fit].append(d["seconds"] * 1000 / d["frames"])
             cpu[fit].append(d["cpu"] * 1000 / d["frames"])
+            if fit:
+                share.append(d["fit_seconds"] / (d["seconds"] - d["fit_seconds"]))
             n = d["frames"]
     off, on = statistics.median(times[False]), statistics.median(times[True])
     c_off, c_on = statistics.median(cpu[False]), statistics.median(cpu[True])
     return {"frames": n, "off_ms": off, "on_ms": on, "added": (on - off) / off, "runs_off": times[False],
             "runs_on": times[True], "cpu_off_ms": c_off, "cpu_on_ms": c_on, "cpu_added": (c_on - c_off) / c_off,
-            "cpu_runs_off": cpu[False], "cpu_runs_on": cpu[True]}
+            "cpu_runs_off": cpu[False], "cpu_runs_on": cpu[True], "share": statistics.median(share), "shares": share}
 
 
 def main(argv=None) -> int:
@@ -228,8 +243,10 @@ def main(argv=None) -> int:
               f"{fmt(j['cpu_runs_off'])}; on {fmt(j['cpu_runs_on'])})")
         print(f"   wall time: fit off {j['off_ms']:.0f} ms/frame, on {j['on_ms']:.0f} ms/frame, added "
               f"{100 * j['added']:.1f} % (runs off {fmt(j['runs_off'])}; on {fmt(j['runs_on'])}; a shared machine)")
-        print(f"   expected from part 2: (fit + SMPL contact) / job off = "
-              f"{100 * (c['fit'] + c['contact_smpl']) / j['off_ms']:.1f} %")
+        print(f"   in the fit-on runs, time in the fit + SMPL contact / the rest of the run: {100 * j['share']:.1f} % "
+              f"(median; runs {', '.join(f'{100 * x:.1f}' for x in j['shares'])} %): the added cost")
+        part2 = (c["fit"] + c["contact_smpl"]) / j["off_ms"]
+        print(f"   from part 2: (fit + SMPL contact) / job off = {100 * part2:.1f} %")
     print(f"load average {load0:.1f} at the start, {os.getloadavg()[0]:.1f} at the end; {os.cpu_count()} CPUs")
     return 0
 
