@@ -1,5 +1,8 @@
 """EXR (through OpenImageIO), 16-bit PNG and 8-bit RGB / mask images (through OpenCV).
 
+Every read is verified (:mod:`trumans_vision.io.decode`): a truncated or corrupt file is a
+:class:`~trumans_vision._checks.DataError` naming the file and the decoder's reason.
+
 Depth maps are EXR float32 (or float16) with lossless compression; segmentation ids are 16-bit PNG.
 Writes go through :func:`~trumans_vision.io.atomic.atomic_write`.
 """
@@ -12,8 +15,9 @@ import cv2
 import numpy as np
 import torch
 
-from .._checks import DataError, UsageError
+from .._checks import UsageError
 from .atomic import atomic_write
+from .decode import decode_mask, decode_png16, decode_rgb
 
 __all__ = ["read_exr", "write_exr", "read_png16", "write_png16", "read_rgb", "read_mask"]
 
@@ -54,25 +58,14 @@ def write_exr(path: str | Path, array: np.ndarray, *, half: bool = False,
 
 
 def read_exr(path: str | Path) -> np.ndarray:
-    """Read an EXR into (H, W, C) float32 (float16 files are widened exactly)."""
-    import OpenImageIO as oiio
+    """Read an EXR into (H, W, C) float32 (float16 files are widened exactly); a truncated or corrupt
+    file is a DataError naming it with OpenImageIO's reason."""
+    from .decode import read_exr_file
 
     path = Path(path)
     if not path.is_file():
         raise FileNotFoundError(f"{path}: EXR file not found")
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise DataError(f"{path}: not a readable EXR ({oiio.geterror()})")
-    try:
-        data = inp.read_image(oiio.FLOAT)
-    finally:
-        inp.close()
-    if data is None:
-        raise DataError(f"{path}: truncated or corrupt EXR ({oiio.geterror()})")
-    data = np.asarray(data, dtype=np.float32)
-    if data.ndim == 2:
-        data = data[:, :, None]
-    return data
+    return read_exr_file(str(path), str(path))
 
 
 def write_png16(path: str | Path, array: np.ndarray) -> Path:
@@ -89,33 +82,28 @@ def write_png16(path: str | Path, array: np.ndarray) -> Path:
     return path
 
 
-def _imread(path, flags: int, what: str) -> np.ndarray:
-    """cv2.imread that names the file: FileNotFoundError when absent, DataError when undecodable.
-
-    The existence check runs only after a failed read, so the hot path of a loader costs no extra stat.
-    """
-    img = cv2.imread(str(path), flags)
-    if img is None:
-        if not Path(path).is_file():
-            raise FileNotFoundError(f"{path}: {what} not found")
-        raise DataError(f"{path}: not a readable {what}")
-    return img
+def _read_bytes(path, what: str) -> bytes:
+    """The file's bytes (one read); FileNotFoundError naming it when absent."""
+    try:
+        with open(path, "rb") as f:
+            return f.read()
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{path}: {what} not found") from None
+    except IsADirectoryError:
+        raise IsADirectoryError(f"{path}: is a folder, expected a {what}") from None
 
 
 def read_png16(path: str | Path) -> np.ndarray:
-    """Read a 16-bit (or 8-bit) single-channel PNG into (H, W) uint16."""
-    img = _imread(path, cv2.IMREAD_UNCHANGED, "PNG file")
-    if img.ndim != 2:
-        raise DataError(f"{path}: expected a single-channel PNG, got {img.shape[2]} channels")
-    return img.astype(np.uint16, copy=False)
+    """Read a 16-bit (or 8-bit) single-channel PNG into (H, W) uint16 (verified: see :mod:`.decode`)."""
+    return decode_png16(_read_bytes(path, "PNG file"), str(path))
 
 
 def read_rgb(path: str | Path) -> torch.Tensor:
-    """Read an image file (JPG/PNG/BMP) as (3, H, W) uint8 RGB (converted from OpenCV's BGR once, here)."""
-    img = _imread(path, cv2.IMREAD_COLOR, "image")
-    return torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).contiguous()
+    """Read an image file (JPG/PNG/BMP) as (3, H, W) uint8 RGB (verified: a truncated or corrupt file is a
+    DataError naming it and the reason, see :mod:`.decode`)."""
+    return decode_rgb(_read_bytes(path, "image"), str(path))
 
 
 def read_mask(path: str | Path) -> np.ndarray:
-    """Read a mask image as (H, W) uint8 (grayscale)."""
-    return _imread(path, cv2.IMREAD_GRAYSCALE, "mask image")
+    """Read a mask image as (H, W) uint8 (grayscale; verified)."""
+    return decode_mask(_read_bytes(path, "mask image"), str(path))

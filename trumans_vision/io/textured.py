@@ -79,12 +79,11 @@ def read_textured_mesh(path: str | Path, *, up: str = "y") -> TexturedMesh:
 
 # ------------------------------------------------------------------------------------------------ OBJ
 def _read_image(path: Path, what: Path) -> np.ndarray:
-    import cv2
+    from .images import read_rgb
 
-    img = cv2.imread(str(path), cv2.IMREAD_COLOR) if path.is_file() else None
-    if img is None:
-        raise DataError(f"{what}: texture {path} not found or not an image")
-    return np.ascontiguousarray(img[:, :, ::-1])
+    if not path.is_file():
+        raise DataError(f"{what}: texture {path} not found")
+    return read_rgb(path).permute(1, 2, 0).contiguous().numpy()  # verified read (DataError naming the file)
 
 
 def _read_mtl(path: Path) -> list[Material]:
