@@ -14,8 +14,14 @@ One tar member group per sample, keyed ``<segment>/<view>/<frame_id:06d>`` (dots
     <out>/shard-000000.tar ...      shards of at most ``shard_size`` bytes plus the tar record padding
                                     (< 10 KiB); a sample never straddles two, a bigger one gets its own
     <out>/index.npy                 (N, 1 + 2 M) int64: shard number, then (offset, size) per member
-    <out>/shards.json               format, the rendered manifest, views, members, instance tables, shards
-                                    (name, size, first sample, count); written last = the pack is complete
+    <out>/shards.json               format, source folder, the rendered manifest, views, members, instance
+                                    tables, shards (name, size, first sample, count); written last = the pack
+                                    is complete
+
+Every frame file is verified before it is packed (:func:`trumans_vision.io.integrity.image_problem`:
+JPEG end marker, PNG ``IEND``, EXR chunk table; no decode): a damaged one stops the pack with a
+DataError naming it. ``shards.json`` records the rendered folder (``source``), so a decode error read
+back from a shard names the member and the frame file it was packed from.
 
 Samples are in ``TrumansFrames(root, views=<all>)`` order, so ``TrumansFrames(out, ...)`` serves the
 same samples from the shards (:class:`~trumans_vision.loaders.trumans_store.ShardSource`). Every file is
@@ -34,6 +40,7 @@ from pathlib import Path
 import numpy as np
 
 from trumans_vision._checks import DataError, UsageError
+from trumans_vision.io.integrity import image_problem
 
 from .trumans_store import MEMBER_OF, SHARDS_FORMAT, FileSource, row_to_npz
 
@@ -84,8 +91,12 @@ def _sample_members(ds, src: FileSource, i: int, members: list[str]) -> tuple[st
     out = {}
     for m, ext in MEMBER_OF.items():
         if ext in members:
-            with open(src.path(seg, view, m, fid), "rb") as f:
+            path = src.path(seg, view, m, fid)
+            with open(path, "rb") as f:
                 out[ext] = f.read()
+            reason = image_problem(out[ext])  # structure only: microseconds, no decode
+            if reason:
+                raise DataError(f"{path}: {reason}; nothing of it was packed (render the segment again)")
     out["json"] = json.dumps({"segment": seg, "view": view, "row": t, "frame": fid,
                               "instances": row.instances}, sort_keys=True).encode()
     out["npz"] = row_to_npz(row)
@@ -198,7 +209,8 @@ def pack_rendered(root: str | Path, out: str | Path, *, shard_size: int | str = 
     pman = dict(man)
     pman["modalities"] = mods
     instances = {s: {v: src.instances(s, v) for v in man["views"]} for s in sorted(man["segments"])}
-    info = {"format": SHARDS_FORMAT, "version": 1, "manifest": pman, "views": list(man["views"]),
+    info = {"format": SHARDS_FORMAT, "version": 1, "source": str(root.resolve()), "manifest": pman,
+            "views": list(man["views"]),
             "members": members, "num_samples": len(ds), "instances": instances, "shards": shards,
             "key": "<segment>/<view>/<frame_id:06d>"}
     atomic_write_text(out / "shards.json", json.dumps(info, indent=1, sort_keys=True) + "\n")

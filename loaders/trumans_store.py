@@ -279,14 +279,17 @@ class ShardSource:
         ext = MEMBER_OF[modality]
         if ext not in mem:
             raise DataError(f"{mem['_name']}: no {ext} member (modality {modality} not packed)")
-        return f"{mem['_name']}.{ext}", mem[ext]
+        src = self.info.get("source")  # the rendered folder it was packed from (packs since issue 20)
+        frame = f"{src + '/' if src else ''}{seg}/{view}/{modality}/{int(frame_id):06d}.{EXT[modality]}"
+        return f"{mem['_name']}.{ext} (packed from {frame})", mem[ext]
 
     def instances(self, seg: str, view: str) -> dict:
         return self.info["instances"][seg][view]
 
     def row(self, seg: str, view: str, t: int, *, signed: bool = False) -> Row:
         mem = self._members(seg, view, t)
-        return row_from_npz(mem["npz"], self.instances(seg, view), f"{mem['_name']}.npz")
+        return row_from_npz(mem["npz"], self.instances(seg, view),
+                            f"{mem['_name']}.npz (segment {seg}, view {view}, row {t})")
 
 
 def slim_manifest(man: dict) -> dict:

@@ -203,3 +203,33 @@ def test_large_frames_are_checked_at_the_work_size(rendered, tmp_path):
         assert not b.flagged, b.scores
         assert abs(a.scores["silhouette_iou"] - b.scores["silhouette_iou"]) < 0.05
         assert a.raw["intrinsics_fit"] == b.raw["intrinsics_fit"] == 1.0
+
+
+def test_cli_check_flags_a_truncated_frame_with_the_reason(rendered, tmp_path, capsys):
+    """A truncated rgb JPEG (its first third) is flagged on the frame-integrity score with the file and
+    the reason, the other frames score 1 on it, and --fail-under fails (it used to score 1.0 everywhere)."""
+    import shutil
+
+    from trumans_vision.cli import main
+    from trumans_vision.loaders import TrumansFrames
+
+    bad = tmp_path / "rendered"
+    shutil.copytree(rendered, bad)
+    ds = TrumansFrames(bad, views=("orbit_0",))
+    seg, view, t = ds.locate(9)
+    fid = json.loads((bad / "manifest.json").read_text())["segments"][seg]["frame_ids"][t]
+    path = bad / seg / view / "rgb" / f"{fid:06d}.jpg"
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 3])
+    out = tmp_path / "report"
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        rc = main(["check", str(bad), "--dataset", "trumans", "--views", "orbit_0", "--every", "9", "--limit", "2",
+                   "--out", str(out), "--no-pictures", "--fail-under", "0.5"])
+    text = capsys.readouterr().out
+    assert rc == 1, text
+    assert f"trumans {seg} #{fid} / {view}: integrity=0.00" in text
+    assert f"integrity: {path}: truncated JPEG: no end-of-image marker" in text
+    frames = json.loads((out / "scores.json").read_text())["frames"]  # worst first
+    assert [f["scores"]["integrity"] for f in frames] == [0.0, 1.0]
+    assert frames[0]["flagged"] == ["integrity"] and frames[0]["frame"] == fid

@@ -138,3 +138,60 @@ def test_cli_pack_and_damaged_shard_one_line(rendered, packed, tmp_path, capsys)
     assert main(["pack", str(tmp_path / "nothing"), str(tmp_path / "o")]) == 2
     assert "manifest.json" in capsys.readouterr().err
     assert len(TrumansFrames(packed, views=("follow",))) == 8
+
+
+def _frame_file(root, k: int, modality: str = "rgb"):
+    """(path of sample k's frame file in the rendered folder, (segment, view, frame id))."""
+    from trumans_vision.loaders import TrumansFrames
+
+    ds = TrumansFrames(root, views=("follow", "ego"))
+    seg, view, t = ds.locate(k)
+    man = json.loads((root / "manifest.json").read_text())
+    fid = man["segments"][seg]["frame_ids"][t]
+    return root / seg / view / modality / f"{fid:06d}.{'jpg' if modality == 'rgb' else 'exr'}", (seg, view, fid)
+
+
+@pytest.mark.parametrize("modality, reason", [("rgb", "truncated JPEG"), ("depth", "truncated EXR")])
+def test_pack_stops_at_a_damaged_frame_naming_it(rendered, tmp_path, capsys, modality, reason):
+    """`pack` verifies every frame file it packs: a truncated one stops it (exit 2) with one line naming
+    the file, and no shard index is written (it used to pack the damaged bytes)."""
+    import shutil
+
+    from trumans_vision.cli import main
+
+    bad = tmp_path / "rendered"
+    shutil.copytree(rendered, bad)
+    path, _ = _frame_file(bad, 5, modality)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 3])
+    code = main(["pack", str(bad), str(tmp_path / "shards"), "--shard-size", "300KB", "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert f"{path}: {reason}" in err
+    assert not (tmp_path / "shards" / "shards.json").exists()
+
+
+def test_a_damaged_member_read_back_from_shards_names_its_source_frame(rendered, packed, tmp_path, capsys):
+    """A JPEG member damaged inside a shard (its end marker overwritten, the tar intact): the one-line
+    error names the member and the rendered frame file it was packed from."""
+    import shutil
+
+    from trumans_vision.cli import main
+    from trumans_vision.io.segment_arrays import NpyRows
+
+    bad = tmp_path / "shards"
+    shutil.copytree(packed, bad)
+    info = json.loads((bad / "shards.json").read_text())
+    k, j = 6, info["members"].index("jpg")
+    row = NpyRows(bad / "index.npy").row(k)
+    shard = bad / info["shards"][int(row[0])]["name"]
+    off, size = int(row[1 + 2 * j]), int(row[2 + 2 * j])
+    tar = bytearray(shard.read_bytes())
+    assert tar[off + size - 2:off + size] == b"\xff\xd9"
+    tar[off + size - 2:off + size] = b"\x00\x00"
+    shard.write_bytes(bytes(tar))
+    source, (seg, view, fid) = _frame_file(rendered, k)
+    code = main(["export-coco", str(bad), str(tmp_path / "c.json"), "--quiet"])
+    err = capsys.readouterr().err.strip()
+    assert code == 2 and len(err.splitlines()) == 1, err
+    assert f"{shard}:{k}.jpg (packed from {source.resolve()})" in err and "truncated JPEG" in err

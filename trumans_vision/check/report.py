@@ -17,7 +17,7 @@ from .scores import SCORES
 
 __all__ = ["write_report"]
 
-_BINARY = ("schema", "finite", "bad_frame")  # 0/1 scores: counted in the table, no histogram
+_BINARY = ("integrity", "schema", "finite", "bad_frame")  # 0/1 scores: counted in the table, no histogram
 
 _CSS = """
 body{font-family:-apple-system,Segoe UI,Helvetica,Arial,sans-serif;margin:16px 24px;color:#222;background:#fafafa}

@@ -61,6 +61,8 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
     """Score one sample (and draw its pictures under ``out_dir/frames`` when ``pictures``).
 
     Images larger than ``max_size`` pixels on the long side are checked at that size (K scaled).
+    A sample with a ``damaged`` entry (a frame whose files did not read, from
+    :func:`trumans_vision.check.sources.damaged_sample`) gets only the ``integrity`` score 0.
     Returns the :class:`FrameResult` (without the colour score, which needs the whole set), the
     frame's colour features (6,) for :func:`trumans_vision.check.scores.colour_scores` (None when the
     sample breaks the schema: then only ``schema``, ``finite`` and ``bad_frame`` are scored), and what
@@ -71,6 +73,10 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
     meta = sample.get("meta", {}) or {}
     res = FrameResult(key=key, dataset=str(meta.get("dataset", "")), sequence=str(meta.get("sequence", "")),
                       frame=int(meta.get("frame", -1)), view=str(meta.get("view", "")))
+    res.scores["integrity"] = 0.0 if "damaged" in sample else 1.0  # see sources.damaged_sample
+    if "damaged" in sample:
+        res.notes.append(f"integrity: {sample['damaged']}")
+        return res, None, None
     try:
         validate_sample(sample)
         res.scores["schema"] = 1.0

@@ -42,6 +42,10 @@ CONTACT_MIN_SEEN = 20
 
 
 SCORES: dict[str, ScoreSpec] = {s.name: s for s in (
+    ScoreSpec("integrity", "Frame files intact",
+              "1 if every file of the frame (image, depth, segmentation) reads completely and decodes without "
+              "a damage warning (JPEG end marker, PNG IEND chunk, EXR chunks, the decoder's own checks), else "
+              "0 with the file and the decoder's reason in the notes; the other scores are then skipped", 0.5),
     ScoreSpec("schema", "Schema", "1 if the sample passes validate_sample, else 0 (the message is in the notes)",
               0.5),
     ScoreSpec("finite", "Finite parameters",

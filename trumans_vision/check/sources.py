@@ -13,9 +13,9 @@ from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import UsageError, check_choice
+from trumans_vision._checks import DataError, UsageError, check_choice
 
-__all__ = ["DATASETS", "open_samples", "release_samples"]
+__all__ = ["DATASETS", "open_samples", "release_samples", "damaged_sample"]
 
 DATASETS = ("trumans", "trumans-release", "3dpw", "rich", "damon")
 _LOADERS = {"trumans": "TrumansFrames", "3dpw": "PW3D", "rich": "RICH", "damon": "DAMON"}
@@ -38,6 +38,7 @@ def open_samples(dataset: str, root: str | Path, *, split: str | None = None, ev
     ``views`` (rendered TRUMANS only): view names to check; default every view in the manifest.
     ``keypoints`` (rendered TRUMANS only): a COCO export (``trumans-vision export-coco``) whose person
     keypoints become the samples' ``keypoints2d`` (drawn and scored against the body).
+    A frame whose files do not read is yielded as a :func:`damaged_sample` (flagged, not skipped).
     """
     check_choice("dataset", dataset, DATASETS)
     root = Path(root)
@@ -67,7 +68,28 @@ def open_samples(dataset: str, root: str | Path, *, split: str | None = None, ev
         kwargs["model_path"] = model_path
     ds = cls(root, **kwargs)
     idx = _indices(len(ds), every, limit)
-    return (ds[i] for i in idx), len(idx)
+    return _read_each(ds, idx, dataset), len(idx)
+
+
+def damaged_sample(dataset: str, sequence: str, frame: int, view: str, reason: str) -> dict:
+    """What the checker gets for a frame whose files did not read: its place and the reason (scored
+    ``integrity`` 0 by :func:`trumans_vision.check.run.check_sample`, nothing else)."""
+    return {"meta": {"dataset": dataset, "sequence": sequence, "frame": int(frame), "view": view},
+            "damaged": reason}
+
+
+def _read_each(ds, idx: list[int], dataset: str) -> Iterator[dict]:
+    """``ds[i]`` for each ``i``; a frame whose file is damaged or missing (DataError, FileNotFoundError:
+    the verified reads of :mod:`trumans_vision.io`) becomes a :func:`damaged_sample` and the check goes on."""
+    for i in idx:
+        try:
+            yield ds[i]
+        except (DataError, FileNotFoundError) as e:
+            index = getattr(ds, "_index", None)  # TrumansFrames: segment, view and frame id of sample i
+            seq, frame, view = ("", i, "")
+            if index is not None:
+                seq, view, _, frame = index.locate(i)
+            yield damaged_sample(dataset, seq, frame, view, str(e))
 
 
 def release_samples(rel, frames: list[int], *, model_path=None) -> Iterator[dict]:

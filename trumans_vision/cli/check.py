@@ -1,7 +1,8 @@
 """Check labels: draw them over their images, score their consistency, write an HTML report (worst first).
 
 Scores (each in [0, 1], flagged below its threshold, listed in the report with what it measures):
-silhouette IoU against the human segment, depth on the body, intrinsics fit, in-camera vs world body
+frame files intact (a truncated or corrupt image / depth / segmentation file scores 0, with the
+reason), silhouette IoU against the human segment, depth on the body, intrinsics fit, in-camera vs world body
 (TRUMANS release), contact near a surface / coherent / feet on the floor, colour channel order,
 finite parameters, bad_frames membership, schema. The report folder opens from the file system.
 """
@@ -50,6 +51,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"checked {len(report.frames)} frames, {len(flagged)} flagged; report: {report.index_html}")
     for f in flagged[:5]:
         print(f"  {f.title}: " + ", ".join(f"{k}={f.scores[k]:.2f}" for k in f.flagged))
+        if "integrity" in f.flagged:
+            print("    " + next(n for n in f.notes if n.startswith("integrity: ")))
     if args.fail_under is not None:
         below = report.below(args.fail_under)
         if below:

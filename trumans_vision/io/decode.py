@@ -128,25 +128,38 @@ def decode_mask(data: bytes, name: str = "<bytes>") -> np.ndarray:
 
 def read_exr_file(path: str, name: str) -> np.ndarray:
     """OpenImageIO read of the EXR at ``path`` into (H, W, C) float32; errors name ``name`` and give
-    OpenImageIO's reason."""
+    OpenImageIO's reason (or what OpenEXR printed to the C stderr while failing)."""
     import OpenImageIO as oiio
 
-    inp = oiio.ImageInput.open(path)
+    inp, said = _with_decoder_stderr(oiio.ImageInput.open, path)
     if inp is None:
-        raise DataError(f"{name}: not a readable EXR ({oiio.geterror() or 'OpenImageIO cannot open it'})")
+        why = _exr_said(oiio.geterror()) or _exr_said(said) or "OpenImageIO cannot open it"
+        raise DataError(f"{name}: not a readable EXR ({why})")
     try:
         if inp.format_name() != "openexr":
             raise DataError(f"{name}: not an EXR file (OpenImageIO reads it as {inp.format_name()})")
-        data = inp.read_image(oiio.FLOAT)
+        data, more = _with_decoder_stderr(inp.read_image, oiio.FLOAT)
+        said += more
         err = inp.geterror() if data is None else ""
     finally:
         inp.close()
     if data is None:
-        raise DataError(f"{name}: truncated or corrupt EXR ({err or 'OpenImageIO gave no reason'})")
+        why = _exr_said(err) or _exr_said(said) or "OpenImageIO gave no reason"
+        raise DataError(f"{name}: truncated or corrupt EXR ({why})")
+    if said.strip():
+        os.write(2, said.encode())
     data = np.asarray(data, dtype=np.float32)
     if data.ndim == 2:
         data = data[:, :, None]
     return data
+
+
+def _exr_said(text: str) -> str:
+    """The first line of an OpenImageIO / OpenEXR error text, without OpenEXR's ``EXR Error (<path>): ``."""
+    for ln in text.splitlines():
+        if ln.strip():
+            return re.sub(r"^EXR Error \([^)]*\):\s*", "", ln.strip())
+    return ""
 
 
 def decode_exr(data: bytes, name: str = "<bytes>") -> np.ndarray:
