@@ -27,7 +27,8 @@ from pathlib import Path
 
 SHORT = ["--set", "image_size=64", "--set", "train.num_workers=0", "--set", "train.log_every=1",
          "--set", "train.ckpt_every=0", "--set", "train.lr=1e-3", "--set", "eval.batch_size=8", "--no-progress"]
-BATCH = {"mesh_3dpw": 3, "mesh_3dpw_trumans_2to1": 3, "mesh_3dpw_trumans_1to1": 4}
+BATCH = {"mesh_3dpw": 3, "mesh_3dpw_trumans_2to1": 3, "mesh_3dpw_trumans_1to1": 4,  # 2:1 needs a multiple of 3
+         "contact_rich_trumans_2to1": 3, "contact_damon_trumans_2to1": 3}
 PAPER = {
     ("3dpw", "3dpw-official"): "Table 4 (virtual-marker estimator, 3DPW test): 3DPW 101.3 / 88.2 / 54.4 mm "
     "(MPVE / MPJPE / PA-MPJPE); + TRUMANS 2:1 88.8 / 77.2 / 46.4; 1:1 MPVE 78.5, MPJPE 78.5 (PA-MPJPE not recorded "

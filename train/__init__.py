@@ -4,6 +4,6 @@ Import as ``trumans_vision.train``. Only the sampler is imported eagerly; the re
 (``trumans_vision.train.models``, ``.recipe``, ``.loop``, ``.eval``) and pulls torch in when used.
 """
 
-from trumans_vision.train.mixing import RatioBatchSampler, largest_remainder, parse_ratios
+from trumans_vision.train.mixing import RatioBatchSampler, exact_counts, parse_ratios
 
-__all__ = ["RatioBatchSampler", "largest_remainder", "parse_ratios"]
+__all__ = ["RatioBatchSampler", "exact_counts", "parse_ratios"]

@@ -101,7 +101,28 @@ def make_dataset(recipe: dict, name: str, spec: Mapping, *, roots: Mapping[str, 
         kwargs.setdefault("model_path", str(model_path))
     if transform is None:
         transform = RecipeTransform(recipe["image_size"], recipe["body_model"], recipe["task"])
-    return resolve_loader(spec["loader"])(dataset_root(recipe, name, roots), transform=transform, **kwargs)
+    cls = resolve_loader(spec["loader"])
+    _check_args(cls, spec.get("args") or {}, f"recipe datasets.{name}.args")
+    return cls(dataset_root(recipe, name, roots), transform=transform, **kwargs)
+
+
+def _check_args(cls, args: Mapping, where: str) -> None:
+    """UsageError naming an argument the loader ``cls`` does not take, and its nearest parameter."""
+    import difflib
+    import inspect
+
+    try:
+        params = inspect.signature(cls).parameters
+    except (TypeError, ValueError):  # pragma: no cover (no signature to read)
+        return
+    if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
+        return
+    names = [n for n, p in params.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
+    for k in args:
+        if k not in names:
+            near = difflib.get_close_matches(k, names, n=1, cutoff=0.6)
+            hint = f"did you mean {near[0]!r}?" if near else f"it takes: {', '.join(names[1:])}"
+            raise UsageError(f"{where}.{k}: {getattr(cls, '__name__', cls)} takes no argument {k!r}; {hint}")
 
 
 def build_datasets(recipe: dict, *, split: str | None = None, names=None,

@@ -1,8 +1,14 @@
 """The training loop: one process or ``torchrun`` DDP, exact-ratio batches, atomic resumable checkpoints.
 
 Files under ``out_dir``:
-``checkpoint.pt`` (latest: model, optimiser, sampler position, RNG states, recipe; written atomically),
-``log.jsonl`` (one JSON object per logged step), ``recipe.yaml`` (the resolved recipe).
+``checkpoint.pt`` (latest: model, optimiser, sampler position, RNG states, the recipe, the body-model
+record and ``model_path``; written atomically), ``log.jsonl`` (one JSON object per logged step),
+``recipe.yaml`` (the resolved recipe: every dataset's ``root`` is the absolute folder the run read).
+
+The run's roots and body model travel with it: ``resume=True`` reads the data from the recipe's saved
+roots (``roots`` / ``--root`` still override them) and the body model from the saved ``model_path``;
+a body model whose record (:mod:`trumans_vision.body.provenance`) differs from the saved one is a
+one-line error. ``train.num_workers`` null (the default) is ``min(8, CPUs)``.
 
 Resuming (``resume=True``) restores everything (model, optimiser, gradient scaler, sampler position,
 RNG states; the learning rate is a function of the step, :mod:`trumans_vision.train.schedule`), so on
@@ -32,9 +38,10 @@ from torch.utils.data import ConcatDataset, DataLoader
 from trumans_vision._checks import DataError, UsageError
 from trumans_vision.io import atomic_write
 from trumans_vision.train.mixing import RatioBatchSampler
+from trumans_vision.warning_format import TrumansVisionWarning
 
 __all__ = ["train", "load_checkpoint", "to_device", "rng_state", "set_rng_state", "make_body_model",
-           "CHECKPOINT_FORMAT"]
+           "resolve_num_workers", "with_roots", "CHECKPOINT_FORMAT"]
 
 log = logging.getLogger(__name__)
 CHECKPOINT_FORMAT = "trumans-vision-train/1"
@@ -86,9 +93,56 @@ def make_body_model(body_model: str, device, gender: str = "neutral", model_path
         from trumans_vision.body import BodyModel
     except ImportError as e:  # the body package is optional for the loss, not for mesh eval
         warnings.warn(f"trumans_vision.body unavailable ({e}); training without the joints3d loss",
-                      stacklevel=2)
+                      TrumansVisionWarning, stacklevel=2)
         return None
     return BodyModel(body_model, gender=gender, device=str(device), model_path=model_path)
+
+
+def resolve_num_workers(value) -> int:
+    """``train.num_workers``: an integer, or None / ``"auto"``: ``min(8, CPUs this process may use)``
+    (``os.sched_getaffinity``, as torch counts them for its too-many-workers warning)."""
+    if value is None or value == "auto":
+        try:
+            cpus = len(os.sched_getaffinity(0))
+        except AttributeError:  # pragma: no cover (not Linux)
+            cpus = os.cpu_count() or 1
+        return min(8, cpus)
+    return int(value)
+
+
+def with_roots(recipe: dict, roots=None) -> dict:
+    """A copy of ``recipe`` whose every dataset names its resolved root (absolute; command line >
+    recipe > environment, :func:`trumans_vision.train.recipe.dataset_root`): what a run stores, so that
+    ``--resume`` and ``eval`` find the data without ``--root``."""
+    import copy
+
+    from trumans_vision.train.recipe import dataset_root
+
+    out = copy.deepcopy(recipe)
+    for name, spec in out["datasets"].items():
+        spec["root"] = str(dataset_root(recipe, name, roots).resolve())
+    return out
+
+
+def _run_body_model(ckpt, bmodel: str, model_path, use_joints: bool, dev):
+    """(body model for the loss or None, the run's body-model record, the model_path it used).
+
+    On resume the checkpoint's ``model_path`` is the default, and the record must match the one saved
+    (contact labels and joints are vertex ids of one model file): else a one-line UsageError."""
+    from trumans_vision.body.provenance import describe_model, model_mismatch, model_record
+
+    if ckpt is not None and model_path is None:
+        model_path = ckpt.get("model_path")
+    bm = make_body_model(bmodel, dev, model_path=model_path) if use_joints else None
+    rec_bm = bm if bm is not None else make_body_model(bmodel, "cpu", model_path=model_path)
+    record = model_record(rec_bm) if rec_bm is not None else None
+    saved = ckpt.get("body_model") if ckpt is not None else None
+    if saved and record and model_mismatch(saved, record):
+        raise UsageError(f"--resume: the run was trained on {describe_model(saved)}, this command resolves "
+                         f"{describe_model(record)} ({model_mismatch(saved, record)}); pass --model-path to the "
+                         "model it was trained on")
+    used = str(rec_bm.model_file) if rec_bm is not None and rec_bm.source != "mannequin" else None
+    return bm, record, used
 
 
 def _dist_setup():
@@ -153,13 +207,21 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
     np.random.seed(seed % 2**32)
     random.seed(seed)
 
-    dsets = datasets if datasets is not None else build_datasets(recipe, roots=roots, model_path=model_path)
+    use_joints = task == "mesh" and recipe["loss"].get("joints3d", 0)
+    bm, body_record, model_path = _run_body_model(ckpt, bmodel, model_path, use_joints, dev)
+    if datasets is None:
+        if ckpt is not None:  # a recipe without roots resumes on the run's own
+            saved = {n: (d or {}).get("root") for n, d in ckpt["recipe"]["datasets"].items()}
+            roots = {**{n: r for n, r in saved.items() if r and not recipe["datasets"].get(n, {}).get("root")},
+                     **(roots or {})}
+        recipe = with_roots(recipe, roots)
+    dsets = datasets if datasets is not None else build_datasets(recipe, model_path=model_path)
     if list(dsets) != list(recipe["datasets"]):
         raise UsageError(f"datasets: expected {list(recipe['datasets'])}, got {list(dsets)}")
     sampler = RatioBatchSampler({n: len(d) for n, d in dsets.items()}, recipe["ratios"], cfg["batch_size"],
                                 seed=seed, rank=rank, world_size=world, epoch_of=recipe.get("epoch_of"))
     gen = torch.Generator().manual_seed(seed)
-    nw = int(cfg["num_workers"])
+    nw = resolve_num_workers(cfg["num_workers"])
     from trumans_vision.sample import collate
 
     loader = DataLoader(ConcatDataset(list(dsets.values())), batch_sampler=sampler, num_workers=nw,
@@ -173,8 +235,6 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
     use_amp = bool(cfg.get("amp")) and dev.type == "cuda"
     amp_dtype = torch.float16 if str(cfg.get("amp_dtype")) == "float16" else torch.bfloat16
     scaler = torch.amp.GradScaler("cuda", enabled=use_amp and amp_dtype == torch.float16)
-    use_joints = task == "mesh" and recipe["loss"].get("joints3d", 0)
-    bm = make_body_model(bmodel, dev, model_path=model_path) if use_joints else None
     step = 0
     if ckpt is not None:
         model.load_state_dict(ckpt["model"])
@@ -205,7 +265,8 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
     def save() -> None:
         if rank != 0:
             return
-        state = {"format": CHECKPOINT_FORMAT, "recipe": recipe, "step": step, "model": model.state_dict(),
+        state = {"format": CHECKPOINT_FORMAT, "recipe": recipe, "body_model": body_record, "model_path": model_path,
+                 "step": step, "model": model.state_dict(),
                  "optimizer": opt.state_dict(), "scaler": scaler.state_dict(),
                  "sampler": sampler.state_dict(position=step),
                  "loader_generator": gen.get_state(), "rng": rng_state()}
@@ -248,7 +309,7 @@ def train(recipe: dict, out_dir: str | Path, *, resume: bool = False, roots=None
                     rec.update({k: float(v.detach()) for k, v in terms.items() if k != "total"})
                     rec.update(lr=opt.param_groups[0]["lr"], data_s=round(t_model - t_data, 5),
                                step_s=round(t_end - t_model, 5), elapsed_s=round(t_end - t_start, 3),
-                               world_size=world, batch_size=cfg["batch_size"])
+                               world_size=world, batch_size=cfg["batch_size"], num_workers=nw)
                     logf.write(json.dumps(rec) + "\n")
                     logf.flush()
                 bar.update(1)

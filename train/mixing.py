@@ -22,13 +22,14 @@ Example::
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator, Mapping
 
 import numpy as np
 
 from trumans_vision._checks import UsageError
 
-__all__ = ["RatioBatchSampler", "parse_ratios", "largest_remainder"]
+__all__ = ["RatioBatchSampler", "parse_ratios", "exact_counts"]
 
 _STATE_VERSION = 1
 
@@ -66,18 +67,32 @@ def parse_ratios(ratios: str | Mapping[str, float], names) -> dict[str, float]:
     return out
 
 
-def largest_remainder(weights: Mapping[str, float], total: int) -> dict[str, int]:
-    """Integer counts summing to ``total``, proportional to ``weights`` (Hamilton's method; ties go to
-    the earlier name)."""
+def exact_counts(weights: Mapping[str, float], batch_size: int, *, what: str = "batch_size") -> dict[str, int]:
+    """Per-batch counts ``batch_size * w / sum(w)``, each a whole number (the exact counts of every batch).
+
+    Anything else is a one-line UsageError naming ``what`` (the batch size) and the ratios, with the
+    nearest batch sizes that work: with integer weights the batch size must be a multiple of
+    ``sum(w) / gcd(w)`` (``3dpw:2,trumans:1`` at 24 is 16 + 8; at 4 it is an error, never 3 + 1).
+    """
     names = list(weights)
     w = np.array([weights[n] for n in names], dtype=np.float64)
-    quota = total * w / w.sum()
-    base = np.floor(quota + 1e-9).astype(np.int64)
-    rem = quota - base
-    order = sorted(range(len(names)), key=lambda i: (-round(rem[i], 9), i))
-    for i in order[: total - int(base.sum())]:
-        base[i] += 1
-    return {n: int(c) for n, c in zip(names, base)}
+    quota = int(batch_size) * w / w.sum()
+    counts = np.round(quota)
+    if np.all(np.abs(quota - counts) < 1e-6) and np.all(counts >= 1):
+        return {n: int(c) for n, c in zip(names, counts)}
+    mix = ",".join(f"{n}:{weights[n]:g}" for n in names)
+    if all(float(x).is_integer() for x in w):
+        wi = [int(x) for x in w]
+        g = math.gcd(*wi)
+        step = sum(wi) // g
+        lo = batch_size // step * step
+        near = f"{lo} or {lo + step}" if lo > 0 else f"{step}"
+        total = f"the sum of the ratios {mix}" + (f" (reduced to {':'.join(str(x // g) for x in wi)})" if g > 1 else "")
+        raise UsageError(f"{what}: {batch_size} is not a multiple of {step}, {total}: no batch could hold those "
+                         f"exact counts; use {near}")
+    raise UsageError(f"{what}: {batch_size} does not split by the ratios {mix} into whole counts "
+                     f"({', '.join(f'{n}: {q:.3g}' for n, q in zip(names, quota))}); use integer ratios and a "
+                     "batch size that is a multiple of their sum")
 
 
 class RatioBatchSampler:
@@ -85,7 +100,8 @@ class RatioBatchSampler:
 
     sizes: ordered ``name -> len(dataset)`` (use ``torch.utils.data.ConcatDataset`` in the same order);
     ratios: ``"trumans:2,3dpw:1"`` or a mapping (every dataset in ``sizes`` needs a weight);
-    batch_size: samples per batch *per rank*, split by largest-remainder rounding, the same every batch;
+    batch_size: samples per batch *per rank*, split exactly by the ratios (:func:`exact_counts`: with
+    integer ratios a multiple of their sum, else a one-line error), the same every batch;
     seed: the whole sequence is a function of it; rank / world_size: DDP shard (``None`` reads them from
     ``torch.distributed`` when it is initialised, else 0 / 1);
     epoch_of: the epoch is one pass over this dataset (``floor(size / (world_size * count))`` steps);
@@ -113,11 +129,7 @@ class RatioBatchSampler:
         if missing:
             raise UsageError(f"ratios: no weight for dataset {missing[0]!r} (give every dataset in sizes a weight)")
         self.ratios = {n: weights[n] for n in self.sizes}
-        self.counts = largest_remainder(self.ratios, self.batch_size)
-        zero = [n for n, c in self.counts.items() if c == 0]
-        if zero:
-            raise UsageError(f"batch_size: {self.batch_size} is too small for ratios {self.ratios}: "
-                             f"{zero[0]!r} would get 0 samples per batch")
+        self.counts = exact_counts(self.ratios, self.batch_size)
         if rank is None or world_size is None:
             rank, world_size = _dist_rank_world()
         if not (0 <= int(rank) < int(world_size)):

@@ -22,7 +22,7 @@ from pathlib import Path
 
 import yaml
 
-from trumans_vision._checks import DataError, UsageError, check_choice
+from trumans_vision._checks import DataError, UsageError
 
 __all__ = ["load_recipe", "apply_overrides", "recipe_dir", "list_recipes", "dataset_root", "env_var",
            "DEFAULTS", "DEFAULT_SCHEDULE", "BUILTIN_NAMES", "validate_recipe"]
@@ -43,7 +43,7 @@ DEFAULTS: dict = {
     "epoch_of": None,
     "model": {"name": "builtin", "args": {"backbone": "resnet18", "backbone_weights": None}},
     "train": {"steps": 1000, "batch_size": 32, "optimizer": "adamw", "lr": 1e-4, "weight_decay": 1e-4,
-              "momentum": 0.9, "seed": 0, "num_workers": 4, "amp": True, "amp_dtype": "bfloat16",
+              "momentum": 0.9, "betas": None, "seed": 0, "num_workers": None, "amp": True, "amp_dtype": "bfloat16",
               "log_every": 10, "ckpt_every": 500, "grad_clip": 0.0,
               "schedule": copy.deepcopy(DEFAULT_SCHEDULE)},
     "loss": {"rot": 1.0, "betas": 0.01, "joints3d": 5.0, "contact": 1.0, "contact_pos_weight": 1.0},
@@ -71,13 +71,21 @@ def _merge(base: dict, over: Mapping) -> dict:
 
 
 def apply_overrides(recipe: dict, overrides: Sequence[str]) -> dict:
-    """``["train.steps=20", "datasets.3dpw.root=/x"]`` -> a new recipe; values parse as YAML scalars."""
+    """``["train.steps=20", "datasets.3dpw.root=/x"]`` -> a new recipe; values parse as YAML scalars.
+
+    Each key must be one of the recipe schema (:mod:`trumans_vision.train.recipe_schema`): an unknown
+    key is a one-line UsageError naming it and the nearest valid key, before anything is set."""
+    from trumans_vision.train.recipe_schema import check_key
+
     out = copy.deepcopy(recipe)
     for item in overrides or ():
         key, sep, value = str(item).partition("=")
         if not sep or not key.strip():
             raise UsageError(f"--set: expected key=value, got {item!r}")
-        parts = key.strip().split(".")
+        key = key.strip()
+        names = list(out.get("datasets") or ()) if isinstance(out.get("datasets"), Mapping) else []
+        check_key(key, names, lead=f"--set {item}: ")
+        parts = key.split(".")
         node = out
         for p in parts[:-1]:
             if not isinstance(node.get(p), dict):
@@ -92,50 +100,49 @@ def apply_overrides(recipe: dict, overrides: Sequence[str]) -> dict:
     return out
 
 
+def _fill_defaults(r: dict, defaults: Mapping) -> None:
+    """Keys of ``defaults`` missing from ``r`` (a section replaced whole by ``--set train={...}``), in place."""
+    for k, v in defaults.items():
+        if k not in r:
+            r[k] = copy.deepcopy(v)
+        elif isinstance(v, Mapping) and isinstance(r[k], dict):
+            _fill_defaults(r[k], v)
+
+
 def validate_recipe(r: dict) -> dict:
-    """Check the recipe's fields; returns it. Errors are one line naming the key."""
-    check_choice("recipe task", r["task"], ("mesh", "contact"))
+    """Check the recipe's keys and values against the schema (:mod:`trumans_vision.train.recipe_schema`),
+    then the datasets, the ratios (positive integers, one per dataset) and the batch size against them
+    (a multiple of the ratios' sum: exact counts in every batch); returns it. Errors are one line
+    naming the key."""
+    from trumans_vision.train.mixing import exact_counts, parse_ratios
+    from trumans_vision.train.recipe_schema import check_values
+
     if isinstance(r.get("model"), str):  # model: package.module:factory
         r["model"] = {"name": r["model"], "args": {}}
     if not isinstance(r.get("model"), dict):
         raise UsageError(f"recipe model: expected 'package.module:factory' or {{name: ..., args: {{...}}}}, "
                          f"got {r.get('model')!r}")
-    r["model"].setdefault("args", {})
-    if r["model"]["args"] is None:
-        r["model"]["args"] = {}
-    if not isinstance(r["model"]["args"], dict):
-        raise UsageError(f"recipe model.args: expected a mapping, got {r['model']['args']!r}")
-    from trumans_vision.train.schedule import validate_train
-
-    validate_train(r["train"])
-    check_choice("recipe body_model", r["body_model"], ("smpl", "smplx"))
-    if not isinstance(r["datasets"], dict) or not r["datasets"]:
+    for section in ("train", "loss", "eval"):
+        if isinstance(r.get(section), dict):
+            _fill_defaults(r[section], DEFAULTS[section])
+    check_values(r)
+    if not r["datasets"]:
         raise UsageError("recipe datasets: expected at least one dataset")
     for name, d in r["datasets"].items():
-        if not isinstance(d, dict) or not d.get("loader"):
+        if not d.get("loader"):
             raise UsageError(f"recipe datasets.{name}: expected a mapping with a 'loader'")
     if not r["ratios"]:
         r["ratios"] = ",".join(f"{n}:1" for n in r["datasets"])
-    from trumans_vision.train.mixing import parse_ratios
-
     weights = parse_ratios(str(r["ratios"]) if not isinstance(r["ratios"], dict) else r["ratios"], r["datasets"])
+    for n, w in weights.items():
+        if not float(w).is_integer():
+            raise UsageError(f"recipe ratios: weight of {n!r} must be a positive integer, got {w:g}")
     missing = [n for n in r["datasets"] if n not in weights]
     if missing:
         raise UsageError(f"ratios: no weight for dataset {missing[0]!r} (recipe datasets: {', '.join(r['datasets'])})")
+    exact_counts({n: weights[n] for n in r["datasets"]}, r["train"]["batch_size"], what="recipe train.batch_size")
     if r.get("epoch_of") is not None and r["epoch_of"] not in r["datasets"]:
         raise UsageError(f"recipe epoch_of: unknown dataset {r['epoch_of']!r}; known: {', '.join(r['datasets'])}")
-    from trumans_vision.contact.geodesic import METHODS
-
-    check_choice("recipe eval.geodesic", r["eval"].get("geodesic", "edges"), METHODS)
-    for key in ("steps", "batch_size"):
-        v = r["train"][key]
-        if not isinstance(v, int) or isinstance(v, bool) or v <= 0:
-            raise UsageError(f"recipe train.{key}: expected a positive integer, got {v!r}")
-    size = r["image_size"]
-    if isinstance(size, int):
-        r["image_size"] = [size, size]
-    if not (isinstance(r["image_size"], list) and len(r["image_size"]) == 2):
-        raise UsageError(f"recipe image_size: expected an int or [H, W], got {size!r}")
     return r
 
 

@@ -14,8 +14,9 @@ Recipe keys (``train.``): ``optimizer`` (``adamw`` | ``sgd``), ``lr``, ``weight_
 decoupled decay; SGD's L2 term), ``momentum`` (SGD), ``betas`` (AdamW), ``grad_clip`` (max global L2
 norm of the gradients, 0 = off), ``amp`` (CUDA only: autocast in ``amp_dtype``, ``bfloat16`` or
 ``float16``; float16 adds a gradient scaler whose state is checkpointed), ``schedule``
-(``{name, warmup_steps, min_lr_ratio, milestones, gamma}``). Extending a run (``--set train.steps=``)
-stretches a cosine schedule from that step on.
+(``{name, warmup_steps, min_lr_ratio, milestones, gamma}``); their types and ranges are checked with
+the rest of the recipe (:mod:`trumans_vision.train.recipe_schema`). Extending a run
+(``--set train.steps=``) stretches a cosine schedule from that step on.
 """
 
 from __future__ import annotations
@@ -24,12 +25,11 @@ import math
 
 import torch
 
-from trumans_vision._checks import UsageError, check_choice
+from trumans_vision._checks import check_choice
 
 from .recipe import DEFAULT_SCHEDULE
 
-__all__ = ["lr_factor", "lr_at", "build_optimizer", "validate_train", "SCHEDULES", "OPTIMIZERS",
-           "DEFAULT_SCHEDULE"]
+__all__ = ["lr_factor", "lr_at", "build_optimizer", "SCHEDULES", "OPTIMIZERS", "DEFAULT_SCHEDULE"]
 
 SCHEDULES = ("constant", "cosine", "step")
 OPTIMIZERS = ("adamw", "sgd")
@@ -64,34 +64,3 @@ def build_optimizer(params, cfg: dict) -> torch.optim.Optimizer:
         return torch.optim.SGD(params, lr=lr, momentum=float(cfg.get("momentum") or 0.0), weight_decay=wd)
     betas = tuple(float(b) for b in (cfg.get("betas") or (0.9, 0.999)))
     return torch.optim.AdamW(params, lr=lr, betas=betas, weight_decay=wd)
-
-
-def validate_train(cfg: dict) -> None:
-    """One-line errors for the optimiser and schedule keys of a recipe's ``train`` section."""
-    check_choice("recipe train.optimizer", str(cfg.get("optimizer") or "adamw").lower(), OPTIMIZERS)
-    for key in ("lr", "weight_decay", "grad_clip", "momentum"):
-        v = cfg.get(key) or 0.0
-        if isinstance(v, str):  # YAML 1.1 reads "1e-3" (no dot) as a string
-            try:
-                v = cfg[key] = float(v)
-            except ValueError:
-                pass
-        if not isinstance(v, (int, float)) or isinstance(v, bool) or v < 0 or not math.isfinite(v):
-            raise UsageError(f"recipe train.{key}: expected a number >= 0, got {cfg.get(key)!r}")
-    check_choice("recipe train.amp_dtype", str(cfg.get("amp_dtype") or "bfloat16"), ("bfloat16", "float16"))
-    sch = cfg.get("schedule") or {}
-    if not isinstance(sch, dict):
-        raise UsageError(f"recipe train.schedule: expected a mapping {{name: ..., warmup_steps: ...}}, got {sch!r}")
-    unknown = sorted(set(sch) - set(DEFAULT_SCHEDULE))
-    if unknown:
-        raise UsageError(f"recipe train.schedule: unknown key {unknown[0]!r}; known: {', '.join(DEFAULT_SCHEDULE)}")
-    check_choice("recipe train.schedule.name", sch.get("name", "constant"), SCHEDULES)
-    warm = sch.get("warmup_steps", 0) or 0
-    if not isinstance(warm, int) or isinstance(warm, bool) or warm < 0:
-        raise UsageError(f"recipe train.schedule.warmup_steps: expected an integer >= 0, got {warm!r}")
-    ms = sch.get("milestones") or []
-    if not isinstance(ms, list) or any(not isinstance(m, int) or m <= 0 for m in ms) or ms != sorted(ms):
-        raise UsageError(f"recipe train.schedule.milestones: expected increasing positive step numbers, got {ms!r}")
-    r = sch.get("min_lr_ratio", 0.0)
-    if not isinstance(r, (int, float)) or not 0 <= r <= 1:
-        raise UsageError(f"recipe train.schedule.min_lr_ratio: expected a number in [0, 1], got {r!r}")

@@ -207,6 +207,7 @@ def test_body_parts(mq_root):
 
 def test_body_model_forward_and_checks(cache_env, monkeypatch):
     monkeypatch.setattr(model_mod, "_ANNOUNCED", False)
+    monkeypatch.delenv(model_mod._ANNOUNCED_ENV, raising=False)
     with pytest.warns(MannequinWarning, match="mannequin"):
         bm = BodyModel("smplx")
     assert bm.is_mannequin and bm.num_vertices == 10475 and bm.source == "mannequin"

@@ -9,7 +9,7 @@ import pytest
 
 from tests.train.spawn import free_port, run_spawned
 from trumans_vision.train import RatioBatchSampler
-from trumans_vision.train.mixing import largest_remainder
+from trumans_vision.train.mixing import exact_counts
 
 SIZES = {"trumans": 1000, "3dpw": 300}
 
@@ -38,13 +38,23 @@ def test_exact_counts_over_1000_batches():
     assert set(seen.values()) <= {26, 27}  # 8000 / 300 = 26.67 draws each
 
 
-def test_largest_remainder():
-    assert largest_remainder({"a": 1, "b": 1, "c": 1}, 10) == {"a": 4, "b": 3, "c": 3}
-    assert largest_remainder({"a": 0.7, "b": 0.2, "c": 0.1}, 10) == {"a": 7, "b": 2, "c": 1}
-    assert largest_remainder({"a": 2, "b": 1}, 7) == {"a": 5, "b": 2}  # 4.67 / 2.33
-    assert largest_remainder({"a": 1, "b": 1}, 24) == {"a": 12, "b": 12}
+def test_exact_counts_or_an_error_naming_batch_and_ratios():
+    assert exact_counts({"a": 1, "b": 1, "c": 1}, 12) == {"a": 4, "b": 4, "c": 4}
+    assert exact_counts({"a": 0.7, "b": 0.2, "c": 0.1}, 10) == {"a": 7, "b": 2, "c": 1}
+    assert exact_counts({"a": 2, "b": 2}, 6) == {"a": 3, "b": 3}  # 2:2 is 1:1
     s = RatioBatchSampler({"a": 50, "b": 50, "c": 50}, "a:0.7,b:0.2,c:0.1", batch_size=10)
     assert s.counts == {"a": 7, "b": 2, "c": 1}  # floats that do not sum exactly to 1 are fine
+    # a batch the ratios do not divide is an error, never rounded (3 + 1 is not 2:1)
+    with pytest.raises(ValueError, match=r"^batch_size: 4 is not a multiple of 3, the sum of the ratios "
+                                         r"trumans:2,3dpw:1: .*use 3 or 6$"):
+        RatioBatchSampler(SIZES, "trumans:2,3dpw:1", batch_size=4)
+    with pytest.raises(ValueError, match=r"7 is not a multiple of 2, the sum of the ratios a:2,b:2 \(reduced to "
+                                         r"1:1\).*use 6 or 8$"):
+        exact_counts({"a": 2, "b": 2}, 7)
+    with pytest.raises(ValueError, match="use integer ratios"):
+        exact_counts({"a": 0.7, "b": 0.25}, 10)
+    with pytest.raises(ValueError, match="use 11$"):
+        exact_counts({"a": 10, "b": 1}, 4)
 
 
 def test_epoch_is_a_pass_over_the_named_dataset():
@@ -93,7 +103,7 @@ def test_ratio_errors_are_one_line(ratios, match):
 
 
 def test_other_errors():
-    with pytest.raises(ValueError, match="too small"):
+    with pytest.raises(ValueError, match="not a multiple of 11"):
         RatioBatchSampler(SIZES, "trumans:10,3dpw:1", batch_size=4)
     with pytest.raises(ValueError, match="rank"):
         RatioBatchSampler(SIZES, "trumans:2,3dpw:1", batch_size=24, rank=2, world_size=2)

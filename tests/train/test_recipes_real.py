@@ -8,7 +8,7 @@ import torch
 
 from trumans_vision.cli import main
 
-SHORT = ["--set", "image_size=64", "--set", "train.batch_size=4", "--set", "train.num_workers=0",
+SHORT = ["--set", "image_size=64", "--set", "train.num_workers=0",
          "--set", "train.log_every=1", "--set", "train.ckpt_every=0", "--set", "train.lr=1e-3",
          "--set", "eval.batch_size=8", "--no-progress"]
 
@@ -67,7 +67,7 @@ def test_contact_damon_trumans_1to1_trains_and_eval_prints_table5(rendered, tmp_
     run = tmp_path / "run"
     roots = ["--root", f"damon={root}", "--root", f"trumans={rendered}"]
     assert main(["train", "contact_damon_trumans_1to1", "--out", str(run), *roots,
-                 "--set", "train.steps=10", *SHORT]) == 0  # 2 x DAMON + 2 x TRUMANS per batch
+                 "--set", "train.steps=10", "--set", "train.batch_size=4", *SHORT]) == 0  # 2 DAMON + 2 TRUMANS
     log = _log(run)
     assert log[-1]["contact"] < 0.8 * log[0]["contact"]
     capsys.readouterr()

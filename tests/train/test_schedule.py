@@ -41,7 +41,7 @@ def test_optimizer_settings():
     ("train.schedule.name=linear", "schedule.name"),
     ("train.schedule.warmup_steps=-1", "warmup_steps"),
     ("train.schedule.milestones=[5,2]", "milestones"),
-    ("train.schedule.decay=3", "unknown key 'decay'"),
+    ("train.schedule.decay=3", "unknown key 'train.schedule.decay'"),
     ("train.optimizer=lamb", "train.optimizer"),
     ("train.grad_clip=-1", "train.grad_clip"),
     ("train.amp_dtype=float8", "amp_dtype"),

@@ -9,7 +9,7 @@
 #   the geodesic distances (on the SMPL-X mesh by trumans_vision.contact.geodesic unless eval
 #   --geodesic-matrix; the peers use a dense SMPL matrix and none exists for SMPL-X), the model
 #   (built-in: a ResNet-18 with a per-vertex linear head from random weights, not DECO), the schedule and optimiser (here AdamW 1e-4,
-#   constant, 20k steps of 32), the image size (224 here), augmentation. Which TRUMANS frames and views
+#   constant, 20k steps of 30 = 20 + 10), the image size (224 here), augmentation. Which TRUMANS frames and views
 #   the paper trained on, and which of its mixes gave the target below, are not in our notes.
 # Target, the paper's Table 5: DAMON (DECO) geodesic error 25.06 cm alone -> 18.87 cm with TRUMANS mixed in
 #   (F1 rose; its values are not recorded in shared/ARCHITECTURE.md).
@@ -29,7 +29,7 @@ datasets:
 ratios: "damon:2,trumans:1"
 epoch_of: damon
 model: {name: builtin, args: {backbone: resnet18, backbone_weights: null}}
-train: {steps: 20000, batch_size: 32, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0, num_workers: 8, amp: true,
+train: {steps: 20000, batch_size: 30, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0, amp: true,
         log_every: 50, ckpt_every: 1000, grad_clip: 0.0, optimizer: adamw,
         schedule: {name: constant, warmup_steps: 0}}
 loss: {contact: 1.0, contact_pos_weight: 3.0}

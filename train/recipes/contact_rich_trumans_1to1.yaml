@@ -29,7 +29,7 @@ datasets:
 ratios: "rich:1,trumans:1"
 epoch_of: rich
 model: {name: builtin, args: {backbone: resnet18, backbone_weights: null}}
-train: {steps: 20000, batch_size: 32, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0, num_workers: 8, amp: true,
+train: {steps: 20000, batch_size: 32, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0, amp: true,
         log_every: 50, ckpt_every: 1000, grad_clip: 0.0, optimizer: adamw,
         schedule: {name: constant, warmup_steps: 0}}
 loss: {contact: 1.0, contact_pos_weight: 3.0}

@@ -24,7 +24,7 @@ datasets:
 ratios: "3dpw:1,trumans:1"
 epoch_of: 3dpw
 model: {name: builtin, args: {backbone: resnet18, backbone_weights: null, num_iters: 3}}
-train: {steps: 30000, batch_size: 32, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0, num_workers: 8, amp: true,
+train: {steps: 30000, batch_size: 32, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0, amp: true,
         log_every: 50, ckpt_every: 1000, grad_clip: 0.0, optimizer: adamw,
         schedule: {name: constant, warmup_steps: 0}}
 loss: {rot: 1.0, betas: 0.01, joints3d: 5.0}

@@ -5,7 +5,7 @@
 #   24 SMPL joints of the gendered GT, frames with a valid camera pose and a detected 2D pose).
 # Does NOT mirror: the model (built-in: a ResNet-18 HMR regressor from random weights; the paper used a
 #   virtual-marker mesh estimator), the schedule and optimiser (here AdamW 1e-4,
-#   constant, 30k steps of 32; the paper's are not reproduced), the image size (224 here), augmentation.
+#   constant, 30k steps of 30 = 20 + 10; the paper's are not reproduced), the image size (224 here), augmentation.
 #   Which TRUMANS frames and views the paper trained on is not published.
 # Target, the paper's Table 4 (virtual-marker estimator, 3DPW test):
 #   2:1: MPVE 88.8, MPJPE 77.2, PA-MPJPE 46.4 mm (3DPW alone: 101.3 / 88.2 / 54.4).
@@ -23,7 +23,7 @@ datasets:
 ratios: "3dpw:2,trumans:1"
 epoch_of: 3dpw
 model: {name: builtin, args: {backbone: resnet18, backbone_weights: null, num_iters: 3}}
-train: {steps: 30000, batch_size: 32, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0, num_workers: 8, amp: true,
+train: {steps: 30000, batch_size: 30, lr: 1.0e-4, weight_decay: 1.0e-4, seed: 0, amp: true,
         log_every: 50, ckpt_every: 1000, grad_clip: 0.0, optimizer: adamw,
         schedule: {name: constant, warmup_steps: 0}}
 loss: {rot: 1.0, betas: 0.01, joints3d: 5.0}

@@ -25,15 +25,17 @@ import numpy as np
 import torch
 
 from .._checks import UsageError, check_choice, check_shape
+from ..warning_format import TrumansVisionWarning
 from .mannequin import COUNTS, mannequin_dir, model_filename
 
 __all__ = ["BodyModel", "BodyOutput", "MannequinWarning", "resolve_model_file", "ENV_VAR"]
 
 ENV_VAR = "TRUMANS_VISION_BODY_MODELS"
 _ANNOUNCED = False
+_ANNOUNCED_ENV = "TRUMANS_VISION_MANNEQUIN_NOTICE_SHOWN"  # set once the notice was shown (children inherit)
 
 
-class MannequinWarning(UserWarning):
+class MannequinWarning(TrumansVisionWarning):
     """Results are computed on the generated mannequin body models, not the licensed SMPL/SMPL-X."""
 
 
@@ -99,9 +101,12 @@ def _is_mannequin_file(path: Path) -> bool:
 
 
 def _announce(path: Path) -> None:
+    """The mannequin notice, once per process tree: a process that announced marks the environment,
+    which spawned children (DataLoader workers, torchrun ranks) inherit; forked ones inherit the flag."""
     global _ANNOUNCED
-    if not _ANNOUNCED:
+    if not _ANNOUNCED and os.environ.get(_ANNOUNCED_ENV) != "1":
         _ANNOUNCED = True
+        os.environ[_ANNOUNCED_ENV] = "1"
         warnings.warn(f"trumans_vision: no licensed SMPL-X/SMPL files configured (model_path or ${ENV_VAR}); "
                       f"using the generated mannequin body models in {path.parent.parent}: results are on "
                       "mannequins, not on the licensed models", MannequinWarning, stacklevel=3)

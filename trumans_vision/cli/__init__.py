@@ -8,7 +8,8 @@ exits 2 (``--debug`` shows the traceback). Bad input is exactly: a
 one of its file-system siblings (``FileExistsError``, ``NotADirectoryError``, ``IsADirectoryError``,
 ``PermissionError``: the path the user gave is unusable). Every check in the package raises one of
 those. Anything else (a plain ``ValueError`` from numpy or torch, ``TypeError``, ``KeyError``, ...) is
-a bug: it is not caught, so Python shows the traceback (exit 1).
+a bug: it is not caught, so Python shows the traceback (exit 1). Warnings print as one line each
+(``Category: message``, no source line; :mod:`trumans_vision.warning_format`).
 """
 
 from __future__ import annotations
@@ -57,6 +58,10 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``trumans-vision`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
+    if not args.debug:  # warnings as one line each (trumans_vision.warning_format); --debug keeps Python's
+        from ..warning_format import install_for_cli
+
+        install_for_cli()
     if getattr(args, "_run", None) is None:
         parser.print_help()
         return 0 if args.command is None else 2

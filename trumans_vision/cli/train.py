@@ -9,8 +9,11 @@ Examples::
 
 Shipped recipes: mesh_3dpw, mesh_3dpw_trumans_{2to1,1to1}, contact_rich, contact_rich_trumans_{2to1,1to1},
 contact_damon, contact_damon_trumans_{2to1,1to1}. Dataset roots: --root NAME=PATH, the recipe, or
-$TRUMANS_VISION_<NAME>_ROOT. --resume continues the run in --out with the recipe saved in its checkpoint
-(plus this command's --set overrides). --model swaps in your own estimator (any factory following
+$TRUMANS_VISION_<NAME>_ROOT; the run saves the roots it read (and its body model), so --resume needs
+neither: it continues the run in --out with the recipe saved in its checkpoint (plus this command's
+--set overrides); a --root given on resume replaces the saved one, with a line saying so. Recipe keys
+are checked: an unknown --set key, a wrong type or range, or a batch size that the ratios do not
+divide exactly is a one-line error before anything starts. --model swaps in your own estimator (any factory following
 trumans_vision.train.contract; its model.args start empty, add them with --set model.args.KEY=VALUE).
 """
 
@@ -54,6 +57,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     import json
+    import sys
     from pathlib import Path
 
     from trumans_vision.train.loop import load_checkpoint, train
@@ -64,10 +68,16 @@ def run(args: argparse.Namespace) -> int:
         overrides.append(f"model.args.backbone_weights={args.backbone_weights}")
     recipe = load_recipe(args.recipe, overrides)
     out = Path(args.out or Path("runs") / recipe["name"])
+    roots = _roots(args.root)
     if args.resume and (out / "checkpoint.pt").is_file():
-        # the run's own recipe, plus this command's --set (e.g. train.steps=... to extend it)
-        recipe = load_recipe(load_checkpoint(out / "checkpoint.pt")["recipe"], overrides)
-    summary = train(recipe, out, resume=args.resume, roots=_roots(args.root), stop_at=args.stop_at,
+        # the run's own recipe (with the roots it read), plus this command's --set (e.g. train.steps=...)
+        saved = load_checkpoint(out / "checkpoint.pt")["recipe"]
+        recipe = load_recipe(saved, overrides)
+        for name, path in roots.items():
+            old = (saved["datasets"].get(name) or {}).get("root")
+            if old and Path(path).expanduser().resolve() != Path(old):
+                print(f"train: --root {name}={path} replaces the run's {name} root {old}", file=sys.stderr)
+    summary = train(recipe, out, resume=args.resume, roots=roots, stop_at=args.stop_at,
                     progress=not args.no_progress, model_path=args.model_path)
     if summary["rank"] == 0:
         print(json.dumps(summary))
