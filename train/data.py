@@ -97,32 +97,34 @@ def make_dataset(recipe: dict, name: str, spec: Mapping, *, roots: Mapping[str, 
     sp = split if split is not None else spec.get("split")
     if sp is not None:
         kwargs["split"] = sp
-    if model_path is not None:
-        kwargs.setdefault("model_path", str(model_path))
     if transform is None:
         transform = RecipeTransform(recipe["image_size"], recipe["body_model"], recipe["task"])
     cls = resolve_loader(spec["loader"])
-    _check_args(cls, spec.get("args") or {}, f"recipe datasets.{name}.args")
+    takes = _check_args(cls, spec.get("args") or {}, f"recipe datasets.{name}.args")
+    if model_path is not None and (takes is None or "model_path" in takes):  # loaders that pose bodies
+        kwargs.setdefault("model_path", str(model_path))
     return cls(dataset_root(recipe, name, roots), transform=transform, **kwargs)
 
 
-def _check_args(cls, args: Mapping, where: str) -> None:
-    """UsageError naming an argument the loader ``cls`` does not take, and its nearest parameter."""
+def _check_args(cls, args: Mapping, where: str) -> list[str] | None:
+    """UsageError naming an argument the loader ``cls`` does not take, and its nearest parameter;
+    returns the names it takes (None: any, ``**kwargs``)."""
     import difflib
     import inspect
 
     try:
         params = inspect.signature(cls).parameters
     except (TypeError, ValueError):  # pragma: no cover (no signature to read)
-        return
+        return None
     if any(p.kind is inspect.Parameter.VAR_KEYWORD for p in params.values()):
-        return
+        return None
     names = [n for n, p in params.items() if p.kind in (p.POSITIONAL_OR_KEYWORD, p.KEYWORD_ONLY)]
     for k in args:
         if k not in names:
             near = difflib.get_close_matches(k, names, n=1, cutoff=0.6)
             hint = f"did you mean {near[0]!r}?" if near else f"it takes: {', '.join(names[1:])}"
             raise UsageError(f"{where}.{k}: {getattr(cls, '__name__', cls)} takes no argument {k!r}; {hint}")
+    return names
 
 
 def build_datasets(recipe: dict, *, split: str | None = None, names=None,
@@ -130,8 +132,9 @@ def build_datasets(recipe: dict, *, split: str | None = None, names=None,
     """name -> dataset for the recipe's datasets (or ``names``), each with :class:`RecipeTransform`.
 
     Each entry: ``loader`` (name or import path), optional ``root``, ``split`` (passed as ``split=``
-    when not null; ``split`` here overrides it) and ``args`` (extra keyword arguments). ``model_path``
-    (body-model file or folder) is passed to every loader whose ``args`` do not name one.
+    when not null; ``split`` here overrides it) and ``args`` (extra keyword arguments, checked against
+    the loader's signature). ``model_path`` (body-model file or folder) is passed to every loader that
+    takes one and whose ``args`` do not name one.
     """
     from trumans_vision.train.recipe import dataset_root
 

@@ -193,12 +193,14 @@ def valid_keys(datasets=(), schema: dict = SCHEMA, prefix: str = "") -> list[str
 
 def _unknown(key: str, datasets, lead: str) -> UsageError:
     keys = valid_keys(datasets)
-    depth = key.count(".")
-    near = difflib.get_close_matches(key, [k for k in keys if k.count(".") == depth], n=1, cutoff=0.6)
+    parent, _, leaf = key.rpartition(".")
+    siblings = [k.rpartition(".")[2] for k in keys if k.rpartition(".")[0] == parent]
+    if siblings and (not parent or parent in keys):  # a wrong last part: the nearest sibling
+        near = [f"{parent}.{n}" if parent else n for n in difflib.get_close_matches(leaf, siblings, n=1, cutoff=0.6)]
+    else:  # a wrong section: the nearest key as a whole
+        near = difflib.get_close_matches(key, [k for k in keys if k.count(".") == key.count(".")], n=1, cutoff=0.6)
     if near:
         return UsageError(f"{lead}unknown key {key!r}; did you mean {near[0]!r}?")
-    parent = key.rpartition(".")[0]
-    siblings = [k.rpartition(".")[2] for k in keys if k.rpartition(".")[0] == parent]
     where = f"{parent} keys" if parent else "top-level keys"
     return UsageError(f"{lead}unknown key {key!r}; valid {where}: {', '.join(siblings)}")
 
