@@ -50,3 +50,17 @@ class SchemaSamples(torch.utils.data.Dataset):
                         keypoints2d=np.c_[np.linspace(10, w - 10, 18), np.full(18, h / 2), np.ones(18)]
                         if self.keypoints else None)
         return self.transform(s) if self.transform is not None else s
+
+
+class PosingSamples(SchemaSamples):
+    """SchemaSamples whose items are posed with a body model built lazily once per process, as the real
+    loaders do (``TrumansFrames``' per-worker SMPL-X): the mannequin notice is then due in each worker."""
+
+    _model = None
+
+    def __getitem__(self, i: int) -> dict:
+        from trumans_vision.body import BodyModel
+
+        if PosingSamples._model is None:
+            PosingSamples._model = BodyModel(self.body_model)
+        return super().__getitem__(i)
