@@ -13,7 +13,10 @@ gender, predictions neutral, both without translation) and are root-relative; fr
 ``has_body`` (and, for ``3dpw-official``, ``has_keypoints2d``: nonzero poses2d) holds.
 
 Averaging: every metric is the mean over the samples that count (per sample, DECO's convention and
-the papers' "mean over frames"). Contact metrics also come as ``<metric>_batch_mean``: the mean of
+the papers' "mean over frames"). Contact samples with an empty side are counted (``empty_prediction``,
+``empty_gt``) and the table says what their columns mean: an empty prediction scores precision 1 (DECO)
+/ 0 (BSTRO), recall 0, and DECO's geodesic FP error then takes every vertex as predicted, so it reads
+tens of centimetres beside a recall of 0. Contact metrics also come as ``<metric>_batch_mean``: the mean of
 per-batch means, as BSTRO's script averages, which depends on the batch size.
 """
 
@@ -107,6 +110,7 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
 
     per: dict[str, list] = {}
     batch_means: dict[str, list] = {}
+    counts = {"empty_prediction": 0, "empty_gt": 0}  # contact: samples with an empty side (see format_table)
     bms: dict[str, object] = {}
     faces = rest = method = None
     if task == "contact":
@@ -146,6 +150,8 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
             prob = out["contact"].float().cpu().numpy()[keep]
             gt = batch["contact"].float().cpu().numpy()[keep]
             prf = contact_prf(prob, gt, semantics=protocol)
+            counts["empty_prediction"] += int((prob < 0.5).all(1).sum())  # no vertex predicted in contact
+            counts["empty_gt"] += int((gt < 0.5).all(1).sum())
             if method == "matrix":
                 fp, fn = geodesic_errors(prob, gt, matrix=geodesic_matrix)
             else:
@@ -186,6 +192,7 @@ def evaluate(checkpoint: str | Path | dict, *, dataset: str, protocol: str | Non
               "protocol": protocol, "dataset": dataset, "split": split, "n": n, "step": int(ckpt["step"])}
     if method is not None:
         result["geodesic"] = method
+        result.update(counts)
     result.update({k: float(v.mean()) for k, v in merged.items()})
     result.update({k: float(np.mean(v)) for k, v in batch_means.items()})
     return result
@@ -228,4 +235,21 @@ def format_table(results: list[dict]) -> str:
     lines.append(_AVERAGING[task])
     if geo:
         lines.append(GEODESIC_NOTES[geo])
+    for r in results:
+        lines += _empty_side_notes(r, protocol, len(results) > 1)
     return "\n".join(lines)
+
+
+def _empty_side_notes(r: dict, protocol: str, name_row: bool) -> list[str]:
+    """What the contact columns mean for samples with no predicted (or no GT) contact vertex."""
+    out, who = [], f"{r['title']}: " if name_row else ""
+    if r.get("empty_prediction"):
+        pr = "precision 1, recall 0 (DECO's rule)" if protocol == "deco" else "precision 0, recall 0 (BSTRO's rule)"
+        out.append(f"{who}{r['empty_prediction']} of {r['n']} samples have an empty prediction (no vertex >= 0.5): "
+                   f"{pr}, F1 0, and their FP geo. is the mean distance of every vertex to the GT contact (DECO's "
+                   "error for an empty prediction), so it is large while recall is 0")
+    if r.get("empty_gt"):
+        pr = "precision 0, recall 1 (DECO's rule)" if protocol == "deco" else "precision 0, recall 0 (BSTRO's rule)"
+        out.append(f"{who}{r['empty_gt']} of {r['n']} samples have no GT contact: {pr}, and their FN geo. is the "
+                   "mean distance of every vertex to the predicted contact")
+    return out

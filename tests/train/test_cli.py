@@ -93,3 +93,28 @@ def test_eval_contact_prints_table5_layout(tmp_path, capsys):
     assert main(["eval", str(out / "checkpoint.pt"), "--dataset", "damon", "--protocol", "3dpw-official",
                  *roots]) == 2
     assert "for mesh models" in capsys.readouterr().err
+
+
+def test_eval_explains_the_contact_columns_of_an_empty_prediction(tmp_path, capsys):
+    """A model that predicts no contact (TinyEstimator at its initial weights: every probability 0.12) reads
+    `Precision 1.000 Recall 0.000 F1 0.000` beside a large FP error; the table says why, per protocol."""
+    p = contact_recipe(tmp_path)
+    out = tmp_path / "run"
+    roots = ["--root", f"damon={tmp_path}", "--root", f"trumans={tmp_path}"]
+    assert main(["train", str(p), "--out", str(out), *roots, "--model", "trumans_vision.train.models:TinyEstimator",
+                 "--set", "train.steps=1", "--set", "train.lr=0", "--no-progress"]) == 0
+    capsys.readouterr()
+    assert main(["eval", str(out / "checkpoint.pt"), "--dataset", "damon", "--protocol", "deco", *roots,
+                 "--json", str(tmp_path / "r.json"), "--no-progress"]) == 0
+    table = capsys.readouterr().out
+    row = table.splitlines()[3].split()
+    assert row[-6:-3] == ["1.000", "0.000", "0.000"] and float(row[-3]) > 5.0 and float(row[-2]) == 0.0
+    assert ("8 of 8 samples have an empty prediction (no vertex >= 0.5): precision 1, recall 0 (DECO's rule), F1 0, "
+            "and their FP geo. is the mean distance of every vertex to the GT contact") in table
+    res = json.loads((tmp_path / "r.json").read_text())[0]
+    assert res["empty_prediction"] == 8 and res["empty_gt"] == 0
+    assert main(["eval", str(out / "checkpoint.pt"), "--dataset", "damon", "--protocol", "bstro", *roots,
+                 "--no-progress"]) == 0
+    table = capsys.readouterr().out
+    assert table.splitlines()[3].split()[-6:-4] == ["0.000", "0.000"]
+    assert "precision 0, recall 0 (BSTRO's rule)" in table

@@ -3,8 +3,9 @@
 Steps: ``synth`` writes a small release in the official TRUMANS layout (two rooms; a mannequin that
 walks to a chair and sits, one that walks to a table and touches it); ``render`` regenerates the
 follow, ego and 4 orbit views (rgb, depth, seg) and per-vertex contact; ``TrumansFrames`` serves them
-through a DataLoader with 2 workers; synthetic 3DPW and DAMON folders (official layouts) are written
-beside it and ``mesh_3dpw_trumans_2to1`` / ``contact_damon_trumans_1to1`` train a few steps and are
+through a DataLoader with 2 workers; synthetic 3DPW, RICH and DAMON folders (official layouts) are
+written beside it (``<out>/3DPW``, ``<out>/RICH``, ``<out>/DAMON``: what the README's snippets read) and
+``mesh_3dpw_trumans_2to1`` / ``contact_damon_trumans_1to1`` train a few steps and are
 evaluated, printing the Table 4 / 5 layouts (smoke numbers, not results); the label checker writes
 its HTML report. Re-running reuses
 what is already complete. Runs on mannequins (no licensed body model needed).
@@ -80,18 +81,21 @@ def run(args: argparse.Namespace) -> int:
     shapes = {k: tuple(first[k].shape) for k in ("image", "depth", "segmentation", "contact", "bbox")}
 
     tables = []
-    if args.train_steps > 0:
-        t = time.perf_counter()
-        from trumans_vision.cli.demo_train import train_and_evaluate
+    t = time.perf_counter()
+    from trumans_vision.cli.demo_train import train_and_evaluate, write_peers
 
-        print(f"[4/5] synthetic 3DPW + DAMON; train mesh_3dpw_trumans_2to1 and contact_damon_trumans_1to1 "
-              f"{args.train_steps} steps each (TinyEstimator, 64 px: a smoke run), then eval")
+    peers = write_peers(out)
+    if args.train_steps > 0:
+        print(f"[4/5] synthetic 3DPW, RICH, DAMON in {', '.join(str(p) for p in peers.values())}; train "
+              f"mesh_3dpw_trumans_2to1 and contact_damon_trumans_1to1 {args.train_steps} steps each "
+              "(TinyEstimator, 64 px: a smoke run), then eval")
         tables = train_and_evaluate(out, rendered, steps=args.train_steps)
         for table in tables:
             print("\n".join("      " + line for line in table.splitlines()))
         times["train+eval"] = time.perf_counter() - t
     else:
-        print("[4/5] training skipped (--train-steps 0)")
+        print(f"[4/5] synthetic 3DPW, RICH, DAMON in {', '.join(str(p) for p in peers.values())}; "
+              "training skipped (--train-steps 0)")
 
     report_path = None
     if not args.no_check:

@@ -1,4 +1,4 @@
-"""The demo's training step: synthetic 3DPW and DAMON beside the rendered TRUMANS frames, a few steps of
+"""The demo's training step: synthetic 3DPW, RICH and DAMON beside the rendered TRUMANS frames, a few steps of
 ``mesh_3dpw_trumans_2to1`` and ``contact_damon_trumans_1to1`` through the real CLI, then ``eval`` of each
 under the recipe's protocol, printed in the layouts of the paper's Tables 4 and 5.
 
@@ -23,13 +23,17 @@ RUNS = (("mesh_3dpw_trumans_2to1", "3dpw", "3dpw-official", 3), ("contact_damon_
 
 
 def write_peers(out: Path) -> dict[str, Path]:
-    """Synthetic 3DPW (train + test) and DAMON (trainval + test) in their official layouts under ``out``."""
-    from trumans_vision.synthetic.peers import write_damon, write_pw3d
+    """Synthetic 3DPW (train + test), RICH (train + test) and DAMON (trainval + test) in their official
+    layouts under ``out`` (``out/3DPW``, ``out/RICH``, ``out/DAMON``: the README's snippets read them)."""
+    from trumans_vision.synthetic.peers import write_damon, write_pw3d, write_rich
 
-    roots = {"3dpw": out / "3DPW", "damon": out / "DAMON"}
+    roots = {"3dpw": out / "3DPW", "rich": out / "RICH", "damon": out / "DAMON"}
     if not (roots["3dpw"] / "sequenceFiles" / "test").is_dir():
         write_pw3d(roots["3dpw"], "train")
         write_pw3d(roots["3dpw"], "test", seed=1)
+    if not (roots["rich"] / "data" / "bodies" / "test").is_dir():
+        write_rich(roots["rich"], "train")
+        write_rich(roots["rich"], "test", seed=3)
     if not (roots["damon"] / "hot_dca_test.npz").is_file():
         write_damon(roots["damon"], n=4, file="hot_dca_trainval.npz")
         write_damon(roots["damon"], n=3, file="hot_dca_test.npz", seed=5)

@@ -8,7 +8,10 @@ serves the same samples as the rendered folder.
 Example::
 
     trumans-vision pack rendered shards --shard-size 1GB
-    trumans-vision train --recipe mesh_3dpw_trumans --root trumans=shards
+    trumans-vision train mesh_3dpw_trumans_2to1 --root 3dpw=/data/3DPW --root trumans=shards --out runs/m21
+
+Every frame file is verified before it is packed (JPEG end marker, PNG IEND, EXR chunk table): a
+truncated one stops the pack with one line naming it.
 """
 
 from __future__ import annotations

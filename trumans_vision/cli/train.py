@@ -55,6 +55,14 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--no-progress", action="store_true", help="no progress bar")
 
 
+def recipe_overrides(args: argparse.Namespace) -> list[str]:
+    """The ``--set`` list this command applies to the recipe (``--model`` and ``--backbone-weights`` first)."""
+    overrides = ([f"model.name={args.model}", "model.args={}"] if args.model else []) + list(args.overrides)
+    if args.backbone_weights:
+        overrides.append(f"model.args.backbone_weights={args.backbone_weights}")
+    return overrides
+
+
 def run(args: argparse.Namespace) -> int:
     import json
     import sys
@@ -63,9 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from trumans_vision.train.loop import load_checkpoint, train
     from trumans_vision.train.recipe import load_recipe
 
-    overrides = ([f"model.name={args.model}", "model.args={}"] if args.model else []) + list(args.overrides)
-    if args.backbone_weights:
-        overrides.append(f"model.args.backbone_weights={args.backbone_weights}")
+    overrides = recipe_overrides(args)
     recipe = load_recipe(args.recipe, overrides)
     out = Path(args.out or Path("runs") / recipe["name"])
     roots = _roots(args.root)
