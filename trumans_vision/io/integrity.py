@@ -19,7 +19,7 @@ the file's name (``f"{path}: {reason}"``).
 
 from __future__ import annotations
 
-import numpy as np
+import struct
 
 __all__ = ["image_kind", "image_problem", "jpeg_problem", "png_problem", "exr_problem"]
 
@@ -115,23 +115,18 @@ def exr_problem(data: bytes) -> str | None:
             return f"truncated EXR: the file ends inside its header ({n} bytes)"
         attrs[bytes(data[i:j])] = data[k + 5:k + 5 + size]
         i = k + 5 + size
-    if b"dataWindow" not in attrs or b"compression" not in attrs or len(attrs[b"dataWindow"]) != 16:
+    if b"dataWindow" not in attrs or len(attrs[b"dataWindow"]) != 16 or len(attrs.get(b"compression", b"")) != 1:
         return "corrupt EXR: the header has no dataWindow or compression"
     lines = _EXR_LINES.get(attrs[b"compression"][0])
     if lines is None:
         return None  # a compression this check does not know: left to the decoder
-    ymin, ymax = np.frombuffer(attrs[b"dataWindow"], "<i4")[[1, 3]]
-    chunks = -(-(int(ymax) - int(ymin) + 1) // lines)
+    ymin, ymax = struct.unpack_from("<4i", attrs[b"dataWindow"])[1::2]
+    chunks = -(-(ymax - ymin + 1) // lines)
     table_end = i + 8 * chunks
     if chunks <= 0 or table_end > n:
         return f"truncated EXR: the chunk offset table ends past the end of the file ({n} bytes)"
-    off = np.frombuffer(data, "<u8", count=chunks, offset=i).astype(np.int64)
-    outside = (off < table_end) | (off + 8 > n)
-    at = np.where(outside, table_end, off)  # chunk headers (int32 y, int32 size) that can be read
-    raw = np.frombuffer(data, np.uint8)
-    sizes = raw[np.minimum(at[:, None] + 4 + np.arange(4), n - 1)].astype(np.int64) @ (256 ** np.arange(4))
-    bad = np.flatnonzero(outside | (off + 8 + sizes > n))
-    if len(bad):
-        return (f"truncated EXR: scanline chunk {int(bad[0]) + 1} of {chunks} lies past the end of the "
-                f"file ({n} bytes)")
+    for c, off in enumerate(struct.unpack_from(f"<{chunks}Q", data, i)):
+        # each chunk: int32 first scanline, int32 byte count, the bytes
+        if off < table_end or off + 8 > n or off + 8 + struct.unpack_from("<I", data, off + 4)[0] > n:
+            return f"truncated EXR: scanline chunk {c + 1} of {chunks} lies past the end of the file ({n} bytes)"
     return None
