@@ -125,10 +125,12 @@ def with_roots(recipe: dict, roots=None) -> dict:
 
 
 def _run_body_model(ckpt, bmodel: str, model_path, use_joints: bool, dev):
-    """(body model for the loss or None, the run's body-model record, the model_path it used).
+    """(body model for the loss or None, the run's body-model record, the model_path it used: the file or
+    folder given, or ``$TRUMANS_VISION_BODY_MODELS``'s, absolute; None for the mannequins).
 
     On resume the checkpoint's ``model_path`` is the default, and the record must match the one saved
     (contact labels and joints are vertex ids of one model file): else a one-line UsageError."""
+    from trumans_vision.body.model import ENV_VAR
     from trumans_vision.body.provenance import describe_model, model_mismatch, model_record
 
     if ckpt is not None and model_path is None:
@@ -141,7 +143,9 @@ def _run_body_model(ckpt, bmodel: str, model_path, use_joints: bool, dev):
         raise UsageError(f"--resume: the run was trained on {describe_model(saved)}, this command resolves "
                          f"{describe_model(record)} ({model_mismatch(saved, record)}); pass --model-path to the "
                          "model it was trained on")
-    used = str(rec_bm.model_file) if rec_bm is not None and rec_bm.source != "mannequin" else None
+    if model_path is None and rec_bm is not None and rec_bm.source == "env":
+        model_path = os.environ.get(ENV_VAR)  # the run keeps the folder it used, whatever the variable says later
+    used = None if model_path is None else str(Path(model_path).expanduser().resolve())  # a file or a folder
     return bm, record, used
 
 

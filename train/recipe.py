@@ -7,9 +7,15 @@ alone; see :mod:`trumans_vision.train.contract`) and the optimisation
 Keys are dotted paths for overrides:
 ``--set train.steps=200 --set datasets.3dpw.root=/data/3DPW --set ratios=3dpw:1,trumans:1``.
 
+Every key and value is checked against the schema (:mod:`trumans_vision.train.recipe_schema`): an
+unknown ``--set`` key is a one-line error naming the nearest valid key, before anything is set. Ratios
+are positive integers and ``train.batch_size`` a multiple of their sum (exact counts in every batch).
+
 A dataset's root comes from, in order: ``--root NAME=PATH`` on the command line, the recipe (including
 ``--set datasets.NAME.root=...``), then the environment variable ``TRUMANS_VISION_<NAME>_ROOT``
-(``NAME`` upper-cased, other characters as ``_``: ``TRUMANS_VISION_3DPW_ROOT``).
+(``NAME`` upper-cased, other characters as ``_``: ``TRUMANS_VISION_3DPW_ROOT``). A run writes the
+absolute roots it read into its saved recipe (:func:`trumans_vision.train.loop.with_roots`), so a
+resumed run and ``eval`` find them there.
 """
 
 from __future__ import annotations

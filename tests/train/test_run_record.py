@@ -83,7 +83,7 @@ def test_the_body_model_is_recorded_and_reused_on_resume(tmp_path, capsys, monke
     a, b = other_models
     p, out = _first_run(tmp_path, monkeypatch, "--model-path", str(a))
     ck = load_checkpoint(out / "checkpoint.pt")
-    assert ck["model_path"] == str(a / "smplx" / "SMPLX_NEUTRAL.npz")
+    assert ck["model_path"] == str(a.resolve())  # the folder given (loaders pick their gendered files in it)
     assert ck["body_model"] == model_record(BodyModel("smplx", model_path=a))
     assert ck["body_model"]["mannequin"] is False
     capsys.readouterr()
