@@ -65,7 +65,10 @@ def _with_decoder_stderr(fn, *args):
             sys.stderr.flush()
         except (AttributeError, ValueError, OSError):  # no or a closed Python stderr
             pass
-        saved = os.dup(2)
+        try:
+            saved = os.dup(2)
+        except OSError:  # no fd 2 in this process: nothing to capture
+            return fn(*args), ""
         os.dup2(fd, 2)
         try:
             out = fn(*args)
