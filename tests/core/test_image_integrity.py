@@ -135,3 +135,16 @@ def test_exr_chunk_table_check_agrees_with_openimageio(tmp_path, compression, li
         assert reason is not None and reason.startswith("truncated EXR"), (frac, reason)
         if "scanline chunk" in reason:
             assert f"of {-(-h // lines)} " in reason
+
+
+def test_a_benign_decoder_warning_passes_through_to_stderr(jpeg, capfd):
+    """libjpeg warns on an unknown JFIF revision but the data is fine: the image decodes and the warning
+    reaches stderr as before (only damage warnings become errors)."""
+    data = bytearray(jpeg.read_bytes())
+    i = data.find(b"JFIF\x00")
+    data[i + 5] = 2  # JFIF 2.01
+    capfd.readouterr()
+    img = decode_rgb(bytes(data), "v.jpg")
+    assert capfd.readouterr().err == "Warning: unknown JFIF revision number 2.01\n"
+    ref = cv2.cvtColor(cv2.imdecode(np.frombuffer(bytes(data), np.uint8), cv2.IMREAD_COLOR), cv2.COLOR_BGR2RGB)
+    assert np.array_equal(img.permute(1, 2, 0).numpy(), ref)
