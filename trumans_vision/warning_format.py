@@ -4,16 +4,17 @@ Python's default format adds the file, line number and the *source line* of the 
 (``bm = BodyModel("smplx", gender="male")``), which tells a user nothing. :func:`install` (run when
 ``trumans_vision`` is imported) wraps ``warnings.formatwarning`` so that categories derived from
 :class:`TrumansVisionWarning` print ``<Category>: <message>`` on one line; every other category keeps
-the format it had. The command line (``trumans-vision ...``, which owns its process) also formats
-the warnings of other libraries on one line (:func:`install_for_cli`; ``--debug`` keeps Python's).
+the format it had. A command of the command line (``trumans-vision ...``) also formats the warnings
+of other libraries on one line while it runs (:func:`one_line_warnings`; ``--debug`` keeps Python's).
 Filtering (``warnings.filterwarnings``, ``-W``) is unchanged.
 """
 
 from __future__ import annotations
 
+import contextlib
 import warnings
 
-__all__ = ["TrumansVisionWarning", "format_warning", "install", "install_for_cli"]
+__all__ = ["TrumansVisionWarning", "format_warning", "install", "install_for_cli", "one_line_warnings"]
 
 
 class TrumansVisionWarning(UserWarning):
@@ -51,3 +52,15 @@ def install_for_cli() -> None:
         return
     previous = current._previous if tag == "package" else current
     warnings.formatwarning = _wrap(previous, everything=True)
+
+
+@contextlib.contextmanager
+def one_line_warnings():
+    """Every category on one line inside the block (what a ``trumans-vision`` command runs in); the
+    format before it is restored after, so an in-process call leaves no trace."""
+    saved = warnings.formatwarning
+    install_for_cli()
+    try:
+        yield
+    finally:
+        warnings.formatwarning = saved

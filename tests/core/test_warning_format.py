@@ -7,7 +7,7 @@ import pytest
 
 import trumans_vision  # noqa: F401  (installs the format)
 from trumans_vision.body import MannequinWarning
-from trumans_vision.warning_format import TrumansVisionWarning, install, install_for_cli
+from trumans_vision.warning_format import TrumansVisionWarning, install, install_for_cli, one_line_warnings
 
 
 def _shown(category, message="two\nlines") -> str:
@@ -36,8 +36,19 @@ def test_our_warnings_are_one_line_others_keep_their_source_line(restore_format)
 
 
 def test_the_cli_formats_every_warning_on_one_line(restore_format):
-    install_for_cli()
-    install_for_cli()  # idempotent
-    assert _shown(UserWarning, "This DataLoader will create 8 worker processes") == \
-        "UserWarning: This DataLoader will create 8 worker processes\n"
-    assert _shown(MannequinWarning, "m") == "MannequinWarning: m\n"
+    before = warnings.formatwarning
+    with one_line_warnings():
+        install_for_cli()  # idempotent
+        assert _shown(UserWarning, "This DataLoader will create 8 worker processes") == \
+            "UserWarning: This DataLoader will create 8 worker processes\n"
+        assert _shown(MannequinWarning, "m") == "MannequinWarning: m\n"
+    assert warnings.formatwarning is before  # an in-process CLI call leaves the format as it was
+
+
+def test_an_in_process_cli_command_restores_the_format(restore_format, capsys):
+    from trumans_vision.cli import main
+
+    install()
+    before = warnings.formatwarning
+    assert main(["info", "/nonexistent_release_folder"]) == 2
+    assert warnings.formatwarning is before

@@ -15,6 +15,7 @@ a bug: it is not caught, so Python shows the traceback (exit 1). Warnings print 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import sys
@@ -58,15 +59,14 @@ def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``trumans-vision`` console script; returns the exit code."""
     parser = build_parser()
     args = parser.parse_args(argv)
-    if not args.debug:  # warnings as one line each (trumans_vision.warning_format); --debug keeps Python's
-        from ..warning_format import install_for_cli
-
-        install_for_cli()
     if getattr(args, "_run", None) is None:
         parser.print_help()
         return 0 if args.command is None else 2
-    try:
-        return int(args._run(args) or 0)
+    from ..warning_format import one_line_warnings
+
+    try:  # warnings as one line each (trumans_vision.warning_format); --debug keeps Python's format
+        with one_line_warnings() if not args.debug else contextlib.nullcontext():
+            return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print("trumans-vision: interrupted", file=sys.stderr)
         return 130
