@@ -136,7 +136,12 @@ def _run_body_model(ckpt, bmodel: str, model_path, use_joints: bool, dev):
     if ckpt is not None and model_path is None:
         model_path = ckpt.get("model_path")
     bm = make_body_model(bmodel, dev, model_path=model_path) if use_joints else None
-    rec_bm = bm if bm is not None else make_body_model(bmodel, "cpu", model_path=model_path)
+    if bm is None:  # the record only: the process's shared read-only model (trumans_vision.body.shared)
+        from trumans_vision.body import shared_body_model
+
+        rec_bm = shared_body_model(bmodel, model_path=model_path)
+    else:
+        rec_bm = bm
     record = model_record(rec_bm) if rec_bm is not None else None
     saved = ckpt.get("body_model") if ckpt is not None else None
     if saved and record and model_mismatch(saved, record):
