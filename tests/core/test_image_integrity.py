@@ -127,9 +127,11 @@ def test_exr_chunk_table_check_agrees_with_openimageio(tmp_path, compression, li
         cut = data[: int(len(data) * frac)]
         (tmp_path / "cut.exr").write_bytes(cut)
         inp = oiio.ImageInput.open(str(tmp_path / "cut.exr"))
-        read = inp.read_image(oiio.FLOAT) if inp is not None else None
+        read = inp.read_image(oiio.FLOAT) if inp is not None else oiio.geterror()  # retrieve the error
         if inp is not None:
+            inp.geterror()
             inp.close()
+        read = None if isinstance(read, str) else read
         assert read is None  # the decoder's verdict: damaged
         reason = exr_problem(cut)
         assert reason is not None and reason.startswith("truncated EXR"), (frac, reason)
