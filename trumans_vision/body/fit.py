@@ -28,7 +28,9 @@ different mean bodies), so every copied body has another shape. Here SMPL is *fi
    SMPL mesh and ``M @ V_smplx``. SMPL cannot represent SMPL-X's fingers, jaw or expression, so a
    frame with curled fingers has a large max residual at the fingertips by construction.
 
-Everything runs in torch on the device of the body models / inputs (CPU or CUDA), float32.
+The per-frame work (correspondence, pose fit, residual) runs in torch on the device of the body models /
+inputs (CPU or CUDA), float32; the one-off registration and the rest-shape least squares run in float64
+on the CPU.
 
 Example::
 
