@@ -225,7 +225,8 @@ def test_auto_geodesic_reads_the_smpl_matrix_of_the_body_model_folder(tmp_path, 
                      geodesic_matrix=str(found), progress=False, device="cpu")
     assert auto["geodesic"] == "matrix" and auto["geodesic_source"] == str(found)
     assert auto["geo_fn_cm"] == given["geo_fn_cm"] and auto["geo_fp_cm"] == given["geo_fp_cm"]
-    assert f"from {found}" in format_table([auto]).splitlines()[-1]
+    note = next(line for line in format_table([auto]).splitlines() if line.startswith("geodesic = "))
+    assert note.endswith(f"; from {found}")
     exact = evaluate(ck, dataset="tiny", dataset_obj=Tiny(CONTACT_SPECS, "smpl"), batch_size=2, geodesic="auto",
                      progress=False, device="cpu")                    # the mannequins' folder has no matrix
     assert exact["geodesic"] == "exact" and exact["geodesic_source"].startswith("the smpl mesh of ")
