@@ -141,9 +141,9 @@ def _optimizers():
 
 
 def _geodesics():
-    from trumans_vision.contact.geodesic import METHODS
+    from trumans_vision.train.eval import GEODESIC_CHOICES
 
-    return METHODS
+    return GEODESIC_CHOICES
 
 
 def _protocols():

@@ -1,6 +1,7 @@
 """Samples for the checker from each dataset on disk (used by ``trumans-vision check``).
 
-``trumans`` (rendered frames), ``3dpw``, ``rich`` and ``damon`` come from their loaders;
+``trumans`` (rendered frames; with the SMPL fit each sample also carries ``smpl_fit_mm``, its fit
+residual), ``3dpw``, ``rich`` and ``damon`` come from their loaders;
 ``trumans-release`` builds samples from the public release itself: the video frame, the in-camera
 pickle's body, the recovered video camera, the users' guessed intrinsics, and (for the
 in-camera-vs-world score) the world body from the frame arrays plus the ``bad_frames`` flag.
@@ -81,9 +82,10 @@ def damaged_sample(dataset: str, sequence: str, frame: int, view: str, reason: s
 def _read_each(ds, idx: list[int], dataset: str) -> Iterator[dict]:
     """``ds[i]`` for each ``i``; a frame whose file is damaged or missing (DataError, FileNotFoundError:
     the verified reads of :mod:`trumans_vision.io`) becomes a :func:`damaged_sample` and the check goes on."""
+    fitted = dataset == "trumans" and getattr(ds, "smpl_fitted", False)  # the SMPL fit's residual is scored
     for i in idx:
         try:
-            yield ds[i]
+            yield dict(ds[i], smpl_fit_mm=ds.smpl_fit_residual(i)) if fitted else ds[i]
         except (DataError, FileNotFoundError) as e:
             index = getattr(ds, "_index", None)  # TrumansFrames: segment, view and frame id of sample i
             seq, frame, view = ("", i, "")
