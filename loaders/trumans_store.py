@@ -104,7 +104,10 @@ class Row:
     K (3, 3) float32; world_to_cam (4, 4) float32; body: block -> (n,) float32 world frame;
     pelvis_rest (3,) float64 m; labels (ceil(V/8),) uint8 bit-packed or None; signed (V,) float16 m
     or None; instances: id (str) -> {"name", "class"}; ann: the view's annotation rows
-    (:data:`trumans_vision.view_labels.LABEL_FIELDS` -> arrays; None for a render made before them).
+    (:data:`trumans_vision.view_labels.LABEL_FIELDS` -> arrays; None for a render made before them). With
+    the SMPL fit (read when asked, else None): smpl_body: block -> (n,) float32 world frame;
+    smpl_pelvis_rest (3,) float64 m; smpl_fit_mm (2,) float32 (mean, max residual mm); smpl_labels (862,)
+    uint8 bit-packed; smpl_signed (6890,) float16 m or None.
     """
 
     K: np.ndarray
@@ -117,6 +120,11 @@ class Row:
     signed: np.ndarray | None
     instances: dict
     ann: dict | None = None
+    smpl_body: dict | None = None
+    smpl_pelvis_rest: np.ndarray | None = None
+    smpl_fit_mm: np.ndarray | None = None
+    smpl_labels: np.ndarray | None = None
+    smpl_signed: np.ndarray | None = None
 
 
 def row_to_npz(row: Row) -> bytes:
@@ -129,6 +137,11 @@ def row_to_npz(row: Row) -> bytes:
         arrays["contact.labels"], arrays["contact.signed"] = row.labels, row.signed
     if row.ann is not None:
         arrays.update({f"ann.{k}": v for k, v in row.ann.items()})
+    if row.smpl_body is not None:  # the SMPL fit, when the rendered folder has it
+        arrays.update({f"smpl.body.{k}": v for k, v in row.smpl_body.items()})
+        arrays["smpl.pelvis_rest"], arrays["smpl.fit_mm"] = row.smpl_pelvis_rest, row.smpl_fit_mm
+        if row.smpl_labels is not None:
+            arrays["smpl.contact.labels"], arrays["smpl.contact.signed"] = row.smpl_labels, row.smpl_signed
     return npz_bytes(arrays)
 
 
@@ -140,8 +153,10 @@ def row_from_npz(data: bytes, instances: dict, name: str) -> Row:
         raise DataError(f"{name}: not a readable .npz member ({e})") from None
     body = {k[5:]: a[k] for k in sorted(a) if k.startswith("body.")}
     ann = {f: a[f"ann.{f}"] for f in LABEL_FIELDS} if f"ann.{LABEL_FIELDS[0]}" in a else None
+    smpl = {k[10:]: a[k] for k in sorted(a) if k.startswith("smpl.body.")} or None
     return Row(a["K"], a["world_to_cam"], body, a["pelvis_rest"], str(a["gender"]), int(a["num_vertices"]),
-               a.get("contact.labels"), a.get("contact.signed"), instances, ann)
+               a.get("contact.labels"), a.get("contact.signed"), instances, ann, smpl, a.get("smpl.pelvis_rest"),
+               a.get("smpl.fit_mm"), a.get("smpl.contact.labels"), a.get("smpl.contact.signed"))
 
 
 class FileSource:
@@ -185,13 +200,14 @@ class FileSource:
             lru.popitem(last=False)
         return lru[key]
 
-    def row(self, seg: str, view: str, t: int, *, signed: bool = False) -> Row:
-        """Row ``t`` of ``seg`` seen from ``view``; ``signed`` also reads the signed distances."""
+    def row(self, seg: str, view: str, t: int, *, signed: bool = False, smpl: bool = False) -> Row:
+        """Row ``t`` of ``seg`` seen from ``view``; ``signed`` also reads the signed distances, ``smpl`` the
+        fitted SMPL rows (when the segment has them; format version 2)."""
         if self.version >= 2:
-            return self._row_v2(seg, view, t, signed)
+            return self._row_v2(seg, view, t, signed, smpl)
         return self._row_v1(seg, view, t, signed)
 
-    def _row_v2(self, seg: str, view: str, t: int, signed: bool) -> Row:
+    def _row_v2(self, seg: str, view: str, t: int, signed: bool, smpl: bool = False) -> Row:
         from trumans_vision.io.segment_arrays import SegmentArrays
 
         a = self._lru(seg, lambda: SegmentArrays(self.root / seg), size=4096, name="arrays")  # headers only
@@ -203,9 +219,17 @@ class FileSource:
         ann = None
         if "annotations" in m:
             ann = {f: a.row(row_name(f"ann.{{view}}.{f}", view), t) for f in LABEL_FIELDS}
-        return Row(np.asarray(m["K"][view], np.float32), a.row(f"cam.{view}.world_to_cam", t).astype(np.float32),
-                   a.body_row(t), np.asarray(m["pelvis_rest"], np.float64), m.get("gender", "male"),
-                   int(m.get("num_vertices", 0)), labels, sd, self.instances(seg, view), ann)
+        row = Row(np.asarray(m["K"][view], np.float32), a.row(f"cam.{view}.world_to_cam", t).astype(np.float32),
+                  a.body_row(t), np.asarray(m["pelvis_rest"], np.float64), m.get("gender", "male"),
+                  int(m.get("num_vertices", 0)), labels, sd, self.instances(seg, view), ann)
+        if smpl and a.has_smpl:
+            row.smpl_body = a.smpl_body_row(t)
+            row.smpl_pelvis_rest = a.row("smpl.pelvis_rest", t)
+            row.smpl_fit_mm = a.row("smpl.fit_mm", t)
+            if m["smpl"].get("contact"):
+                row.smpl_labels = a.row("smpl.contact.labels", t)
+                row.smpl_signed = a.row("smpl.contact.signed", t) if signed else None
+        return row
 
     def _row_v1(self, seg: str, view: str, t: int, signed: bool) -> Row:
         from trumans_vision.io import safe_load_npz
@@ -285,14 +309,17 @@ class ShardSource:
         ext = MEMBER_OF[modality]
         if ext not in mem:
             raise DataError(f"{mem['_name']}: no {ext} member (modality {modality} not packed)")
-        return f"{mem['_name']}.{ext}", mem[ext]
+        src = self.info.get("source")  # the rendered folder it was packed from (packs since issue 20)
+        frame = f"{src + '/' if src else ''}{seg}/{view}/{modality}/{int(frame_id):06d}.{EXT[modality]}"
+        return f"{mem['_name']}.{ext} (packed from {frame})", mem[ext]
 
     def instances(self, seg: str, view: str) -> dict:
         return self.info["instances"][seg][view]
 
-    def row(self, seg: str, view: str, t: int, *, signed: bool = False) -> Row:
+    def row(self, seg: str, view: str, t: int, *, signed: bool = False, smpl: bool = False) -> Row:
         mem = self._members(seg, view, t)
-        return row_from_npz(mem["npz"], self.instances(seg, view), f"{mem['_name']}.npz")
+        return row_from_npz(mem["npz"], self.instances(seg, view),
+                            f"{mem['_name']}.npz (segment {seg}, view {view}, row {t})")
 
 
 def slim_manifest(man: dict) -> dict:

@@ -16,7 +16,9 @@ Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on dis
                                         frames, and per view the annotations (.labels, view_labels):
                                         ann.<view>.global_orient / transl (camera frame), keypoints2d
                                         (T, 18, 3), box_seg / box_vertices (T, 4), visible_fraction (T,);
-                                        meta.json: K / image size per view, pelvis_rest, gender, annotations
+                                        meta.json: K / image size per view, pelvis_rest, gender, annotations;
+                                        with ``smpl_fit`` also smpl.body (T, 85), smpl.pelvis_rest, smpl.fit_mm
+                                        (T, 2) mm, smpl.contact.labels / .signed (6890 vertices; .smpl_fit)
     <out>/<seg>/<view>/instances.json   instance id -> {"name", "class"}
     <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded (flat
                                                   colours, or textures / palettes / room light: .appearance)
@@ -78,7 +80,8 @@ class RunContext:
     """What one run builds once and every segment reads: its settings, the open release, the output folder,
     the manifest header (per-view intrinsics / image sizes added as segments render), the body model (where
     it is, for the cameras) and its copy on the job's device (for posing), the body faces (F, 3) int64, the
-    rest pelvis (3,) float64 m, the writer pool, the progress bar and the static-scene cache."""
+    rest pelvis (3,) float64 m, the writer pool, the progress bar, the static-scene cache and, with
+    ``smpl_fit``, the :class:`~trumans_vision.body.fit.SmplFitter` on the job's device."""
 
     settings: RenderSettings
     release: object
@@ -91,6 +94,7 @@ class RunContext:
     pool: object
     bar: object
     cache: dict = field(default_factory=dict)
+    smpl_fitter: object | None = None
 
 
 def preflight(release, seg, frames, views_needing_video: bool) -> None:
@@ -162,7 +166,13 @@ def render_release(release_root: str | Path, out: str | Path, *, settings: Rende
         import copy
 
         pose_model = copy.deepcopy(body_model).to(s.device)
-    header = job_header(release_root, s, body_model=body_model)
+    fitter = None
+    if s.smpl_fit:
+        from .smpl_fit import smpl_fitter_for, smpl_record
+
+        fitter = smpl_fitter_for(pose_model, s.device)
+    header = job_header(release_root, s, body_model=body_model,
+                        smpl_fit=None if fitter is None else smpl_record(fitter, s.body_chunk))
     check_header(out, header)
     done_dir = out / "manifest.d"
     todo, skipped = [], []
@@ -183,7 +193,7 @@ def render_release(release_root: str | Path, out: str | Path, *, settings: Rende
             run = RunContext(s, rel, out, header, body_model, pose_model,
                              body_faces=body_model.faces.to(torch.int64).cpu().numpy(),
                              pelvis=body_model.rest_joints()[0, 0].detach().cpu().numpy().astype(np.float64),
-                             pool=pool, bar=bar)
+                             pool=pool, bar=bar, smpl_fitter=fitter)
             for seg, frames in plans:
                 written += _render_segment(run, seg, frames)
                 rendered.append(seg.name)
@@ -247,6 +257,14 @@ def _render_segment(run: RunContext, seg, frames) -> int:
     labels = SegmentLabels(out, seg.name, views_k, s.modalities, params, run.pelvis, run.body_model, sc.instances)
     num_vertices, clamp, chunk = run.body_model.num_vertices, s.clamp, s.body_chunk
     signed_all = np.zeros((len(frames), num_vertices), np.float16)
+    smpl = None
+    if run.smpl_fitter is not None:
+        from .smpl_fit import SegmentSmplFit
+
+        smpl = SegmentSmplFit(run.smpl_fitter, len(frames), s.contact)
+
+        def smpl_signed(k, v):
+            return np.clip(renderer.signed_distances(k, v, clamp=clamp), -clamp, clamp)
     try:
         for a in range(0, len(frames), chunk):
             with torch.no_grad():
@@ -261,13 +279,16 @@ def _render_segment(run: RunContext, seg, frames) -> int:
                     if s.contact:
                         signed_all[k] = np.clip(renderer.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
                     run.bar.update(1)
+            if smpl is not None:
+                smpl.add(a, {k: v[a:a + chunk] for k, v in params.items()}, verts, smpl_signed)
     finally:
         if video is not None:
             video.close()
     pool.flush()  # every frame file of the segment exists before its arrays and entry
     write_segment(seg_dir, views_k, params, frames, fids, signed=signed_all if s.contact else None,
                   threshold=s.threshold, clamp=clamp, num_vertices=num_vertices,
-                  pelvis_rest=run.pelvis, gender=header["gender"], labels=labels)
+                  pelvis_rest=run.pelvis, gender=header["gender"],
+                  smpl=None if smpl is None else smpl.rows(header["gender"]), labels=labels)
     write_segment_entry(out, seg, fids, s.view_names, appearance=None if app is None else app.record())
     merge_manifest(out, header)
     return len(frames)

@@ -16,12 +16,12 @@ __all__ = ["FORMAT", "FORMAT_VERSION", "HEADER_KEYS", "job_header", "read_manife
 
 HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
                "contact", "contact_threshold", "contact_clamp", "every", "scale",
-               "appearance")
+               "appearance", "smpl_fit")
 """Keys that must match between a resumed run and the manifest already in ``out`` (and the body-model
 record's keys, :data:`trumans_vision.body.provenance.MODEL_KEYS`, compared apart for a clearer message)."""
 
 
-def job_header(release_root, settings, *, body_model) -> dict:
+def job_header(release_root, settings, *, body_model, smpl_fit: dict | None = None) -> dict:
     """The manifest header of one job (everything but the per-view intrinsics and image sizes), written from
     its :class:`~trumans_vision.renderers.settings.RenderSettings`: the settings that change the outputs
     (``rotation``, ``views`` names and ``view_spec``, ``modalities``, ``contact``, ``contact_threshold``,
@@ -29,8 +29,9 @@ def job_header(release_root, settings, *, body_model) -> dict:
 
     The body model is recorded by :func:`trumans_vision.body.provenance.model_record`: ``body_model``
     (type), ``gender``, ``num_vertices``, ``mannequin``, ``body_model_file`` (name),
-    ``body_model_sha256`` and ``flat_hand_mean`` (how the hand poses were read). ``annotations``: the
-    version of the per-view annotation rows every segment holds
+    ``body_model_sha256`` and ``flat_hand_mean`` (how the hand poses were read). ``smpl_fit``: the SMPL fit's
+    record (:func:`~trumans_vision.renderers.smpl_fit.smpl_record`), stored only when the fit is on.
+    ``annotations``: the version of the per-view annotation rows every segment holds
     (:data:`~trumans_vision.rendered_format.ANNOTATIONS_VERSION`).
     """
     from trumans_vision.body.provenance import model_record
@@ -45,6 +46,8 @@ def job_header(release_root, settings, *, body_model) -> dict:
     }
     if s.active_appearance is not None:
         header["appearance"] = s.active_appearance.header()
+    if smpl_fit is not None:
+        header["smpl_fit"] = smpl_fit
     return header
 
 

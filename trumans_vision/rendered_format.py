@@ -167,6 +167,13 @@ ROWS: dict[str, RowSpec] = {r.name: r for r in (
     RowSpec("contact.labels", "uint8", ("V8",), "contact labels bit-packed (np.packbits), signed < threshold"),
     RowSpec("contact.signed", "float16", ("V",), "signed distances, m, clamped to +-clamp"),
     RowSpec("cam.{view}.world_to_cam", "float64", (4, 4), "TRUMANS world -> OpenCV camera"),
+    # the SMPL fit (issue 22; meta["smpl"] says what is there): io.segment_arrays.write_smpl_arrays
+    RowSpec("smpl.body", "float32", ("D",), "world-frame fitted SMPL parameters, blocks side by side "
+            "(meta smpl.body_blocks)"),
+    RowSpec("smpl.pelvis_rest", "float64", (3,), "SMPL's rest pelvis for the row's betas, m"),
+    RowSpec("smpl.fit_mm", "float32", (2,), "fit residual, mm: mean and max vertex distance"),
+    RowSpec("smpl.contact.labels", "uint8", (862,), "SMPL contact labels bit-packed"),
+    RowSpec("smpl.contact.signed", "float16", (6890,), "signed distances of the fitted SMPL mesh, m, clamped"),
     # per-view annotations (ANNOTATIONS_VERSION 1): what a sample needs, computed once by the job / migrate
     RowSpec("ann.{view}.global_orient", "float32", (3,), "camera-frame global_orient (axis-angle)"),
     RowSpec("ann.{view}.transl", "float32", (3,), "camera-frame transl, m (about the rest pelvis)"),
