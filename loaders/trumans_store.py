@@ -33,6 +33,7 @@ from trumans_vision.rendered_format import (
     MEMBER_OF,
     SHARDS_FORMAT,
     SMPLX_BLOCKS,
+    frame_file,
     frame_path,
     npz_bytes,
     row_name,
@@ -310,7 +311,7 @@ class ShardSource:
         if ext not in mem:
             raise DataError(f"{mem['_name']}: no {ext} member (modality {modality} not packed)")
         src = self.info.get("source")  # the rendered folder it was packed from (packs since issue 20)
-        frame = f"{src + '/' if src else ''}{seg}/{view}/{modality}/{int(frame_id):06d}.{EXT[modality]}"
+        frame = str(frame_file(src or "", seg, view, modality, frame_id))
         return f"{mem['_name']}.{ext} (packed from {frame})", mem[ext]
 
     def instances(self, seg: str, view: str) -> dict:
