@@ -85,9 +85,11 @@ def write_meshes(out: Path, rng: np.random.Generator, rooms: dict[str, list], ob
 
 
 def static_scene(room: list, chairs: list, objs: list[str], chair_meshes: dict, objects: dict,
-                 meshes_all: dict) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                 meshes_all: dict, *, kinds: bool = False) -> tuple[np.ndarray, ...]:
     """One segment's static soup: the ``room`` pieces, ``chairs`` [(name, world transform, colour kind)]
-    and the Object_all ``objs`` at their poses -> vertices (V, 3), faces (F, 3), face colours (F, 3)."""
+    and the Object_all ``objs`` at their poses -> vertices (V, 3), faces (F, 3), face colours (F, 3), and
+    with ``kinds`` also (F,) int8 face kinds for the video's distractors (:mod:`.distractors`: the floor
+    piece's upward faces FLOOR, the wall pieces' faces WALL, the rest OTHER)."""
     pieces_c = []
     for p in room:
         kind = "floor" if p.name == "floor" else ("table" if p.name.startswith("table") else "wall")
@@ -101,4 +103,14 @@ def static_scene(room: list, chairs: list, objs: list[str], chair_meshes: dict, 
         pieces_c.append((sc.transform(meshes_all[name], Tc), COLORS["object"]))
     v, f = sc.merge([p for p, _ in pieces_c])
     c = face_colors([(len(p.faces), col) for p, col in pieces_c])
-    return v, f, c
+    if not kinds:
+        return v, f, c
+    from .distractors import FLOOR, OTHER, WALL
+
+    k = []
+    for p, _ in pieces_c:
+        e = p.vertices[p.faces]
+        up = np.cross(e[:, 1] - e[:, 0], e[:, 2] - e[:, 0])[:, 1] > 0
+        code = FLOOR if p.name == "floor" else (WALL if p.name.startswith("wall") else OTHER)
+        k.append(np.where(up, code, OTHER) if code == FLOOR else np.full(len(p.faces), code))
+    return v, f, c, np.concatenate(k).astype(np.int8)

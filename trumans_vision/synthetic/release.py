@@ -37,7 +37,7 @@ from trumans_vision._checks import UsageError
 
 from . import shapes as sc
 from .arrays import write_frame_arrays
-from .layout import AUG_CHAIR, AUGMENT_SUFFIX, DEFAULT_FRAMES, SEGMENT_NAMES, STOOL, USED_CHAIR
+from .layout import AUG_CHAIR, AUGMENT_SUFFIX, DEFAULT_FRAMES, K_VIDEO, SEGMENT_NAMES, STOOL, USED_CHAIR
 from .meshes import chair_shapes, rigid, ry, static_scene, write_meshes
 from .motion import walk_and_sit, walk_and_touch
 from .pickles import follow_camera_path, write_actions, write_object_tracks, write_smplx_pickles
@@ -51,7 +51,7 @@ class SynthRelease:
     """What :func:`synth_release` wrote: ``root``, per-segment facts (name, base, start, stop, scene,
     phases), scene names in stored order, chair placements (column-form 4x4 world transforms), the table
     box, object tracks, the follow cameras (world_to_cam (T, 4, 4) per original segment), the top-level
-    arrays as written and timings (seconds)."""
+    arrays as written, timings (seconds) and the videos' intrinsics."""
 
     root: Path
     segments: list[dict]
@@ -63,6 +63,8 @@ class SynthRelease:
     cameras: dict[str, np.ndarray]
     arrays: dict[str, np.ndarray] = field(default_factory=dict)
     timings: dict[str, float] = field(default_factory=dict)
+    video_K: np.ndarray = field(default_factory=lambda: K_VIDEO.copy())
+    """(3, 3) intrinsics the videos were rendered with (the truth a calibration should find)."""
 
 
 def _uuid(rng: np.random.Generator, first: str) -> str:
@@ -72,7 +74,8 @@ def _uuid(rng: np.random.Generator, first: str) -> str:
 
 
 def synth_release(out: str | Path, *, frames: int = DEFAULT_FRAMES, seed: int = 0, video: bool = True,
-                  overwrite: bool = False, progress: bool = False, threads: int | None = 1) -> SynthRelease:
+                  overwrite: bool = False, progress: bool = False, threads: int | None = 1,
+                  video_K=None, video_distractors: bool = False) -> SynthRelease:
     """Write the synthetic release into ``out`` and return what was written.
 
     Args:
@@ -83,19 +86,37 @@ def synth_release(out: str | Path, *, frames: int = DEFAULT_FRAMES, seed: int = 
         video: render the two ``.pkl.mp4`` videos (the slowest step).
         progress: show a tqdm bar over the videos.
         threads: torch intra-op threads while synthesising (restored afterwards; None leaves the setting).
+        video_K: (3, 3) intrinsics of the video camera (default :data:`.layout.K_VIDEO`, the 76-degree
+            guess); the pickles and meshes do not depend on it. For testing ``trumans-vision calibrate``.
+        video_distractors: paint a checker floor and wall posters into the videos only (texture edges that
+            no mesh has, :mod:`.distractors`).
+    With both at their defaults the release's bytes are those of earlier versions.
     The rasterizer runs many small ops, for which one thread is fastest on a shared machine (measured on
     the 2-core box under load: 0.2 s per 648x484 frame with 1 thread, 2-3 s with 2).
     """
     import torch
 
+    video_K = _video_intrinsics(video_K)
     old = torch.get_num_threads()
     if threads is not None:
         torch.set_num_threads(int(threads))
     try:
         return _synth_atomic(Path(out), frames=frames, seed=seed, video=video, overwrite=overwrite,
-                             progress=progress)
+                             progress=progress, video_K=video_K, video_distractors=bool(video_distractors))
     finally:
         torch.set_num_threads(old)
+
+
+def _video_intrinsics(K) -> np.ndarray | None:
+    """``video_K`` checked: None, or a finite (3, 3) pinhole K (positive focal lengths, last row 0 0 1)."""
+    if K is None:
+        return None
+    K = np.asarray(K, dtype=np.float64)
+    if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0 \
+            or not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0 or K[0, 1] != 0:
+        raise UsageError(f"video_K: expected a (3, 3) pinhole K [[fx,0,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0, "
+                         f"got {K.tolist() if K.size <= 9 else K.shape}")
+    return K
 
 
 def _synth_atomic(out: Path, *, overwrite: bool, **kw) -> SynthRelease:
@@ -132,7 +153,8 @@ def _synth_atomic(out: Path, *, overwrite: bool, **kw) -> SynthRelease:
     return info
 
 
-def _synth(out: str | Path, *, frames: int, seed: int, video: bool, progress: bool) -> SynthRelease:
+def _synth(out: str | Path, *, frames: int, seed: int, video: bool, progress: bool, video_K=None,
+           video_distractors: bool = False) -> SynthRelease:
     """The body of :func:`synth_release` (threads already set)."""
     from tqdm import tqdm
 
@@ -173,9 +195,10 @@ def _synth(out: str | Path, *, frames: int, seed: int, video: bool, progress: bo
     table_x = (fb["edge_along_heading"], fb["edge_along_heading"] + 0.8)
     table_z = (float(hand[2]) - 0.6, float(hand[2]) + 0.6)
     table_top = fb["table_top"]
+    bounds = {scene_a: ((-2.5, 2.5), (-3.0, 3.0)), scene_b: ((-2.5, 2.5), (-2.5, 2.5))}
     rooms = {
-        scene_a: sc.room_pieces((-2.5, 2.5), (-3.0, 3.0)),
-        scene_b: sc.room_pieces((-2.5, 2.5), (-2.5, 2.5)) + sc.table_pieces(table_x, table_z, table_top),
+        scene_a: sc.room_pieces(*bounds[scene_a]),
+        scene_b: sc.room_pieces(*bounds[scene_b]) + sc.table_pieces(table_x, table_z, table_top),
     }
     vase_r, vase_h = 0.08, 0.35
     vase_loc = np.array([1.6, vase_r, 2.2])
@@ -204,14 +227,20 @@ def _synth(out: str | Path, *, frames: int, seed: int, video: bool, progress: bo
 
     # ---- videos from the follow camera -----------------------------------------------------------
     if video:
+        from .distractors import Distractors
+
         chairs_a = [(object_list[USED_CHAIR], chair_T, "chair"), (object_list[STOOL], stool_T, "stool")]
-        jobs = [(seg_a, mA, static_scene(rooms[scene_a], chairs_a, ["vase_01"], chair_meshes, objects, meshes_all)),
-                (seg_b, mB, static_scene(rooms[scene_b], [], ["bottle_01"], chair_meshes, objects, meshes_all))]
-        with tqdm(total=sum(m.num_frames for _, m, _ in jobs), desc="synth video frames", unit="frame",
+        d = video_distractors
+        jobs = [(seg_a, mA, scene_a, static_scene(rooms[scene_a], chairs_a, ["vase_01"], chair_meshes, objects,
+                                                  meshes_all, kinds=d)),
+                (seg_b, mB, scene_b, static_scene(rooms[scene_b], [], ["bottle_01"], chair_meshes, objects,
+                                                  meshes_all, kinds=d))]
+        with tqdm(total=sum(m.num_frames for _, m, _, _ in jobs), desc="synth video frames", unit="frame",
                   disable=not progress) as bar:
-            for name, m, (sv, sf, scol) in jobs:
+            for name, m, scene, (sv, sf, scol, *kinds) in jobs:
+                paint = Distractors.for_room(*bounds[scene]) if d else None
                 render_video(out / "video_render" / f"{name}.pkl.mp4", sv, sf, scol, m.vertices, body_f,
-                             cameras[name], bar)
+                             cameras[name], bar, K=video_K, distractors=paint, static_kinds=kinds[0] if d else None)
     timings["video"] = time.perf_counter() - t0 - sum(timings.values())
     timings["total"] = time.perf_counter() - t0
 
@@ -225,5 +254,6 @@ def _synth(out: str | Path, *, frames: int, seed: int, video: bool, progress: bo
         object_list[STOOL]: {"transform": stool_T, "slot": 0, "segments": [seg_a, seg_aug], "shape": shapes[STOOL]},
     }
     table = {"x": table_x, "z": table_z, "top": table_top, "scene": scene_b}
-    return SynthRelease(out, seg_info, scene_list, object_list, chairs, table, objects, cameras, arrays, timings)
+    return SynthRelease(out, seg_info, scene_list, object_list, chairs, table, objects, cameras, arrays, timings,
+                        K_VIDEO.copy() if video_K is None else np.array(video_K, np.float64))
 

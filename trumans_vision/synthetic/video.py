@@ -1,5 +1,9 @@
 """The synthetic release's ``video_render/<seg>.pkl.mp4``: the static scene and the posed body rendered
-from the follow camera with the rasterizer (flat Lambert, head light), written as mp4v."""
+from the follow camera with the rasterizer (flat Lambert, head light), written as mp4v.
+
+Options (the defaults give the release's usual bytes): ``K``, the video camera's intrinsics (default
+:data:`.layout.K_VIDEO`, the 76-degree guess), and ``distractors``, texture edges painted into the video only
+(:class:`.distractors.Distractors`: a checker floor, posters), for testing a calibration of the intrinsics."""
 
 from __future__ import annotations
 
@@ -17,8 +21,15 @@ def face_colors(pieces_colors: list[tuple[int, tuple]]) -> np.ndarray:
 
 
 def render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static_c: np.ndarray,
-                  body_v: np.ndarray, body_f: np.ndarray, world_to_cam: np.ndarray, bar=None) -> None:
-    """Shaded RGB frames (flat Lambert, head light) of the static scene + the body -> an mp4v .pkl.mp4."""
+                  body_v: np.ndarray, body_f: np.ndarray, world_to_cam: np.ndarray, bar=None, *,
+                  K: np.ndarray | None = None, distractors=None, static_kinds: np.ndarray | None = None) -> None:
+    """Shaded RGB frames (flat Lambert, head light) of the static scene + the body -> an mp4v .pkl.mp4.
+
+    static_v (V, 3) / static_f (F, 3) / static_c (F, 3): the static soup, world m; body_v (T, Vb, 3) world m;
+    world_to_cam (T, 4, 4). ``K`` (3, 3): the video intrinsics (default K_VIDEO). ``distractors``: a
+    :class:`~trumans_vision.synthetic.distractors.Distractors` painted over the faces whose ``static_kinds``
+    (F,) int is FLOOR or WALL (both needed together).
+    """
     import cv2
     import torch
 
@@ -29,7 +40,13 @@ def render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static_
     nb = len(body_f)
     faces = torch.as_tensor(np.concatenate([static_f, body_f + len(static_v)]), dtype=torch.int64)
     colors = torch.as_tensor(np.concatenate([static_c, np.tile(np.float32(COLORS["body"]), (nb, 1))]))
-    K = torch.as_tensor(K_VIDEO, dtype=torch.float32)
+    if (distractors is None) != (static_kinds is None):
+        raise TypeError("render_video: distractors and static_kinds go together")
+    K64 = np.asarray(K_VIDEO if K is None else K, np.float64)
+    K = torch.as_tensor(K64, dtype=torch.float32)
+    if distractors is not None:
+        kinds = np.concatenate([np.asarray(static_kinds, np.int64), np.zeros(nb + 1, np.int64)])  # body, none
+        ray = _pixel_rays(K64, H, W)
     sv = torch.as_tensor(static_v, dtype=torch.float64)
     bg = torch.tensor([0.1, 0.1, 0.12])
     with atomic_write(path, suffix=".mp4") as tmp:
@@ -51,9 +68,27 @@ def render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static_
                 fc = colors * shade[:, None]
                 fid = fr.face_id
                 img = torch.where((fid >= 0)[..., None], fc[fid.clamp_min(0)], bg)
+                if distractors is not None:
+                    img = torch.from_numpy(_paint(img.numpy(), distractors, fr.depth.numpy(), ray,
+                                                  kinds[fid.numpy()], world_to_cam[t]))
                 rgb = (img.clamp(0, 1) * 255 + 0.5).to(torch.uint8).numpy()
                 writer.write(np.ascontiguousarray(rgb[..., ::-1]))
                 if bar is not None:
                     bar.update(1)
         finally:
             writer.release()
+
+
+def _pixel_rays(K: np.ndarray, H: int, W: int) -> np.ndarray:
+    """(H, W, 3) float64 camera-frame rays through the pixel centres with z = 1."""
+    u, v = np.meshgrid(np.arange(W) + 0.5, np.arange(H) + 0.5)
+    return np.stack([(u - K[0, 2]) / K[0, 0], (v - K[1, 2]) / K[1, 1], np.ones_like(u)], -1)
+
+
+def _paint(img: np.ndarray, distractors, depth: np.ndarray, ray: np.ndarray, kind: np.ndarray,
+           world_to_cam: np.ndarray) -> np.ndarray:
+    """The frame ``img`` (H, W, 3) float with the distractors painted at the pixels' world points."""
+    T = np.asarray(world_to_cam, np.float64)
+    cam = ray * depth[..., None].astype(np.float64)
+    world = (cam - T[:3, 3]) @ T[:3, :3]                  # R^T (X_cam - t), row vectors
+    return distractors.paint(img, world, np.where(depth > 0, kind, 0))
