@@ -1,9 +1,9 @@
 """The dependency rule (ARCHITECTURE.md "Layout"), checked on every module of the package, statically (``ast``,
 so imports inside functions count too) and by importing each module once.
 
-core (``trumans_vision/`` minus cli, check, synthetic) imports none of loaders / renderers / train nor the
+core (``trumans_vision/`` minus cli, check, synthetic, calibrate) imports none of loaders / renderers / train nor the
 application layers; renderers and loaders import only the core (never each other); train imports core and
-loaders. cli, check and synthetic sit on top and may import anything.
+loaders. cli, check, synthetic and calibrate sit on top and may import anything.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ import pytest
 REPO = Path(__file__).resolve().parents[2]
 FOLDERS = {"trumans_vision": REPO / "trumans_vision", "trumans_vision.loaders": REPO / "loaders",
            "trumans_vision.renderers": REPO / "renderers", "trumans_vision.train": REPO / "train"}
-APP = ("cli", "check", "synthetic")
+APP = ("cli", "check", "synthetic", "calibrate")
 PARTS = ("loaders", "renderers", "train") + APP
 FORBIDDEN = {
     "core": set(PARTS),

@@ -20,7 +20,8 @@ import sys
 
 from .. import __version__
 
-COMMANDS = ("demo", "synth", "render", "migrate", "pack", "export-coco", "check", "train", "eval", "models", "info")
+COMMANDS = ("demo", "synth", "render", "migrate", "pack", "export-coco", "check", "train", "eval", "calibrate",
+            "models", "info")
 
 _PATH_ERRORS = (FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError)
 
