@@ -141,6 +141,8 @@ _CAPTIONS = {
     "segmentation": "Segmentation boundaries, one colour per instance (legend below)",
     "depth": "Observed depth (turbo colour map, near = blue) and its residual against the rendered body depth "
              "(observed - rendered, +-10 cm: red = observed nearer, blue = farther, grey = no observed depth)",
+    "video_alignment": "The video frame's edges (grey) with our scene and object edges drawn with the sample's "
+                       "intrinsics (red) and with the best focal scale and shift (green; see the notes)",
 }
 
 
@@ -165,7 +167,7 @@ def _frame_page(f, rank: int, n: int, frames) -> str:
     if f.notes:
         parts.append("<h2>Notes</h2><ul>" + "".join(f"<li>{html.escape(x)}</li>" for x in f.notes) + "</ul>")
     parts.append('<h2>Pictures</h2><div class="pics">')
-    for name in ("body", "contact", "contact_image", "segmentation", "depth"):
+    for name in ("body", "contact", "contact_image", "segmentation", "depth", "video_alignment"):
         if name == "contact_image" and "contact" in f.pictures:
             continue
         if name in f.pictures:

@@ -56,7 +56,7 @@ def _flag(x) -> bool:
 
 def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | None = None,
                  bad_frames: Callable[[dict], bool] | None = None, floor: str | None = "auto",
-                 pictures: bool = True, max_size: int | None = 720
+                 pictures: bool = True, max_size: int | None = 720, video_scenes=None
                  ) -> tuple[FrameResult, np.ndarray | None, tuple | None]:
     """Score one sample (and draw its pictures under ``out_dir/frames`` when ``pictures``).
 
@@ -187,6 +187,11 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
         if floor_d is not None:
             soles = cache.sole_vertices(posed.body_model)
             res.scores["contact_floor"], res.raw["contact_floor"] = S.floor_contact(contact, soles, floor_d[soles])
+    if sample.get("video_release") and finite:  # our scene edges against the video frame (.video)
+        from .video import VideoScenes, score_video_alignment
+
+        video_scenes = VideoScenes() if video_scenes is None else video_scenes
+        score_video_alignment(res, sample, img, K, w2c, posed, video_scenes, out_dir if pictures else None)
     feats = S.colour_features(img, human if human is not None else (body_mask if body_mask.any() else None))
 
     later = None
@@ -326,11 +331,15 @@ def run_check(samples: Iterable[dict], out_dir: str | Path, *, bad_frames=None, 
 
         def bad_frames(meta, _listed=listed):
             return (str(meta.get("sequence", "")), int(meta.get("frame", -1))) in _listed
+    from .video import VideoScenes
+
     cache = BodyCache(model_path=model_path, device=device)
+    scenes = VideoScenes()
     frames, feats, heap = [], [], []
     for i, sample in enumerate(tqdm(samples, total=total, disable=not progress, desc="check", unit="frame")):
         r, f, later = check_sample(sample, f"{i:06d}", cache, out_dir=out_dir, bad_frames=bad_frames,
-                                   floor=floor, pictures=pictures and write, max_size=max_size)
+                                   floor=floor, pictures=pictures and write, max_size=max_size,
+                                   video_scenes=scenes)
         frames.append(r)
         feats.append(f)
         if later is not None and contact_views > 0:  # keep the worst frames' bodies for their views

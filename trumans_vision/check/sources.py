@@ -4,6 +4,9 @@
 ``trumans-release`` builds samples from the public release itself: the video frame, the in-camera
 pickle's body, the recovered video camera, the users' guessed intrinsics, and (for the
 in-camera-vs-world score) the world body from the frame arrays plus the ``bad_frames`` flag.
+Follow-view frames of a rendered dataset whose source release (named in its manifest) is on disk, and
+every frame of ``trumans-release``, carry ``video_release`` (the release folder) for the
+``video_alignment`` score.
 """
 
 from __future__ import annotations
@@ -67,7 +70,16 @@ def open_samples(dataset: str, root: str | Path, *, split: str | None = None, ev
         kwargs["model_path"] = model_path
     ds = cls(root, **kwargs)
     idx = _indices(len(ds), every, limit)
+    src = man.get("source_release") if dataset == "trumans" else None
+    if src and Path(src).is_dir():  # follow frames show the release's video: check them against it
+        return (_with_video(ds[i], src) for i in idx), len(idx)
     return (ds[i] for i in idx), len(idx)
+
+
+def _with_video(sample: dict, release: str) -> dict:
+    if (sample.get("meta") or {}).get("view") == "follow":
+        sample["video_release"] = release
+    return sample
 
 
 def release_samples(rel, frames: list[int], *, model_path=None) -> Iterator[dict]:
@@ -113,6 +125,7 @@ def release_samples(rel, frames: list[int], *, model_path=None) -> Iterator[dict
             wb[k] = torch.as_tensor(np.asarray(v, np.float32).reshape(wb[k].shape))
         s["world_body"] = wb
         s["bad_frame"] = bool(is_bad)
+        s["video_release"] = str(rel.root)
         yield s
     if "video" in cache:
         cache["video"].close()

@@ -1,0 +1,109 @@
+"""How well one frame's geometric edges, drawn with given intrinsics, lie on its video frame's edges.
+
+:func:`frame_alignment` maps the frame's geometric edge points (normalised coordinates, see
+:mod:`.edges`) with ``K`` and measures the *agreement*: the fraction of those inside the image that lie
+within ``tol`` pixels of a video edge (one-sided, as in the calibration: texture edges in the video do not
+count against anything). It then searches the focal scale ``s`` (about the principal point) and pixel
+shift ``(du, dv)`` that align best (least mean truncated distance): ``u' = s (u - cx) + cx + du``. The
+score is the agreement under ``K`` relative to the best agreement: 1 when ``K`` is as good as any nearby
+camera, small when a rescaled or shifted camera explains the video much better. Blurry or sparse video
+edges lower both agreements alike, so the ratio judges the intrinsics, not the video's sharpness.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from .edges import GeometryEdges, VideoEdges
+from .fit import BORDER, _lookup
+
+__all__ = ["Alignment", "frame_alignment", "MIN_POINTS", "MIN_BEST_AGREEMENT"]
+
+MIN_POINTS = 50
+"""Fewer geometric edge points inside the image than this: no score (nothing to judge by)."""
+MIN_BEST_AGREEMENT = 0.25
+"""When even the best camera puts fewer than this fraction of the points on video edges the video does not
+show the geometry well enough to judge: no score."""
+
+
+@dataclass
+class Alignment:
+    """One frame's edge agreement. ``score`` in [0, 1] or None (too few points / no usable video edges);
+    ``agreement`` under K and ``best_agreement`` under the best ``scale`` and ``shift`` (du, dv) pixels;
+    ``points`` / ``best_points`` (N, 2) pixel positions of the inside geometric edge points under K and
+    under the best camera; ``count``: how many points were inside."""
+
+    score: float | None
+    agreement: float
+    best_agreement: float
+    scale: float
+    shift: tuple[float, float]
+    points: np.ndarray
+    best_points: np.ndarray
+    count: int
+
+
+def _warp(uv: np.ndarray, s: float, du: float, dv: float, c: np.ndarray) -> np.ndarray:
+    return (uv - c) * s + c + np.array([du, dv])
+
+
+def _inside(uv, size):
+    H, W = size
+    return (uv[:, 0] >= BORDER) & (uv[:, 0] <= W - BORDER) & (uv[:, 1] >= BORDER) & (uv[:, 1] <= H - BORDER)
+
+
+def frame_alignment(geometry: GeometryEdges, video: VideoEdges, K, *, tol: float = 1.5, tau: float = 10.0,
+                    scale_range: tuple[float, float] = (0.67, 1.5), max_shift: float = 16.0,
+                    max_points: int = 800) -> Alignment:
+    """The :class:`Alignment` of ``geometry`` (normalised edge points) drawn with ``K`` (3, 3) on ``video``.
+
+    Search: focal scales log-spaced 1 % apart over ``scale_range`` (no shift), then shifts 2 px apart up to
+    ``max_shift`` pixels at that scale, then a joint grid of +-3 % / +-2 px around the best; each candidate
+    costs the mean distance (truncated at ``tau`` px) of up to ``max_points`` points that stay inside.
+    """
+    K = np.asarray(K, np.float64)
+    size = video.size
+    uv = np.stack([geometry.points[:, 0] * K[0, 0] + K[0, 2], geometry.points[:, 1] * K[1, 1] + K[1, 2]], 1)
+    c = K[:2, 2]
+    ins = _inside(uv, size)
+    pts = uv[ins]
+    n = len(pts)
+    empty = Alignment(None, float("nan"), float("nan"), float("nan"), (float("nan"), float("nan")), pts, pts, n)
+    if n < MIN_POINTS:
+        return empty
+    step = max(1, len(uv) // max_points)
+    sub = uv[::step]
+
+    def cost(s, du, dv):
+        q = _warp(sub, s, du, dv, c)
+        q = q[_inside(q, size)]
+        if len(q) < MIN_POINTS:
+            return np.inf
+        return float(np.minimum(_lookup(video.dt, q, True), tau).mean())
+
+    def agreement(q):
+        q = q[_inside(q, size)]
+        return float(np.mean(_lookup(video.dt, q, True) <= tol)) if len(q) >= MIN_POINTS else 0.0
+
+    scales = np.exp(np.arange(np.log(scale_range[0]), np.log(scale_range[1]) + 1e-9, 0.01))
+    s = float(min(scales, key=lambda x: cost(x, 0.0, 0.0)))
+    shifts = np.arange(-max_shift, max_shift + 0.5, 2.0)
+    best = min(((cost(s, du, dv), du, dv) for du in shifts for dv in shifts), key=lambda t: t[0])
+    best = (best[0], s, best[1], best[2])
+    s0, du0, dv0 = best[1], best[2], best[3]
+    for ds in np.linspace(-0.03, 0.03, 7):
+        for du in np.linspace(-2, 2, 5):
+            for dv in np.linspace(-2, 2, 5):
+                cst = cost(s0 * np.exp(ds), du0 + du, dv0 + dv)
+                if cst < best[0]:
+                    best = (cst, s0 * np.exp(ds), du0 + du, dv0 + dv)
+    _, s, du, dv = best
+    at_k = agreement(uv)
+    best_uv = _warp(uv, s, du, dv, c)
+    at_best = max(agreement(best_uv), at_k)
+    bp = best_uv[_inside(best_uv, size)]
+    if at_best < MIN_BEST_AGREEMENT:
+        return Alignment(None, at_k, at_best, float(s), (float(du), float(dv)), pts, bp, n)
+    return Alignment(float(min(1.0, at_k / at_best)), at_k, at_best, float(s), (float(du), float(dv)), pts, bp, n)
