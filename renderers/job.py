@@ -203,9 +203,12 @@ def _segment_views(run: RunContext, seg, frames) -> dict:
     cams = cameras_for_views(run.release, seg, list(run.settings.view_specs), body_model=run.body_model)
     local = frames - seg.start
     views_k = {}
+    given = run.settings.follow_intrinsics
     for name in run.settings.view_names:
         c = cams[name]
         K, size = np.asarray(c.K, np.float64), tuple(int(x) for x in c.image_size)
+        if name == "follow" and given is not None:  # --intrinsics: measured (calibrate) or given
+            K = np.array(given[0], np.float64)
         if scale != 1.0:
             K = K.copy()
             K[:2] *= scale

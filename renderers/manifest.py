@@ -17,16 +17,19 @@ FORMAT = "trumans-vision-rendered"
 FORMAT_VERSION = 2  # 2: per-array .npy segment files (issue 11); TrumansFrames still reads 1
 HEADER_KEYS = ("format", "format_version", "source_release", "rotation", "views", "view_spec", "modalities",
                "contact", "contact_threshold", "contact_clamp", "every", "scale",
-               "appearance")
+               "appearance", "follow_intrinsics")
 """Keys that must match between a resumed run and the manifest already in ``out`` (and the body-model
-record's keys, :data:`trumans_vision.body.provenance.MODEL_KEYS`, compared apart for a clearer message)."""
+record's keys, :data:`trumans_vision.body.provenance.MODEL_KEYS`, compared apart for a clearer message;
+``follow_intrinsics`` by its K, wherever the file lies)."""
 
 
 def job_header(release_root, settings, *, body_model) -> dict:
     """The manifest header of one job (everything but the per-view intrinsics and image sizes), written from
     its :class:`~trumans_vision.renderers.settings.RenderSettings`: the settings that change the outputs
     (``rotation``, ``views`` names and ``view_spec``, ``modalities``, ``contact``, ``contact_threshold``,
-    ``contact_clamp``, ``every``, ``scale``; ``appearance`` only when it is not the default look).
+    ``contact_clamp``, ``every``, ``scale``; ``appearance`` only when it is not the default look;
+    ``follow_intrinsics`` = ``{"K", "source"}`` only when the follow view's intrinsics were given, e.g. by
+    ``trumans-vision calibrate``: without it the follow K is the 76-degree guess).
 
     The body model is recorded by :func:`trumans_vision.body.provenance.model_record`: ``body_model``
     (type), ``gender``, ``num_vertices``, ``mannequin``, ``body_model_file`` (name),
@@ -44,6 +47,9 @@ def job_header(release_root, settings, *, body_model) -> dict:
     }
     if s.active_appearance is not None:
         header["appearance"] = s.active_appearance.header()
+    if s.follow_intrinsics is not None:
+        K, source = s.follow_intrinsics
+        header["follow_intrinsics"] = {"K": K.tolist(), "source": source}
     return header
 
 
@@ -106,11 +112,15 @@ def check_header(out: Path, header: dict) -> None:
         raise UsageError(f"{out / 'manifest.json'}: output was rendered with the {describe_model(old)} body "
                          f"model, this run uses the {describe_model(header)} ({why}); choose another OUT "
                          "or the same --model-path / --flat-hand-mean")
-    diff = [k for k in HEADER_KEYS if old.get(k) != header.get(k)]
+    def value(d, k):
+        v = d.get(k)
+        return v.get("K") if k == "follow_intrinsics" and isinstance(v, dict) else v
+
+    diff = [k for k in HEADER_KEYS if value(old, k) != value(header, k)]
     if diff:
         k = diff[0]
         raise UsageError(f"{out / 'manifest.json'}: output holds a rendered dataset with other settings "
-                         f"({k}: {old.get(k)!r} there, {header.get(k)!r} asked); choose another OUT")
+                         f"({k}: {value(old, k)!r} there, {value(header, k)!r} asked); choose another OUT")
 
 
 def merge_header_views(out: Path, header: dict) -> None:

@@ -87,6 +87,10 @@ class RenderSettings:
             stored as a ``torch.device``.
         writers: writer threads for encoding + fsync (0: write inline).
         body_chunk: frames posed per body-model call, >= 1.
+        intrinsics: the follow (video) view's intrinsics: an intrinsics file (``trumans-vision calibrate``'s
+            JSON, ``{"K": 3x3}``, fx/fy/cx/cy or a bare 3x3 list; :mod:`trumans_vision.intrinsics`) or a 3x3
+            K; stored as the path string or a tuple of rows. None (default): the 76-degree guess. Recorded
+            in the manifest (``follow_intrinsics``: the K and where it came from) only when given.
     """
 
     views: str = "follow,ego,orbit:4"
@@ -107,6 +111,7 @@ class RenderSettings:
     device: str | torch.device = "cpu"
     writers: int = 2
     body_chunk: int = 16
+    intrinsics: str | Path | Sequence | None = None
 
     def __post_init__(self):
         from trumans_vision.release.conventions import ROTATION_CONVENTIONS
@@ -153,6 +158,15 @@ class RenderSettings:
             raise UsageError(f"body_chunk: expected a positive frame count, got {self.body_chunk}")
         put("writers", int(self.writers))
         put("body_chunk", int(self.body_chunk))
+        if self.intrinsics is not None:
+            if isinstance(self.intrinsics, (str, Path)):
+                put("intrinsics", str(self.intrinsics))
+            else:
+                try:
+                    put("intrinsics", tuple(tuple(float(x) for x in row) for row in self.intrinsics))
+                except (TypeError, ValueError):
+                    raise UsageError(f"intrinsics: expected a file or a 3x3 K, got {self.intrinsics!r}") from None
+            _ = self.follow_intrinsics  # read (and check) the file once; cached
         if self.appearance is not None:
             from .appearance import AppearanceOptions
 
@@ -166,6 +180,24 @@ class RenderSettings:
         from trumans_vision.cameras import parse_views
 
         return tuple(parse_views(self.views))
+
+    @functools.cached_property
+    def follow_intrinsics(self) -> tuple | None:
+        """(K (3, 3) float64, source record) of the follow view from :attr:`intrinsics`, or None (the
+        76-degree guess). The record: ``{"kind": "calibrate" | "file", "file", "sha256", ...}`` for a file
+        (:func:`trumans_vision.intrinsics.read_intrinsics`), ``{"kind": "given"}`` for a K."""
+        if self.intrinsics is None:
+            return None
+        from trumans_vision._checks import DataError
+        from trumans_vision.cameras import DEFAULT_IMAGE_SIZE
+        from trumans_vision.intrinsics import check_K, read_intrinsics
+
+        if isinstance(self.intrinsics, str):
+            return read_intrinsics(self.intrinsics, image_size=DEFAULT_IMAGE_SIZE)
+        try:
+            return check_K(self.intrinsics, "intrinsics", DEFAULT_IMAGE_SIZE), {"kind": "given"}
+        except DataError as e:
+            raise UsageError(str(e)) from None
 
     @property
     def view_names(self) -> list[str]:

@@ -27,7 +27,7 @@ import numpy as np
 
 from trumans_vision._checks import DataError
 
-__all__ = ["FORMAT", "FORMAT_VERSION", "GUESS", "read_intrinsics", "write_intrinsics", "check_K"]
+__all__ = ["FORMAT", "FORMAT_VERSION", "GUESS", "read_intrinsics", "write_intrinsics", "check_K", "describe_rendered"]
 
 FORMAT = "trumans-vision-intrinsics"
 FORMAT_VERSION = 1
@@ -107,3 +107,31 @@ def write_intrinsics(path: str | Path, record: dict) -> Path:
     out.setdefault("format_version", FORMAT_VERSION)
     atomic_write_text(Path(path), json.dumps(out, indent=1, sort_keys=True, allow_nan=True) + "\n")
     return Path(path)
+
+
+def describe_rendered(manifest: dict) -> list[str]:
+    """Lines saying which intrinsics a rendered dataset's views used (``manifest.json`` as a dict): per view
+    fx, fy, cx, cy and the image size; for the follow view also where its K came from (the manifest's
+    ``follow_intrinsics`` source, else :data:`GUESS`)."""
+    out = []
+    sizes = manifest.get("image_size", {})
+    for view, K in sorted(manifest.get("intrinsics", {}).items()):
+        K = np.asarray(K, np.float64)
+        size = sizes.get(view)
+        where = f" at {size[1]}x{size[0]}" if size else ""
+        line = f"intrinsics {view}: fx {K[0, 0]:.3f} fy {K[1, 1]:.3f} cx {K[0, 2]:.3f} cy {K[1, 2]:.3f} px{where}"
+        if view == "follow":
+            fi = manifest.get("follow_intrinsics")
+            if fi is None:
+                line += f"; from {GUESS}"
+            else:
+                src = fi.get("source", {})
+                kind = {"calibrate": "trumans-vision calibrate", "file": "a user file", "given": "a given K"}.get(
+                    src.get("kind"), str(src.get("kind")))
+                line += f"; from {kind}" + (f" ({src['file']})" if src.get("file") else "")
+                if "residual_px" in src:
+                    line += f", residual {float(src['residual_px']):.2f} px"
+            if manifest.get("scale", 1.0) != 1.0:
+                line += f" (scale {manifest['scale']:g} of the video)"
+        out.append(line)
+    return out

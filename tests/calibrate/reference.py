@@ -57,13 +57,14 @@ def ray_cast(verts_cam: np.ndarray, faces: np.ndarray, K: np.ndarray, h: int, w:
     ``verts_cam`` (V, 3) camera frame m / ``faces`` (F, 3) seen through ``K`` (3, 3) at (h, w) pixels.
 
     Every ray through a pixel centre is tested against every face whose projected bounding box touches the
-    pixel's ``tile`` x ``tile`` block. Faces with a vertex closer than 1 cm or behind the camera are left
-    out (the synthetic scenes keep the follow camera well away from every surface).
+    pixel's ``tile`` x ``tile`` block, and against every face reaching behind the camera (no box: a floor
+    or wall passing under or beside it); hits nearer than 1 cm are ignored.
     """
     v = np.asarray(verts_cam, np.float64)
     f = np.asarray(faces, np.int64)
     K = np.asarray(K, np.float64)
-    ids = np.flatnonzero((v[f][:, :, 2] > 0.01).all(1))
+    ahead = (v[f][:, :, 2] > 0.01).all(1)
+    ids, behind = np.flatnonzero(ahead), np.flatnonzero(~ahead)
     uv = (v @ K.T)[:, :2] / np.maximum(v[:, 2:3], 1e-9)
     lo, hi = uv[f[ids]].min(1), uv[f[ids]].max(1)
     Kinv = np.linalg.inv(K)
@@ -72,7 +73,8 @@ def ray_cast(verts_cam: np.ndarray, faces: np.ndarray, K: np.ndarray, h: int, w:
     for i0 in range(0, h, tile):
         for j0 in range(0, w, tile):
             i1, j1 = min(h, i0 + tile), min(w, j0 + tile)
-            sel = ids[(hi[:, 0] >= j0) & (lo[:, 0] <= j1) & (hi[:, 1] >= i0) & (lo[:, 1] <= i1)]
+            sel = np.concatenate([ids[(hi[:, 0] >= j0) & (lo[:, 0] <= j1) & (hi[:, 1] >= i0) & (lo[:, 1] <= i1)],
+                                  behind])
             if not len(sel):
                 continue
             ff = f[sel]

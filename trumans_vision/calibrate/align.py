@@ -2,12 +2,14 @@
 
 :func:`frame_alignment` maps the frame's geometric edge points (normalised coordinates, see
 :mod:`.edges`) with ``K`` and measures the *agreement*: the fraction of those inside the image that lie
-within ``tol`` pixels of a video edge (one-sided, as in the calibration: texture edges in the video do not
-count against anything). It then searches the focal scale ``s`` (about the principal point) and pixel
-shift ``(du, dv)`` that align best (least mean truncated distance): ``u' = s (u - cx) + cx + du``. The
-score is the agreement under ``K`` relative to the best agreement: 1 when ``K`` is as good as any nearby
-camera, small when a rescaled or shifted camera explains the video much better. Blurry or sparse video
-edges lower both agreements alike, so the ratio judges the intrinsics, not the video's sharpness.
+within ``tol`` pixels of a video edge running along them (oriented chamfer matching when the video edges
+carry per-orientation distance transforms, ``video_edges(..., oriented=True)``; one-sided, as in the
+calibration: texture edges in the video do not count against anything). It then searches the focal scale
+``s`` (about the principal point) and pixel shift ``(du, dv)`` that align best (least mean truncated
+distance): ``u' = s (u - cx) + cx + du``. The score is the agreement under ``K`` relative to the best
+agreement: 1 when ``K`` is as good as any nearby camera, small when a rescaled or shifted camera explains
+the video much better. Blurry or sparse video edges lower both agreements alike, so the ratio judges the
+intrinsics, not the video's sharpness.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .edges import GeometryEdges, VideoEdges
+from .edges import GeometryEdges, VideoEdges, orientation_bin
 from .fit import BORDER, _lookup
 
 __all__ = ["Alignment", "frame_alignment", "MIN_POINTS", "MIN_BEST_AGREEMENT"]
@@ -61,7 +63,14 @@ def frame_alignment(geometry: GeometryEdges, video: VideoEdges, K, *, tol: float
 
     Search: focal scales log-spaced 1 % apart over ``scale_range`` (no shift), then shifts 2 px apart up to
     ``max_shift`` pixels at that scale, then a joint grid of +-3 % / +-2 px around the best; each candidate
-    costs the mean distance (truncated at ``tau`` px) of up to ``max_points`` points that stay inside.
+    costs the mean distance (truncated at ``tau`` px) of up to ``max_points`` of the points inside under ``K``
+    to the video edges along them; a point the candidate moves out of the image costs ``tau / 2`` (about
+    what an unmatched point costs: a zoom that merely drops the points it cannot explain gains nothing,
+    while a real zoom-in, which loses the image border, still wins).
+
+    The agreements weight each point by how far it moves off its own edge line when the focal length
+    changes, ``min(1, |n . (u - c)| / (W / 4))`` (an edge through the principal point slides along itself
+    and cannot tell focal lengths apart); they count the points inside under the camera judged.
     """
     K = np.asarray(K, np.float64)
     size = video.size
@@ -70,22 +79,46 @@ def frame_alignment(geometry: GeometryEdges, video: VideoEdges, K, *, tol: float
     ins = _inside(uv, size)
     pts = uv[ins]
     n = len(pts)
+    nrm = geometry.normals[ins] / np.array([K[0, 0], K[1, 1]])          # pixel-space normals (scale-free)
+    nrm /= np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300)
+    if video.oriented is not None:  # oriented chamfer: each point looks only at edges running along it
+        dts, bins = video.oriented, orientation_bin(nrm)
+    else:
+        dts, bins = video.dt[None], np.zeros(n, np.int64)
     empty = Alignment(None, float("nan"), float("nan"), float("nan"), (float("nan"), float("nan")), pts, pts, n)
     if n < MIN_POINTS:
         return empty
-    step = max(1, len(uv) // max_points)
-    sub = uv[::step]
+    step = max(1, n // max_points)
+    sub, sub_bins = pts[::step], bins[::step]
+
+    def dist(q, b):
+        """Distance to the nearest video edge running along each point's edge (bilinear), per point."""
+        out = np.empty(len(q))
+        for k in np.unique(b):
+            sel = b == k
+            out[sel] = _lookup(dts[k], q[sel], True)
+        return out
 
     def cost(s, du, dv):
+        """Mean truncated distance of the points; one moved out of the image costs tau."""
         q = _warp(sub, s, du, dv, c)
-        q = q[_inside(q, size)]
-        if len(q) < MIN_POINTS:
+        ok = _inside(q, size)
+        if ok.sum() < MIN_POINTS:
             return np.inf
-        return float(np.minimum(_lookup(video.dt, q, True), tau).mean())
+        d = np.full(len(q), 0.5 * tau)
+        d[ok] = np.minimum(dist(q[ok], sub_bins[ok]), tau)
+        return float(d.mean())
+
+    # a point's weight: how far it moves off its own edge line when the focal length changes (edges through
+    # the principal point slide along themselves and cannot tell focal lengths apart)
+    weight = np.minimum(1.0, np.abs((nrm * (pts - c)).sum(1)) / (0.25 * size[1]))
 
     def agreement(q):
-        q = q[_inside(q, size)]
-        return float(np.mean(_lookup(video.dt, q, True) <= tol)) if len(q) >= MIN_POINTS else 0.0
+        """Weighted fraction of the points inside under K that lie within tol of a video edge under this
+        camera."""
+        ok = _inside(q, size)
+        hit = dist(q[ok], bins[ok]) <= tol
+        return float((weight[ok] * hit).sum() / max(weight[ok].sum(), 1e-12))
 
     scales = np.exp(np.arange(np.log(scale_range[0]), np.log(scale_range[1]) + 1e-9, 0.01))
     s = float(min(scales, key=lambda x: cost(x, 0.0, 0.0)))
@@ -100,8 +133,8 @@ def frame_alignment(geometry: GeometryEdges, video: VideoEdges, K, *, tol: float
                 if cst < best[0]:
                     best = (cst, s0 * np.exp(ds), du0 + du, dv0 + dv)
     _, s, du, dv = best
-    at_k = agreement(uv)
-    best_uv = _warp(uv, s, du, dv, c)
+    at_k = agreement(pts)
+    best_uv = _warp(pts, s, du, dv, c)
     at_best = max(agreement(best_uv), at_k)
     bp = best_uv[_inside(best_uv, size)]
     if at_best < MIN_BEST_AGREEMENT:

@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["GeometryEdges", "VideoEdges", "geometry_edges", "video_edges", "CREASE", "OCCLUSION"]
+__all__ = ["GeometryEdges", "VideoEdges", "geometry_edges", "video_edges", "orientation_bin", "CREASE", "OCCLUSION",
+           "ORIENTATION_BINS"]
 
 CREASE, OCCLUSION = 1, 2
 
@@ -50,16 +51,24 @@ class GeometryEdges:
         return cls(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0, np.int8))
 
 
+ORIENTATION_BINS = 8
+"""Edge orientations (gradient direction modulo 180 degrees) are binned this finely for the oriented
+distance transforms; an edge counts in its bin and both neighbours (so within about 34 degrees)."""
+
+
 @dataclass
 class VideoEdges:
     """Image edges of one video frame: ``dt`` (H, W) float32 distance in pixels from each pixel centre to
     the nearest edge pixel centre; ``points`` (M, 2) float64 sub-pixel edge points (continuous pixels,
-    centres at +0.5); ``normals`` (M, 2) float64 unit image gradient directions; ``edges`` (H, W) bool."""
+    centres at +0.5); ``normals`` (M, 2) float64 unit image gradient directions; ``edges`` (H, W) bool;
+    ``oriented`` (:data:`ORIENTATION_BINS`, H, W) float32 or None: per orientation bin the distance to the
+    nearest edge of about that orientation (:func:`orientation_bin`)."""
 
     dt: np.ndarray
     points: np.ndarray
     normals: np.ndarray
     edges: np.ndarray
+    oriented: np.ndarray | None = None
 
     @property
     def size(self) -> tuple[int, int]:
@@ -213,11 +222,20 @@ def _inside(c: np.ndarray, X: np.ndarray, tol: float) -> np.ndarray:
     return inside
 
 
-def video_edges(rgb: np.ndarray, *, low: float = 20.0, high: float = 60.0, sigma: float = 1.0) -> VideoEdges:
+def orientation_bin(normals: np.ndarray) -> np.ndarray:
+    """(N,) int bin of unit normals / gradient directions (N, 2) (pixel axes), modulo 180 degrees."""
+    a = np.mod(np.arctan2(normals[:, 1], normals[:, 0]), np.pi)
+    return np.minimum((a / np.pi * ORIENTATION_BINS).astype(np.int64), ORIENTATION_BINS - 1)
+
+
+def video_edges(rgb: np.ndarray, *, low: float = 20.0, high: float = 60.0, sigma: float = 1.0,
+                oriented: bool = False) -> VideoEdges:
     """Image edges of a video frame ``rgb`` (H, W, 3) uint8 (see the module docstring).
 
     Canny hysteresis thresholds ``low`` / ``high`` on the L2 gradient of the frame's grey levels (0-255)
-    after a Gaussian blur of ``sigma`` pixels.
+    after a Gaussian blur of ``sigma`` pixels. ``oriented``: also the per-orientation distance transforms
+    (oriented chamfer matching: a geometric edge is only near video edges that run along it, so dense
+    texture at other angles attracts it less).
     """
     import cv2
 
@@ -244,4 +262,13 @@ def video_edges(rgb: np.ndarray, *, low: float = 20.0, high: float = 60.0, sigma
     off = np.clip(off, -0.5, 0.5)
     pts = np.stack([jj + 0.5 + np.where(along_x, off, 0.0), ii + 0.5 + np.where(along_x, 0.0, off)], 1)
     gl = np.maximum(np.hypot(ax, ay), 1e-12)
-    return VideoEdges(dt.astype(np.float32), pts, np.stack([ax / gl, ay / gl], 1), edges)
+    nrm = np.stack([ax / gl, ay / gl], 1)
+    odt = None
+    if oriented:
+        b = np.full(edges.shape, -1, np.int64)
+        b[ii, jj] = orientation_bin(nrm)
+        odt = np.empty((ORIENTATION_BINS, H, W), np.float32)
+        for k in range(ORIENTATION_BINS):
+            near = (b == k) | (b == (k - 1) % ORIENTATION_BINS) | (b == (k + 1) % ORIENTATION_BINS)
+            odt[k] = cv2.distanceTransform(np.where(near, 0, 255).astype(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    return VideoEdges(dt.astype(np.float32), pts, nrm, edges, odt)

@@ -77,9 +77,10 @@ SCORES: dict[str, ScoreSpec] = {s.name: s for s in (
               "a contact label; raw = number of such vertices", 0.5, "vertices"),
     ScoreSpec("video_alignment", "Scene edges on the video",
               "follow / video frames: fraction of our scene and object edges (creases and outlines, drawn with "
-              "the sample's K and camera, body masked) within 1.5 px of a video edge, relative to the same "
-              "fraction under the best focal scale and pixel shift; n/a with fewer than 50 edge points in view "
-              "or when no camera puts a quarter of them on video edges; raw = the best focal scale", 0.75,
+              "the sample's K and camera, body masked) within 1.5 px of a video edge running along them, "
+              "relative to the same fraction under the best focal scale and pixel shift (points weighted by "
+              "how much a focal change moves them off their edge); n/a with fewer than 50 edge points in view "
+              "or when no camera puts a quarter of them on video edges; raw = the best focal scale", 0.8,
               "scale"),
     ScoreSpec("colour", "Colour channel order",
               "d_swap / (d_plain + d_swap): distances of the frame's channel means (image and human "

@@ -108,7 +108,7 @@ def score_video_alignment(res, sample: dict, image: np.ndarray, K: np.ndarray, w
         res.scores["video_alignment"] = None
         return
     rgb = np.ascontiguousarray(np.transpose(image, (1, 2, 0)))
-    ve = video_edges(rgb)
+    ve = video_edges(rgb, oriented=True)
     al = frame_alignment(geo, ve, K)
     res.scores["video_alignment"] = al.score
     res.raw["video_alignment"] = al.scale if al.score is not None else None

@@ -58,6 +58,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--lighting", default="headlight", choices=("headlight", "room"),
                         help="headlight (default) or room: ambient + 1-2 seeded directional lights per segment")
     parser.add_argument("--appearance-seed", type=int, default=0, help="seed of palettes and lights (default 0)")
+    parser.add_argument("--intrinsics", default=None, metavar="FILE",
+                        help="the follow (video) view's intrinsics: trumans-vision calibrate's JSON, or {\"K\": 3x3} "
+                             "/ fx,fy,cx,cy JSON (default: the 76-degree guess, which the release does not ship); "
+                             "recorded in the manifest")
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: up to 2)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -83,7 +87,8 @@ def settings_from_args(args: argparse.Namespace):
                           threshold=args.threshold, clamp=args.clamp, every=args.every, segments=args.segments,
                           shard=args.shard or None, rotation=args.rotation, scale=args.scale,
                           model_path=args.model_path, flat_hand_mean=args.flat_hand_mean, appearance=look,
-                          progress=not args.quiet, device=args.device, writers=args.writers)
+                          progress=not args.quiet, device=args.device, writers=args.writers,
+                          intrinsics=args.intrinsics)
 
 
 def run(args: argparse.Namespace) -> int:
