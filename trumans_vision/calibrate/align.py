@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .edges import GeometryEdges, VideoEdges, orientation_bin
-from .fit import BORDER, _lookup
+from .fit import BORDER
 
 __all__ = ["Alignment", "frame_alignment", "MIN_POINTS", "MIN_BEST_AGREEMENT"]
 
@@ -56,13 +56,27 @@ def _inside(uv, size):
     return (uv[:, 0] >= BORDER) & (uv[:, 0] <= W - BORDER) & (uv[:, 1] >= BORDER) & (uv[:, 1] <= H - BORDER)
 
 
+def _lookup_binned(dts: np.ndarray, b: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Bilinear look-up of the (B, H, W) distance transforms at continuous pixels uv (N, 2), point i in
+    transform b[i]."""
+    _, H, W = dts.shape
+    x = np.clip(uv[:, 0] - 0.5, 0, W - 1.000001)
+    y = np.clip(uv[:, 1] - 0.5, 0, H - 1.000001)
+    x0, y0 = x.astype(np.int64), y.astype(np.int64)
+    ax, ay = x - x0, y - y0
+    x1, y1 = np.minimum(x0 + 1, W - 1), np.minimum(y0 + 1, H - 1)
+    return ((dts[b, y0, x0] * (1 - ax) + dts[b, y0, x1] * ax) * (1 - ay)
+            + (dts[b, y1, x0] * (1 - ax) + dts[b, y1, x1] * ax) * ay)
+
+
 def frame_alignment(geometry: GeometryEdges, video: VideoEdges, K, *, tol: float = 1.5, tau: float = 10.0,
                     scale_range: tuple[float, float] = (0.67, 1.5), max_shift: float = 16.0,
                     max_points: int = 800) -> Alignment:
     """The :class:`Alignment` of ``geometry`` (normalised edge points) drawn with ``K`` (3, 3) on ``video``.
 
-    Search: focal scales log-spaced 1 % apart over ``scale_range`` (no shift), then shifts 2 px apart up to
-    ``max_shift`` pixels at that scale, then a joint grid of +-3 % / +-2 px around the best; each candidate
+    Search: focal scales log-spaced 2 % apart over ``scale_range`` (no shift), then shifts 4 px apart up to
+    ``max_shift`` pixels at that scale, then three joint grids around the best (+-2 steps of 1, 0.5,
+    0.25 % in scale, +-1 step of 2, 1, 0.5 px in each shift); each candidate
     costs the mean distance (truncated at ``tau`` px) of up to ``max_points`` of the points inside under ``K``
     to the video edges along them; a point the candidate moves out of the image costs ``tau / 2`` (about
     what an unmatched point costs: a zoom that merely drops the points it cannot explain gains nothing,
@@ -93,11 +107,7 @@ def frame_alignment(geometry: GeometryEdges, video: VideoEdges, K, *, tol: float
 
     def dist(q, b):
         """Distance to the nearest video edge running along each point's edge (bilinear), per point."""
-        out = np.empty(len(q))
-        for k in np.unique(b):
-            sel = b == k
-            out[sel] = _lookup(dts[k], q[sel], True)
-        return out
+        return _lookup_binned(dts, b, q)
 
     def cost(s, du, dv):
         """Mean truncated distance of the points; one moved out of the image costs tau."""
@@ -120,18 +130,18 @@ def frame_alignment(geometry: GeometryEdges, video: VideoEdges, K, *, tol: float
         hit = dist(q[ok], bins[ok]) <= tol
         return float((weight[ok] * hit).sum() / max(weight[ok].sum(), 1e-12))
 
-    scales = np.exp(np.arange(np.log(scale_range[0]), np.log(scale_range[1]) + 1e-9, 0.01))
+    scales = np.exp(np.arange(np.log(scale_range[0]), np.log(scale_range[1]) + 1e-9, 0.02))
     s = float(min(scales, key=lambda x: cost(x, 0.0, 0.0)))
-    shifts = np.arange(-max_shift, max_shift + 0.5, 2.0)
-    best = min(((cost(s, du, dv), du, dv) for du in shifts for dv in shifts), key=lambda t: t[0])
-    best = (best[0], s, best[1], best[2])
-    s0, du0, dv0 = best[1], best[2], best[3]
-    for ds in np.linspace(-0.03, 0.03, 7):
-        for du in np.linspace(-2, 2, 5):
-            for dv in np.linspace(-2, 2, 5):
-                cst = cost(s0 * np.exp(ds), du0 + du, dv0 + dv)
-                if cst < best[0]:
-                    best = (cst, s0 * np.exp(ds), du0 + du, dv0 + dv)
+    shifts = np.arange(-max_shift, max_shift + 0.5, 4.0)
+    best = min(((cost(s, du, dv), s, du, dv) for du in shifts for dv in shifts), key=lambda t: t[0])
+    for ds_step, d_step in ((0.01, 2.0), (0.005, 1.0), (0.0025, 0.5)):  # local grids, finer each time
+        _, s0, du0, dv0 = best
+        for ds in (-2 * ds_step, -ds_step, 0.0, ds_step, 2 * ds_step):
+            for du in (-d_step, 0.0, d_step):
+                for dv in (-d_step, 0.0, d_step):
+                    cst = cost(s0 * np.exp(ds), du0 + du, dv0 + dv)
+                    if cst < best[0]:
+                        best = (cst, s0 * np.exp(ds), du0 + du, dv0 + dv)
     _, s, du, dv = best
     at_k = agreement(pts)
     best_uv = _warp(pts, s, du, dv, c)

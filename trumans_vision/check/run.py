@@ -191,7 +191,8 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
         from .video import VideoScenes, score_video_alignment
 
         video_scenes = VideoScenes() if video_scenes is None else video_scenes
-        score_video_alignment(res, sample, img, K, w2c, posed, video_scenes, out_dir if pictures else None)
+        score_video_alignment(res, sample, img, K, w2c, body_depth if posed is not None else None, video_scenes,
+                              out_dir if pictures else None)
     feats = S.colour_features(img, human if human is not None else (body_mask if body_mask.any() else None))
 
     later = None

@@ -2,8 +2,9 @@
 
 For a follow-view frame of a rendered dataset (or a frame of the release itself) the sample names its
 source release (``sample["video_release"]``, set by :mod:`.sources`), so the scene and object meshes are at
-hand: the frame's scene, objects and posed body are rasterized with the sample's ``K`` and camera, their
-exact geometric edges drawn (:func:`trumans_vision.calibrate.edges.geometry_edges`, body masked) and
+hand: the frame's scene and objects are rasterized with the sample's ``K`` and camera (the posed body,
+which the checker renders anyway, hides what it covers), their exact geometric edges drawn
+(:func:`trumans_vision.calibrate.edges.geometry_edges`, body masked) and
 compared with the image's edges by :func:`trumans_vision.calibrate.align.frame_alignment`. A label set
 drawn with the wrong intrinsics shows up as a best focal scale or shift away from (1, 0, 0).
 """
@@ -36,10 +37,11 @@ class VideoScenes:
         return self._releases[root]
 
     def edges(self, root: str, segment: str, frame_id: int, world_to_cam: np.ndarray, K: np.ndarray,
-              size: tuple[int, int], body_vertices: np.ndarray | None, body_faces: np.ndarray | None):
+              size: tuple[int, int], body_depth: np.ndarray | None):
         """Geometric edges (:class:`~trumans_vision.calibrate.edges.GeometryEdges`) of release frame
-        ``frame_id`` of ``segment`` seen by ``world_to_cam`` (4, 4) / ``K`` (3, 3) at ``size`` (H, W), with the
-        body (camera-frame vertices (V, 3) m and faces) masked; None when the segment or frame is not in
+        ``frame_id`` of ``segment`` seen by ``world_to_cam`` (4, 4) / ``K`` (3, 3) at ``size`` (H, W): the
+        scene and objects rasterized (with a margin), pixels where ``body_depth`` (H, W) m (the checker's
+        render of the posed body, 0 = none) is nearer masked out; None when the segment or frame is not in
         the release."""
         import torch
 
@@ -57,14 +59,11 @@ class VideoScenes:
         if not len(hit):
             return None
         frame = seg.start + int(hit[0])
-        nb = 0 if body_vertices is None else len(body_vertices)
-        bf = np.zeros((0, 3), np.int64) if body_faces is None else np.asarray(body_faces, np.int64)
-        sc = load_segment_scene(rel, seg, np.array([frame]), bf, contact=False, cache=self._cache)
-        geo = sc.geometry(0, np.zeros((nb, 3), np.float32))
+        sc = load_segment_scene(rel, seg, np.array([frame]), np.zeros((0, 3), np.int64), contact=False,
+                                cache=self._cache)
+        geo = sc.geometry(0, np.zeros((0, 3), np.float32))
         T = np.asarray(world_to_cam, np.float64)
-        static = geo.vertices[:geo.body.start].astype(np.float64) @ T[:3, :3].T + T[:3, 3]
-        vc = np.concatenate([static, np.zeros((0, 3)) if body_vertices is None
-                             else np.asarray(body_vertices, np.float64)])
+        vc = geo.vertices.astype(np.float64) @ T[:3, :3].T + T[:3, 3]
         H, W = size
         mx, my = int(round(MARGIN * W)), int(round(MARGIN * H))
         Kr = np.asarray(K, np.float64).copy()
@@ -72,9 +71,16 @@ class VideoScenes:
         Kr[1, 2] += my
         fr = rasterize(torch.from_numpy(vc.astype(np.float32)), torch.from_numpy(geo.faces),
                        torch.from_numpy(Kr.astype(np.float32)), (H + 2 * my, W + 2 * mx))
-        body = np.zeros(len(geo.faces), bool)
-        body[len(geo.faces) - len(bf):] = True
-        return geometry_edges(fr.face_id.numpy(), vc, geo.faces, Kr, counts=~body, masked=body)
+        fid, depth = fr.face_id.numpy().copy(), fr.depth.numpy()
+        F = len(geo.faces)
+        faces = np.concatenate([geo.faces, np.zeros((1, 3), np.int64)])  # face F stands for the body
+        if body_depth is not None:
+            bd = np.zeros(fid.shape, np.float32)
+            bd[my:my + H, mx:mx + W] = body_depth
+            fid[(bd > 0) & ((depth == 0) | (bd < depth))] = F
+        body = np.zeros(F + 1, bool)
+        body[F] = True
+        return geometry_edges(fid, vc, faces, Kr, counts=~body, masked=body)
 
 
 def alignment_overlay(image: np.ndarray, video_edges: np.ndarray, al) -> np.ndarray:
@@ -91,18 +97,17 @@ def alignment_overlay(image: np.ndarray, video_edges: np.ndarray, al) -> np.ndar
 
 
 def score_video_alignment(res, sample: dict, image: np.ndarray, K: np.ndarray, world_to_cam: np.ndarray,
-                          posed, scenes: VideoScenes, out_dir: Path | None) -> None:
+                          body_depth: np.ndarray | None, scenes: VideoScenes, out_dir: Path | None) -> None:
     """Fill ``res`` (a FrameResult) with ``video_alignment`` (score, raw = best focal scale), a note with the
     agreements and the best shift, and (with ``out_dir``) the overlay picture. ``image`` (3, H, W) uint8 and
-    ``K`` as checked; ``posed``: the posed body (camera frame) or None."""
+    ``K`` as checked; ``body_depth`` (H, W) m: the posed body rendered with K (0 = none), or None."""
     from trumans_vision.calibrate.align import frame_alignment
     from trumans_vision.calibrate.edges import video_edges
 
     meta = sample.get("meta", {}) or {}
     h, w = image.shape[-2:]
     geo = scenes.edges(str(sample["video_release"]), str(meta.get("sequence", "")), int(meta.get("frame", -1)),
-                       world_to_cam, K, (h, w), None if posed is None else posed.vertices,
-                       None if posed is None else posed.faces)
+                       world_to_cam, K, (h, w), body_depth)
     if geo is None:
         res.notes.append(f"video_alignment: frame not found in the source release {sample['video_release']}")
         res.scores["video_alignment"] = None
