@@ -10,15 +10,12 @@ import pytest
 FRAMES = 30  # per segment (the generator's minimum): two videos of 30 frames each
 
 
-def _release(tmp_path_factory, name: str, fov: float, shift=(0.0, 0.0)):
+def _release(tmp_path_factory, name: str, fov: float):
     from trumans_vision.cameras import intrinsics_from_fov
     from trumans_vision.synthetic import synth_release
 
-    K = intrinsics_from_fov(fov, 648, 484)
-    K[0, 2] += shift[0]
-    K[1, 2] += shift[1]
-    return synth_release(tmp_path_factory.mktemp(name) / "Data_release", frames=FRAMES, seed=0, video_K=K,
-                         video_distractors=True)
+    return synth_release(tmp_path_factory.mktemp(name) / "Data_release", frames=FRAMES, seed=0,
+                         video_K=intrinsics_from_fov(fov, 648, 484), video_distractors=True)
 
 
 @pytest.fixture(scope="session")
@@ -29,8 +26,19 @@ def video62(tmp_path_factory):
 
 @pytest.fixture(scope="session")
 def video70pp(tmp_path_factory):
-    """Videos at a 70-degree FOV with the principal point 14 px right of and 11 px above the centre."""
-    return _release(tmp_path_factory, "video70pp", 70.0, (14.0, -11.0))
+    """Videos at a 70-degree FOV with the principal point 14 px right of and 11 px above the centre,
+    written by ``trumans-vision synth`` (its video options)."""
+    from types import SimpleNamespace
+
+    from trumans_vision.cameras import intrinsics_from_fov
+    from trumans_vision.cli import main
+
+    root = tmp_path_factory.mktemp("video70pp") / "Data_release"
+    assert main(["synth", str(root), "--frames", str(FRAMES), "--video-fov", "70", "--video-principal", "338,231",
+                 "--video-distractors"]) == 0
+    K = intrinsics_from_fov(70.0, 648, 484)
+    K[0, 2], K[1, 2] = 338.0, 231.0
+    return SimpleNamespace(root=root, video_K=K)
 
 
 @pytest.fixture(scope="session")

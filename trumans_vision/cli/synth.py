@@ -11,15 +11,41 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=int, default=0, help="random seed (default 0); same seed, same files")
     parser.add_argument("--no-video", action="store_true", help="skip the video_render/*.pkl.mp4 files")
     parser.add_argument("--force", action="store_true", help="overwrite a release already in OUT")
+    parser.add_argument("--video-fov", type=float, default=None, metavar="DEG",
+                        help="horizontal FOV of the video camera (default: the 76-degree guess); to try calibrate")
+    parser.add_argument("--video-principal", default=None, metavar="CX,CY",
+                        help="principal point of the video camera in pixels (default: the image centre)")
+    parser.add_argument("--video-distractors", action="store_true",
+                        help="paint a checker floor and wall posters into the videos only (texture edges no mesh has)")
     parser.add_argument("--textures", default=None, metavar="DIR",
                         help="also write textured glTF twins of the meshes into DIR (for render --scene-textures)")
+
+
+def _video_K(args: argparse.Namespace):
+    """The video camera's K from --video-fov / --video-principal (None: the release's default)."""
+    from trumans_vision._checks import UsageError
+    from trumans_vision.cameras import DEFAULT_FOV_X_DEG, intrinsics_from_fov
+
+    if args.video_fov is None and args.video_principal is None:
+        return None
+    K = intrinsics_from_fov(DEFAULT_FOV_X_DEG if args.video_fov is None else args.video_fov, 648, 484)
+    if args.video_principal is not None:
+        try:
+            K[0, 2], K[1, 2] = (float(x) for x in str(args.video_principal).split(","))
+        except ValueError:
+            raise UsageError(f"--video-principal: expected CX,CY in pixels, got {args.video_principal!r}") from None
+        if not (0 < K[0, 2] < 648 and 0 < K[1, 2] < 484):
+            raise UsageError(f"--video-principal: expected a point inside the 648x484 image, got "
+                             f"{args.video_principal}")
+    return K
 
 
 def run(args: argparse.Namespace) -> int:
     from trumans_vision.synthetic import synth_release
 
     info = synth_release(args.out, frames=args.frames, seed=args.seed, video=not args.no_video,
-                         overwrite=args.force, progress=True)
+                         overwrite=args.force, progress=True, video_K=_video_K(args),
+                         video_distractors=args.video_distractors)
     t = info.timings
     n = sum(s["stop"] - s["start"] for s in info.segments)
     print(f"synthetic release: {info.root}  ({n} frames, {len(info.segments)} segments, "
