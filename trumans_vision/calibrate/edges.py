@@ -88,70 +88,97 @@ def _cross2(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
 
 
-def geometry_edges(face_id: np.ndarray, vertices_cam: np.ndarray, faces: np.ndarray, K: np.ndarray, *,
-                   counts: np.ndarray, masked: np.ndarray | None = None, mask_margin: float = 0.05,
+# columns of the per-face table each edge pixel takes (through renderers.interpolate, the one gather)
+_ID, _N, _D, _PROJ, _FRONT, _COUNTS = 0, slice(1, 4), 4, slice(5, 11), 11, 12
+_COLUMNS = 13
+
+
+def _face_table(vertices_cam: np.ndarray, faces: np.ndarray, counts: np.ndarray) -> np.ndarray:
+    """(F, 13) float64 per face: its id + 1, unit normal (3), plane offset d (n . X = d), projected corners
+    (x0, y0, x1, y1, x2, y2) normalised, all corners in front (0/1), counts (0/1)."""
+    v = np.asarray(vertices_cam, np.float64)
+    tri = v[np.asarray(faces, np.int64)]                                # (F, 3, 3)
+    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
+    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
+    front = (tri[:, :, 2] > 1e-6).all(1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        proj = np.where(front[:, None, None], tri[:, :, :2] / tri[:, :, 2:3], 0.0)
+    t = np.zeros((len(tri), _COLUMNS))
+    t[:, _ID] = np.arange(1, len(tri) + 1)
+    t[:, _N] = n
+    t[:, _D] = (n * tri[:, 0]).sum(1)
+    t[:, _PROJ] = proj.reshape(-1, 6)
+    t[:, _FRONT] = front
+    t[:, _COUNTS] = np.asarray(counts, bool)
+    return t
+
+
+def geometry_edges(fragments, vertices_cam: np.ndarray, faces: np.ndarray, K: np.ndarray, *,
+                   counts: np.ndarray, masked_pixels: np.ndarray | None = None, mask_margin: float = 0.05,
                    crease_deg: float = 30.0) -> GeometryEdges:
     """Exact edge points (see the module docstring) of one rasterized frame.
 
     Args:
-        face_id: (H, W) int face per pixel, -1 = none, as rasterized with ``K`` (3, 3).
-        vertices_cam: (V, 3) camera-frame vertices (m) the frame was rasterized from; faces (F, 3) int.
+        fragments: the :class:`~trumans_vision.renderers.Fragments` of ``vertices_cam`` (V, 3) camera-frame
+            m / ``faces`` (F, 3) rasterized (unbatched) with ``K`` (3, 3).
         counts: (F,) bool, the faces whose edges count (scene and objects).
-        masked: (F,) bool, faces whose pixels, dilated by ``mask_margin`` (normalised units, i.e. times fx
-            pixels), remove every edge near them (the body); None: nothing masked.
+        masked_pixels: (H, W) bool pixels (the body's) that, dilated by ``mask_margin`` (normalised units,
+            i.e. times fx pixels), remove every edge near them; None: nothing masked.
         crease_deg: smallest angle between two face planes that makes a crease.
     """
-    fid = np.asarray(face_id, np.int64)
-    H, W = fid.shape
+    import torch
+
+    from trumans_vision.renderers import interpolate
+
     K = np.asarray(K, np.float64)
-    v = np.asarray(vertices_cam, np.float64)
-    f = np.asarray(faces, np.int64)
-    counts = np.asarray(counts, bool)
+    table = torch.from_numpy(_face_table(vertices_cam, faces, counts))
+    ids = interpolate(table[:, :1], None, fragments, per="face")[..., 0].numpy()    # face + 1, 0 = none
+    H, W = ids.shape
     keep = np.ones((H, W), bool)
-    if masked is not None:
-        m = np.zeros((H, W), bool)
-        hit = fid >= 0
-        m[hit] = np.asarray(masked, bool)[fid[hit]]
-        keep = ~_dilate(m, int(np.ceil(mask_margin * K[0, 0])))
-    cnt_face = np.concatenate([counts, [True]])                          # index -1: no face, allowed
+    if masked_pixels is not None:
+        keep = ~_dilate(np.asarray(masked_pixels, bool), int(np.ceil(mask_margin * K[0, 0])))
+    allowed = keep & ((ids == 0) | (interpolate(table[:, _COUNTS:], None, fragments, per="face")[..., 0].numpy() > 0))
     pa, pb = [], []
     for di, dj in ((0, 1), (1, 0)):                                     # right and lower neighbours
-        a, b = fid[:H - di, :W - dj], fid[di:, dj:]
-        ok = (a != b) & keep[:H - di, :W - dj] & keep[di:, dj:] & cnt_face[a] & cnt_face[b]
+        ok = (ids[:H - di, :W - dj] != ids[di:, dj:]) & allowed[:H - di, :W - dj] & allowed[di:, dj:]
         ii, jj = np.nonzero(ok)
         pa.append(np.stack([ii, jj], 1))
         pb.append(np.stack([ii + di, jj + dj], 1))
     pa, pb = np.concatenate(pa), np.concatenate(pb)
     if not len(pa):
         return GeometryEdges.empty()
-    fa, fb = fid[pa[:, 0], pa[:, 1]], fid[pb[:, 0], pb[:, 1]]
+    ta = interpolate(table, None, fragments, per="face", pixels=torch.from_numpy(pa[:, 0] * W + pa[:, 1])).numpy()
+    tb = interpolate(table, None, fragments, per="face", pixels=torch.from_numpy(pb[:, 0] * W + pb[:, 1])).numpy()
+    return _pair_edges(pa, pb, ta, tb, K, crease_deg)
+
+
+def _pair_edges(pa: np.ndarray, pb: np.ndarray, ta: np.ndarray, tb: np.ndarray, K: np.ndarray,
+                crease_deg: float) -> GeometryEdges:
+    """Edge points between neighbouring pixels ``pa`` / ``pb`` (N, 2) (row, col) that see different faces,
+    from the face data ``ta`` / ``tb`` (N, 13) of each pixel (a zero row: no face)."""
 
     def norm_xy(p):  # pixel index (row, col) -> normalised (x, y) of its centre
         return np.stack([(p[:, 1] + 0.5 - K[0, 2]) / K[0, 0], (p[:, 0] + 0.5 - K[1, 2]) / K[1, 1]], 1)
 
     P, Q = norm_xy(pa), norm_xy(pb)
-    tri = v[f]                                                         # (F, 3, 3)
-    n = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
-    n /= np.maximum(np.linalg.norm(n, axis=1, keepdims=True), 1e-300)
-    d = (n * tri[:, 0]).sum(1)
-    front = (tri[:, :, 2] > 1e-6).all(1)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        proj = tri[:, :, :2] / tri[:, :, 2:3]                          # (F, 3, 2) normalised corners
+    ha, hb = ta[:, _ID] > 0, tb[:, _ID] > 0
+    na, nb, da, db = ta[:, _N], tb[:, _N], ta[:, _D], tb[:, _D]
+    ca, cb = ta[:, _PROJ].reshape(-1, 3, 2), tb[:, _PROJ].reshape(-1, 3, 2)
+    fa, fb = ta[:, _FRONT] > 0, tb[:, _FRONT] > 0
     Ph = np.concatenate([P, np.ones((len(P), 1))], 1)
     Qh = np.concatenate([Q, np.ones((len(Q), 1))], 1)
     M = 0.5 * (Ph + Qh)
 
-    def plane_depth(face, ray):  # z of face's plane along ray (x, y, 1); inf when parallel
+    def plane_depth(n, d, ray):  # z of the plane n . X = d along ray (x, y, 1); inf when parallel
         with np.errstate(divide="ignore", invalid="ignore"):
-            return d[face] / (n[face] * ray).sum(1)
+            return d / (n * ray).sum(1)
 
-    def edge_crossing(face):
-        """Where the projected triangle ``face`` has an edge crossing segment P->Q: (point (N, 2), normal
-        (N, 2), count of crossing edges (N,))."""
-        pt = np.zeros((len(face), 2))
-        nr = np.zeros((len(face), 2))
-        cnt = np.zeros(len(face), np.int64)
-        c = proj[face]                                                 # (N, 3, 2)
+    def edge_crossing(c):
+        """Where the projected triangle ``c`` (N, 3, 2) has an edge crossing segment P->Q: (point (N, 2),
+        normal (N, 2), count of crossing edges (N,))."""
+        pt = np.zeros((len(c), 2))
+        nr = np.zeros((len(c), 2))
+        cnt = np.zeros(len(c), np.int64)
         seg = Q - P
         for i, j in ((0, 1), (1, 2), (2, 0)):
             e0, e = c[:, i], c[:, j] - c[:, i]
@@ -168,38 +195,36 @@ def geometry_edges(face_id: np.ndarray, vertices_cam: np.ndarray, faces: np.ndar
         return pt, nr, cnt
 
     out_p, out_n, out_k = [], [], []
-    both = (fa >= 0) & (fb >= 0)
-    fa0, fb0 = np.maximum(fa, 0), np.maximum(fb, 0)
-    cos = np.abs((n[fa0] * n[fb0]).sum(1))
-    za, zb = plane_depth(fa0, M), plane_depth(fb0, M)
+    both = ha & hb
+    cos = np.abs((na * nb).sum(1))
+    za, zb = plane_depth(na, da, M), plane_depth(nb, db, M)
     same = both & (cos > np.cos(np.radians(1.0))) & (np.abs(za - zb) <= 1e-4 * np.minimum(np.abs(za), np.abs(zb)))
     # creases: the planes' intersection line crosses P->Q at an angle above crease_deg
     cr = both & ~same & (cos < np.cos(np.radians(crease_deg)))
-    mline = d[fb0, None] * n[fa0] - d[fa0, None] * n[fb0]              # (N, 3): image line m . (x, y, 1) = 0
+    mline = db[:, None] * na - da[:, None] * nb                        # (N, 3): image line m . (x, y, 1) = 0
     sp, sq = (mline * Ph).sum(1), (mline * Qh).sum(1)
     cr &= (sp * sq <= 0) & (np.abs(sp - sq) > 0)
     with np.errstate(divide="ignore", invalid="ignore"):
         s = sp / (sp - sq)
-    X = P + np.clip(s, 0, 1)[:, None] * (Q - P)
-    crease = cr.copy()
+    X = P + np.clip(np.nan_to_num(s), 0, 1)[:, None] * (Q - P)
+    crease = cr & fa & fb
     if crease.any():  # the crossing lies on both (projected) triangles, within a hundredth of a pixel's size
         tol = 0.02 / K[0, 0]
-        for face in (fa0, fb0):
-            crease &= _inside(proj[face], X, tol) & front[face]
+        crease &= _inside(ca, X, tol) & _inside(cb, X, tol)
     gn = np.linalg.norm(mline[:, :2], axis=1, keepdims=True)
     out_p.append(X[crease])
     out_n.append(mline[crease, :2] / np.maximum(gn[crease], 1e-300))
     out_k.append(np.full(int(crease.sum()), CREASE, np.int8))
     # occlusions: exactly one of the two faces ends between the centres, nearer than the other
     occ = ~same & ~cr
-    pa_, na_, ca = edge_crossing(fa0)
-    pb_, nb_, cb = edge_crossing(fb0)
-    a_ends = occ & (fa >= 0) & (ca >= 1) & front[fa0]
-    b_ends = occ & (fb >= 0) & (cb >= 1) & front[fb0]
+    pa_, na_, cnt_a = edge_crossing(ca)
+    pb_, nb_, cnt_b = edge_crossing(cb)
+    a_ends = occ & ha & (cnt_a >= 1) & fa
+    b_ends = occ & hb & (cnt_b >= 1) & fb
     ray_a = np.concatenate([pa_, np.ones((len(pa_), 1))], 1)
     ray_b = np.concatenate([pb_, np.ones((len(pb_), 1))], 1)
-    a_ends &= (fb < 0) | (plane_depth(fa0, ray_a) < plane_depth(fb0, ray_a) * (1 - 1e-3))
-    b_ends &= (fa < 0) | (plane_depth(fb0, ray_b) < plane_depth(fa0, ray_b) * (1 - 1e-3))
+    a_ends &= ~hb | (plane_depth(na, da, ray_a) < plane_depth(nb, db, ray_a) * (1 - 1e-3))
+    b_ends &= ~ha | (plane_depth(nb, db, ray_b) < plane_depth(na, da, ray_b) * (1 - 1e-3))
     one_a, one_b = a_ends & ~b_ends, b_ends & ~a_ends
     for sel, pt, nr in ((one_a, pa_, na_), (one_b, pb_, nb_)):
         out_p.append(pt[sel])

@@ -122,7 +122,7 @@ def segment_frames(release, seg, frames: np.ndarray, K_render: np.ndarray, rende
     import torch
 
     from trumans_vision.cameras import follow_cameras
-    from trumans_vision.renderers import rasterize
+    from trumans_vision.renderers import interpolate, rasterize
     from trumans_vision.renderers.scene import HUMAN_ID, load_segment_scene
 
     frames = np.asarray(frames, np.int64)
@@ -142,7 +142,8 @@ def segment_frames(release, seg, frames: np.ndarray, K_render: np.ndarray, rende
             vc = geo.vertices.astype(np.float64) @ T[:3, :3].T + T[:3, 3]
             frags = rasterize(torch.from_numpy(vc.astype(np.float32)), torch.from_numpy(geo.faces), Kr, render_size)
             body = geo.face_instance == HUMAN_ID
-            g = geometry_edges(frags.face_id.numpy(), vc, geo.faces, K_render, counts=~body, masked=body,
+            body_px = interpolate(torch.from_numpy(body[:, None]), None, frags, per="face")[..., 0].numpy()
+            g = geometry_edges(frags, vc, geo.faces, K_render, counts=~body, masked_pixels=body_px,
                                mask_margin=body_margin, crease_deg=crease_deg)
             rgb = vid.read(int(fids[k]))
             ve = video_edges(rgb, low=canny[0], high=canny[1])

@@ -71,16 +71,13 @@ class VideoScenes:
         Kr[1, 2] += my
         fr = rasterize(torch.from_numpy(vc.astype(np.float32)), torch.from_numpy(geo.faces),
                        torch.from_numpy(Kr.astype(np.float32)), (H + 2 * my, W + 2 * mx))
-        fid, depth = fr.face_id.numpy().copy(), fr.depth.numpy()
-        F = len(geo.faces)
-        faces = np.concatenate([geo.faces, np.zeros((1, 3), np.int64)])  # face F stands for the body
-        if body_depth is not None:
-            bd = np.zeros(fid.shape, np.float32)
+        hidden = None
+        if body_depth is not None:  # where the posed body is nearer than the scene: masked, with a margin
+            bd = np.zeros(tuple(fr.depth.shape), np.float32)
             bd[my:my + H, mx:mx + W] = body_depth
-            fid[(bd > 0) & ((depth == 0) | (bd < depth))] = F
-        body = np.zeros(F + 1, bool)
-        body[F] = True
-        return geometry_edges(fid, vc, faces, Kr, counts=~body, masked=body)
+            depth = fr.depth.numpy()
+            hidden = (bd > 0) & ((depth == 0) | (bd < depth))
+        return geometry_edges(fr, vc, geo.faces, Kr, counts=np.ones(len(geo.faces), bool), masked_pixels=hidden)
 
 
 def alignment_overlay(image: np.ndarray, video_edges: np.ndarray, al) -> np.ndarray:

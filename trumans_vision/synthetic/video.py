@@ -45,7 +45,7 @@ def render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static_
     K64 = np.asarray(K_VIDEO if K is None else K, np.float64)
     K = torch.as_tensor(K64, dtype=torch.float32)
     if distractors is not None:
-        kinds = np.concatenate([np.asarray(static_kinds, np.int64), np.zeros(nb + 1, np.int64)])  # body, none
+        kinds = torch.from_numpy(np.concatenate([np.asarray(static_kinds, np.int64), np.zeros(nb, np.int64)])[:, None])
         ray = _pixel_rays(K64, H, W)
     sv = torch.as_tensor(static_v, dtype=torch.float64)
     bg = torch.tensor([0.1, 0.1, 0.12])
@@ -68,8 +68,9 @@ def render_video(path: Path, static_v: np.ndarray, static_f: np.ndarray, static_
                 fc = colors * shade[:, None]
                 img = torch.where(fr.mask[..., None], interpolate(fc, None, fr, per="face"), bg)
                 if distractors is not None:
-                    img = torch.from_numpy(_paint(img.numpy(), distractors, fr.depth.numpy(), ray,
-                                                  kinds[fr.face_id.numpy()], world_to_cam[t]))
+                    kind = interpolate(kinds, None, fr, per="face")[..., 0].numpy()      # OTHER where no face
+                    img = torch.from_numpy(_paint(img.numpy(), distractors, fr.depth.numpy(), ray, kind,
+                                                  world_to_cam[t]))
                 rgb = (img.clamp(0, 1) * 255 + 0.5).to(torch.uint8).numpy()
                 writer.write(np.ascontiguousarray(rgb[..., ::-1]))
                 if bar is not None:
