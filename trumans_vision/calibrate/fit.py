@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-__all__ = ["FitFrames", "FitStats", "map_points", "dt_costs", "coarse_search", "icp", "fit_stats"]
+__all__ = ["FitFrames", "FitStats", "map_points", "coarse_search", "icp", "fit_stats"]
 
 MIN_INSIDE = 20
 """A frame whose mapped points fall inside the image fewer times than this costs ``tau`` (no evidence)."""
@@ -92,7 +92,8 @@ class FitFrames:
 @dataclass
 class FitStats:
     """How well theta explains the edges: per frame the inlier count, the points inside the image and the
-    RMS point-to-line residual (px) of the inliers; over all frames the same."""
+    RMS point-to-line residual (px) of the inliers; over all frames the same; ``normal_matrix`` the least
+    squares' J^T J at theta (its conditioning says whether the edges pin every parameter down)."""
 
     inliers: np.ndarray
     inside: np.ndarray
@@ -132,26 +133,6 @@ def _lookup(dt: np.ndarray, uv: np.ndarray, bilinear: bool) -> np.ndarray:
     return ((dt[y0, x0] * (1 - ax) + dt[y0, x1] * ax) * (1 - ay) + (dt[y1, x0] * (1 - ax) + dt[y1, x1] * ax) * ay)
 
 
-def dt_costs(data: FitFrames, theta, tau: float, *, bilinear: bool = True,
-             points=None) -> tuple[np.ndarray, np.ndarray]:
-    """Per frame: mean truncated distance (px) of the mapped inside points, and their count.
-
-    Frames with fewer than :data:`MIN_INSIDE` inside points cost ``tau``. ``points``: a sorted index array
-    selecting a subset of the points (default all).
-    """
-    idx = np.arange(len(data.points)) if points is None else np.asarray(points)
-    uv = map_points(data.points[idx], theta)
-    ins = _inside(uv, data.size)
-    cost = np.full(data.num_frames, float(tau))
-    count = np.zeros(data.num_frames, np.int64)
-    for i, sl in enumerate(data.slices(idx)):
-        q = uv[sl][ins[sl]]
-        count[i] = len(q)
-        if len(q) >= MIN_INSIDE:
-            cost[i] = np.minimum(_lookup(data.dts[i], q, bilinear), tau).mean()
-    return cost, count
-
-
 def _subsample(data: FitFrames, per_frame: int) -> np.ndarray:
     out = []
     for i in range(data.num_frames):
@@ -182,7 +163,8 @@ def _grid_costs(data: FitFrames, idx: np.ndarray, fs: np.ndarray, cx: float, cy:
 def coarse_search(data: FitFrames, focal_range: tuple[float, float], pp_frac: float, *, tau: float = 20.0,
                   per_frame: int = 400, focal_step: float = 0.02, pp_steps: int = 11) -> np.ndarray:
     """The best grid candidate theta (4,) (square pixels) by the mean over frames of the per-frame
-    truncated distance (see :func:`dt_costs`, nearest-pixel look-ups), ``per_frame`` points of each frame,
+    truncated distance (nearest-pixel look-ups; a frame with fewer than :data:`MIN_INSIDE` points inside costs
+    ``tau``), ``per_frame`` points of each frame,
     over log-spaced focal lengths ``focal_step`` apart and a ``pp_steps`` x ``pp_steps`` grid of principal
     points within ``pp_frac`` of the image size from the centre. (A finer grid does not help: near the
     optimum the cost is a narrow valley along which focal length and principal point trade; :func:`icp`

@@ -41,6 +41,9 @@ MIN_FRAME_INLIERS = 100
 """A frame gets its own estimate (for the spread) with at least this many matched edge points."""
 MIN_INLIER_FRACTION = 0.3
 """Below this fraction of inside geometric edge points matching a video edge the fit is refused."""
+MAX_CONDITION = 1e4
+"""A frame's own estimate needs a least-squares normal matrix better conditioned than this (edges in one
+direction only cannot fix the focal length and the principal point together)."""
 RENDER_DENSITY = 300.0
 """Pixels per normalised unit of the wide rasterization (its focal length)."""
 
@@ -163,19 +166,33 @@ def calibrate_release(root: str | Path, *, segments=None, frames_per_segment: in
         raise DataError(f"{rel.root}: the videos do not match the scene meshes: {100 * stats.inlier_fraction:.0f} % "
                         f"of the geometric edges found a video edge after the fit (need "
                         f"{100 * MIN_INLIER_FRACTION:.0f} %); residual {stats.residual_px:.2f} px")
+    per_frame, spread, per_scene = _confidence(rel, data, theta, usable, frames, fixed_aspect, int(min_frames))
+    K = np.array([[theta[0], 0.0, theta[2]], [0.0, theta[1], theta[3]], [0.0, 0.0, 1.0]])
+    return Calibration(K, size, bool(fixed_aspect), len(frames), spread["frames"], stats.residual_px,
+                       stats.median_abs_px, stats.inlier_fraction, spread, per_scene, per_frame,
+                       str(rel.root.resolve()), time.perf_counter() - t0,
+                       {"fov_deg": [search.fov_min, search.fov_max], "principal_point_frac": search.pp_frac,
+                        "frames_per_segment": int(frames_per_segment),
+                        "segments": [s.name for s in segs]})
+
+
+def _confidence(rel, data, theta, usable: list, frames: list, fixed_aspect: bool, min_frames: int):
+    """Per-frame estimates (the refinement of one frame from the joint ``theta``; a frame needs
+    :data:`MIN_FRAME_INLIERS` matched points and edges that pin every parameter down), their robust spread
+    and per-scene estimates -> (per_frame rows, spread dict, per_scene dict)."""
     per_frame, est = [], []
     for i, f in enumerate(usable):
         th, st = F.icp(data, theta, radii=(1.5,), fixed_aspect=fixed_aspect, frames=[i])
         row = {"segment": f.segment, "scene": f.scene, "frame": f.frame, "frame_id": f.frame_id,
                "edge_length": round(f.edge_length, 3), "inliers": int(st.inliers[i])}
-        if st.inliers[i] >= MIN_FRAME_INLIERS:
+        if st.inliers[i] >= MIN_FRAME_INLIERS and np.linalg.cond(st.normal_matrix) < MAX_CONDITION:
             row.update(_theta_dict(th), residual_px=float(st.rms[i]))
             est.append(th)
         per_frame.append(row)
     per_frame += [{"segment": f.segment, "scene": f.scene, "frame": f.frame, "frame_id": f.frame_id,
                    "edge_length": round(f.edge_length, 3), "inliers": 0, "unusable": True}
                   for f in frames if f.edge_length < MIN_EDGE_LENGTH]
-    if len(est) < int(min_frames):
+    if len(est) < min_frames:
         raise DataError(f"{rel.root}: only {len(est)} frames match enough video edges for their own estimate "
                         f"(need {min_frames}); the calibration cannot be trusted")
     est = np.array(est)
@@ -188,13 +205,7 @@ def calibrate_release(root: str | Path, *, segments=None, frames_per_segment: in
         th, st = F.icp(data, theta, radii=(2.5, 1.5), fixed_aspect=fixed_aspect, frames=idx)
         per_scene[scene] = {**_theta_dict(th), "frames": len(idx), "residual_px": st.residual_px,
                             "inlier_fraction": st.inlier_fraction}
-    K = np.array([[theta[0], 0.0, theta[2]], [0.0, theta[1], theta[3]], [0.0, 0.0, 1.0]])
-    return Calibration(K, size, bool(fixed_aspect), len(frames), len(est), stats.residual_px, stats.median_abs_px,
-                       stats.inlier_fraction, spread, per_scene, per_frame, str(rel.root.resolve()),
-                       time.perf_counter() - t0,
-                       {"fov_deg": [search.fov_min, search.fov_max], "principal_point_frac": search.pp_frac,
-                        "frames_per_segment": int(frames_per_segment),
-                        "segments": [s.name for s in segs]})
+    return per_frame, spread, per_scene
 
 
 def _sample(rel, plans, search: SearchBox, progress: bool):
