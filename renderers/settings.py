@@ -86,7 +86,12 @@ class RenderSettings:
         device: where body posing, rasterization, shading and contact run (``"cpu"``, ``"cuda"``, ...);
             stored as a ``torch.device``.
         writers: writer threads for encoding + fsync (0: write inline).
-        body_chunk: frames posed per body-model call, >= 1.
+        body_chunk: frames posed per body-model call, >= 1 (also the chunk the SMPL fit works on).
+        smpl_fit: also fit SMPL (pose, betas, transl) to every rendered frame's SMPL-X mesh
+            (:mod:`trumans_vision.body.fit`) and, with ``contact``, compute SMPL contact from the fitted mesh
+            (same rule and threshold); stored as ``smpl.*`` rows of the segment arrays. Needs the SMPL file
+            of the same gender beside the SMPL-X one (``<dir>/smpl/`` next to ``<dir>/smplx/``); recorded in
+            the manifest (``smpl_fit``: SMPL model, correspondence, fit settings).
         intrinsics: the follow (video) view's intrinsics: an intrinsics file (``trumans-vision calibrate``'s
             JSON, ``{"K": 3x3}``, fx/fy/cx/cy or a bare 3x3 list; :mod:`trumans_vision.intrinsics`) or a 3x3
             K; stored as the path string or a tuple of rows. None (default): the 76-degree guess. Recorded
@@ -111,6 +116,7 @@ class RenderSettings:
     device: str | torch.device = "cpu"
     writers: int = 2
     body_chunk: int = 16
+    smpl_fit: bool = False
     intrinsics: str | Path | Sequence | None = None
 
     def __post_init__(self):
@@ -156,6 +162,7 @@ class RenderSettings:
             raise UsageError(f"writers: expected a count >= 0, got {self.writers}")
         if _count("body_chunk", self.body_chunk) < 1:
             raise UsageError(f"body_chunk: expected a positive frame count, got {self.body_chunk}")
+        put("smpl_fit", bool(self.smpl_fit))
         put("writers", int(self.writers))
         put("body_chunk", int(self.body_chunk))
         if self.intrinsics is not None:

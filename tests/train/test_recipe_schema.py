@@ -40,7 +40,7 @@ def test_unknown_key_is_one_line_naming_the_nearest_and_nothing_starts(tmp_path,
     ("train.log_every=0", "recipe train.log_every: expected an integer > 0, got 0"),
     ("image_size=[64,0]", "recipe image_size: expected a size > 0 or [H, W], got [64, 0]"),
     ("loss.contact=-1", "recipe loss.contact: expected a number >= 0, got -1"),
-    ("eval.geodesic=straight", "recipe eval.geodesic: expected one of edges, exact, matrix; got 'straight'"),
+    ("eval.geodesic=straight", "recipe eval.geodesic: expected one of auto, edges, exact, matrix; got 'straight'"),
     ("ratios=damon:1.5,trumans:1", "recipe ratios: weight of 'damon' must be a positive integer, got 1.5"),
     ("ratios=damon:0,trumans:1", "weight of 'damon' must be > 0"),
 ])

@@ -1,6 +1,7 @@
 """Samples for the checker from each dataset on disk (used by ``trumans-vision check``).
 
-``trumans`` (rendered frames), ``3dpw``, ``rich`` and ``damon`` come from their loaders;
+``trumans`` (rendered frames; with the SMPL fit each sample also carries ``smpl_fit_mm``, its fit
+residual), ``3dpw``, ``rich`` and ``damon`` come from their loaders;
 ``trumans-release`` builds samples from the public release itself: the video frame, the in-camera
 pickle's body, the recovered video camera, the users' guessed intrinsics, and (for the
 in-camera-vs-world score) the world body from the frame arrays plus the ``bad_frames`` flag.
@@ -87,9 +88,11 @@ def _read_each(ds, idx: list[int], dataset: str, video_release: str | None = Non
     """``ds[i]`` for each ``i``; a frame whose file is damaged or missing (DataError, FileNotFoundError:
     the verified reads of :mod:`trumans_vision.io`) becomes a :func:`damaged_sample` and the check goes on.
     With ``video_release`` follow-view samples carry it (checked against their video)."""
+    fitted = dataset == "trumans" and getattr(ds, "smpl_fitted", False)  # the SMPL fit's residual is scored
     for i in idx:
         try:
-            yield _with_video(ds[i], video_release)
+            sample = dict(ds[i], smpl_fit_mm=ds.smpl_fit_residual(i)) if fitted else ds[i]
+            yield _with_video(sample, video_release)
         except (DataError, FileNotFoundError) as e:
             index = getattr(ds, "_index", None)  # TrumansFrames: segment, view and frame id of sample i
             seq, frame, view = ("", i, "")
