@@ -5,6 +5,9 @@ residual), ``3dpw``, ``rich`` and ``damon`` come from their loaders;
 ``trumans-release`` builds samples from the public release itself: the video frame, the in-camera
 pickle's body, the recovered video camera, the users' guessed intrinsics, and (for the
 in-camera-vs-world score) the world body from the frame arrays plus the ``bad_frames`` flag.
+Follow-view frames of a rendered dataset whose source release (named in its manifest) is on disk, and
+every frame of ``trumans-release``, carry ``video_release`` (the release folder) for the
+``video_alignment`` score.
 """
 
 from __future__ import annotations
@@ -69,7 +72,9 @@ def open_samples(dataset: str, root: str | Path, *, split: str | None = None, ev
         kwargs["model_path"] = model_path
     ds = cls(root, **kwargs)
     idx = _indices(len(ds), every, limit)
-    return _read_each(ds, idx, dataset), len(idx)
+    src = man.get("source_release") if dataset == "trumans" else None
+    video = src if src and Path(src).is_dir() else None  # follow frames show the release's video
+    return _read_each(ds, idx, dataset, video), len(idx)
 
 
 def damaged_sample(dataset: str, sequence: str, frame: int, view: str, reason: str) -> dict:
@@ -79,19 +84,27 @@ def damaged_sample(dataset: str, sequence: str, frame: int, view: str, reason: s
             "damaged": reason}
 
 
-def _read_each(ds, idx: list[int], dataset: str) -> Iterator[dict]:
+def _read_each(ds, idx: list[int], dataset: str, video_release: str | None = None) -> Iterator[dict]:
     """``ds[i]`` for each ``i``; a frame whose file is damaged or missing (DataError, FileNotFoundError:
-    the verified reads of :mod:`trumans_vision.io`) becomes a :func:`damaged_sample` and the check goes on."""
+    the verified reads of :mod:`trumans_vision.io`) becomes a :func:`damaged_sample` and the check goes on.
+    With ``video_release`` follow-view samples carry it (checked against their video)."""
     fitted = dataset == "trumans" and getattr(ds, "smpl_fitted", False)  # the SMPL fit's residual is scored
     for i in idx:
         try:
-            yield dict(ds[i], smpl_fit_mm=ds.smpl_fit_residual(i)) if fitted else ds[i]
+            sample = dict(ds[i], smpl_fit_mm=ds.smpl_fit_residual(i)) if fitted else ds[i]
+            yield _with_video(sample, video_release)
         except (DataError, FileNotFoundError) as e:
             index = getattr(ds, "_index", None)  # TrumansFrames: segment, view and frame id of sample i
             seq, frame, view = ("", i, "")
             if index is not None:
                 seq, view, _, frame = index.locate(i)
             yield damaged_sample(dataset, seq, frame, view, str(e))
+
+
+def _with_video(sample: dict, release: str | None) -> dict:
+    if release is not None and (sample.get("meta") or {}).get("view") == "follow":
+        sample["video_release"] = release
+    return sample
 
 
 def release_samples(rel, frames: list[int], *, model_path=None) -> Iterator[dict]:
@@ -137,6 +150,7 @@ def release_samples(rel, frames: list[int], *, model_path=None) -> Iterator[dict
             wb[k] = torch.as_tensor(np.asarray(v, np.float32).reshape(wb[k].shape))
         s["world_body"] = wb
         s["bad_frame"] = bool(is_bad)
+        s["video_release"] = str(rel.root)
         yield s
     if "video" in cache:
         cache["video"].close()
