@@ -61,6 +61,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--smpl-fit", action="store_true",
                         help="also fit SMPL to every frame's SMPL-X mesh and compute SMPL contact from it (needs "
                              "the SMPL file beside the SMPL-X one; body_model=smpl loaders then serve the fits)")
+    parser.add_argument("--intrinsics", default=None, metavar="FILE",
+                        help="the follow (video) view's intrinsics: trumans-vision calibrate's JSON, or {\"K\": 3x3} "
+                             "/ fx,fy,cx,cy JSON (default: the 76-degree guess, which the release does not ship); "
+                             "recorded in the manifest")
     parser.add_argument("--threads", type=int, default=0, help="torch CPU threads (default: up to 2)")
     parser.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -87,7 +91,7 @@ def settings_from_args(args: argparse.Namespace):
                           shard=args.shard or None, rotation=args.rotation, scale=args.scale,
                           model_path=args.model_path, flat_hand_mean=args.flat_hand_mean, appearance=look,
                           progress=not args.quiet, device=args.device, writers=args.writers,
-                          smpl_fit=args.smpl_fit)
+                          smpl_fit=args.smpl_fit, intrinsics=args.intrinsics)
 
 
 def run(args: argparse.Namespace) -> int:
