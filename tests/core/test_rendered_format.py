@@ -20,7 +20,9 @@ ONE = ["trumans_vision/rendered_format.py"]
 
 @pytest.mark.parametrize("pattern,where", [
     (r'"trumans-vision-rendered"', ONE), (r'"trumans-vision-shards"', ONE), (r'06d\}\.\{', ONE),
-    (r'JPEG_QUALITY = \d', ONE), (r'\bFORMAT_VERSION = \d', ONE),
+    (r'JPEG_QUALITY = \d', ONE),
+    # trumans_vision/intrinsics.py versions its own file (the calibration JSON of issue 18), not the render
+    (r'\bFORMAT_VERSION = \d', ONE + ["trumans_vision/intrinsics.py"]),
     # the extension / member tables the job and the loaders each kept before: none is left
     (r'"depth": "depth\.exr"', []), (r'"normal": "exr"', [])])
 def test_the_format_literals_live_in_one_module(pattern, where):
@@ -28,7 +30,7 @@ def test_the_format_literals_live_in_one_module(pattern, where):
     comments do not count)."""
     hits = [str(p.relative_to(PACKAGE)) for p in SOURCES
             if any(re.search(pattern, ln) and not ln.lstrip().startswith("#") for ln in p.read_text().splitlines())]
-    assert hits == where, hits
+    assert sorted(hits) == sorted(where), hits
 
 
 def test_modalities_round_trip_and_the_path_template(tmp_path):
