@@ -1,6 +1,8 @@
 """A recipe's ``augment`` chooses where augmentation runs: per sample in the workers (OpenCV crop with
 jitter, flips, colour) or batched on the training device (kornia) after the workers' fixed crop."""
 
+import re
+
 import pytest
 import torch
 from torch.utils.data import default_collate
@@ -34,10 +36,10 @@ def _aug(**kw):
 def test_the_recipe_checks_augment_in_one_line():
     for bad, key in (({"where": "gpu"}, "augment.where"), ({"hflip": 1.5}, "augment.hflip"),
                      ({"color_jitter": [0.1, 0.1]}, "augment.color_jitter"),
-                     ({"color_jitter": [0, 0, 0, 0.9]}, "augment.color_jitter hue")):
+                     ({"color_jitter": [0, 0, 0, 0.9]}, "augment.color_jitter[3]")):  # hue: at most 0.5
         r = mesh_recipe(2)
         r["augment"] = _aug(**bad)
-        with pytest.raises(UsageError, match=key.replace(".", r"\.")):
+        with pytest.raises(UsageError, match=re.escape(key)):
             load_recipe(r)
     assert mesh_recipe(2)["augment"]["where"] == "device" and BatchAugment.from_recipe(mesh_recipe(2)) is None
 
