@@ -53,6 +53,10 @@ DEFAULTS: dict = {
               "log_every": 10, "ckpt_every": 500, "grad_clip": 0.0,
               "schedule": copy.deepcopy(DEFAULT_SCHEDULE)},
     "loss": {"rot": 1.0, "betas": 0.01, "joints3d": 5.0, "contact": 1.0, "contact_pos_weight": 1.0},
+    # augmentation (train.data): off by default; ``where`` runs it per sample in the DataLoader workers or
+    # batched on the training device (kornia) after the workers' fixed crop
+    "augment": {"where": "device", "hflip": 0.0, "color_jitter": [0.0, 0.0, 0.0, 0.0], "scale_jitter": 0.0,
+                "shift_jitter": 0.0},
     "eval": {"dataset": None, "split": "test", "protocol": None, "batch_size": 32, "geodesic": "edges"},
 }
 
@@ -128,7 +132,7 @@ def validate_recipe(r: dict) -> dict:
     if not isinstance(r.get("model"), dict):
         raise UsageError(f"recipe model: expected 'package.module:factory' or {{name: ..., args: {{...}}}}, "
                          f"got {r.get('model')!r}")
-    for section in ("train", "loss", "eval"):
+    for section in ("train", "loss", "eval", "augment"):
         if isinstance(r.get(section), dict):
             _fill_defaults(r[section], DEFAULTS[section])
     check_values(r)

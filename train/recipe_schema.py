@@ -152,6 +152,12 @@ def _protocols():
     return tuple(PROTOCOL_TASK)
 
 
+def _color_jitter(key, v):
+    if not isinstance(v, list) or len(v) != 4:
+        raise UsageError(f"recipe {key}: expected [brightness, contrast, saturation, hue], got {v!r}")
+    return [_number(0.0, 0.5 if i == 3 else None)(f"{key}[{i}]", x) for i, x in enumerate(v)]
+
+
 DATASET_ENTRY = {"loader": _str(), "split": _str(optional=True), "root": _str(optional=True), "args": FREE}
 
 SCHEMA: dict = {
@@ -175,6 +181,9 @@ SCHEMA: dict = {
     "loss": {k: _number() for k in ("rot", "betas", "joints3d", "contact", "contact_pos_weight")},
     "eval": {"dataset": _str(optional=True), "split": _str(), "protocol": _lazy_choice(_protocols, optional=True),
              "batch_size": _int(1), "geodesic": _lazy_choice(_geodesics)},
+    # where augmentation runs (train.data: RecipeTransform in the workers, BatchAugment on the device)
+    "augment": {"where": _choice("worker", "device"), "hflip": _number(0.0, 1.0), "color_jitter": _color_jitter,
+                "scale_jitter": _number(0.0, 0.9), "shift_jitter": _number()},
 }
 
 

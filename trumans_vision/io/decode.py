@@ -111,9 +111,13 @@ def _imdecode(data: bytes, flags: int, what: str, name: str) -> np.ndarray:
 
 
 def decode_rgb(data: bytes, name: str = "<bytes>") -> torch.Tensor:
-    """JPEG/PNG/BMP bytes -> (3, H, W) uint8 RGB (converted from OpenCV's BGR once, here)."""
+    """JPEG/PNG/BMP bytes -> (3, H, W) uint8 RGB (converted from OpenCV's BGR once, here): a CHW view of the
+    (H, W, 3) RGB array, not a second copy (``.permute(1, 2, 0).numpy()`` gives the HWC array back for
+    OpenCV, e.g. the per-sample crop; call ``.contiguous()`` where CHW memory is needed). The conversion
+    is not done in place on purpose: freeing the decoder's buffer at once keeps the allocator reusing its
+    pages (in place, every 1080 x 1920 sample page-faulted its image anew: 2x the decode time)."""
     img = _imdecode(data, cv2.IMREAD_COLOR, "image", name)
-    return torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)).permute(2, 0, 1).contiguous()
+    return torch.from_numpy(cv2.cvtColor(img, cv2.COLOR_BGR2RGB)).permute(2, 0, 1)
 
 
 def decode_png16(data: bytes, name: str = "<bytes>") -> np.ndarray:

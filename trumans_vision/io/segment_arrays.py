@@ -17,6 +17,8 @@ per-sample cost does not depend on the segment's length::
     <seg>/arrays/contact.labels.npy           (T, ceil(V / 8)) uint8, labels bit-packed (np.packbits)
     <seg>/arrays/contact.signed.npy           (T, V) float16 signed distances, m, clamped
     <seg>/arrays/cam.<view>.world_to_cam.npy  (T, 4, 4) float64, TRUMANS world -> OpenCV camera
+    <seg>/arrays/<row>.npy                    further rows of trumans_vision.rendered_format.ROWS, e.g. the
+                                              per-view annotations ann.<view>.keypoints2d (T, 18, 3) ...
 
 With the SMPL fit (``render --smpl-fit`` or ``migrate --smpl-fit``; ``meta["smpl"]`` says what is there)::
 
@@ -52,7 +54,8 @@ from trumans_vision._checks import DataError, UsageError
 
 from .npy_header import read_npy_header_file
 
-__all__ = ["ARRAYS_VERSION", "NpyRows", "write_npy", "write_segment_arrays", "write_smpl_arrays", "SegmentArrays"]
+__all__ = ["ARRAYS_VERSION", "NpyRows", "write_npy", "write_segment_arrays", "add_segment_rows", "write_smpl_arrays",
+           "SegmentArrays"]
 
 ARRAYS_VERSION = 2
 
@@ -76,6 +79,7 @@ class NpyRows:
     def __init__(self, path: str | Path):
         self.path = str(path)
         self._hdr: tuple[int, tuple, np.dtype] | None = None
+        self._row_bytes = 0
 
     def _header(self) -> tuple[int, tuple, np.dtype]:
         if self._hdr is None:
@@ -85,6 +89,7 @@ class NpyRows:
             if h.fortran_order or h.dtype.hasobject:
                 raise DataError(f"{self.path}: expected a C-order array without objects")
             self._hdr = (h.data_offset, h.shape, h.dtype)
+            self._row_bytes = int(np.prod(h.shape[1:], dtype=np.int64)) * h.dtype.itemsize
         return self._hdr
 
     @property
@@ -104,16 +109,17 @@ class NpyRows:
         n = int(shape[0])
         if not 0 <= start <= stop <= n:
             raise IndexError(f"{self.path}: rows {start}:{stop} out of range for {n} rows")
-        row_bytes = int(np.prod(shape[1:], dtype=np.int64)) * dtype.itemsize
+        row_bytes = self._row_bytes
         want = (stop - start) * row_bytes
+        buf = bytearray(want)  # read straight into a writable buffer: the array needs no copy
         fd = os.open(self.path, os.O_RDONLY)
         try:
-            buf = os.pread(fd, want, off + start * row_bytes)
+            got = os.preadv(fd, [buf], off + start * row_bytes) if want else 0
         finally:
             os.close(fd)
-        if len(buf) != want:
+        if got != want:
             raise DataError(f"{self.path}: truncated (row {stop - 1} of {n} is past the end of the file)")
-        return np.frombuffer(buf, dtype).reshape((stop - start,) + shape[1:]).copy()
+        return np.frombuffer(buf, dtype).reshape((stop - start,) + shape[1:])
 
     def row(self, i: int) -> np.ndarray:
         """Row ``i`` (shape ``shape[1:]``), reading only its bytes."""
@@ -129,7 +135,8 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
                          cameras: Mapping[str, tuple], gender: str = "male", body_model: str = "smplx",
                          labels: np.ndarray | None = None, signed: np.ndarray | None = None,
                          num_vertices: int | None = None, threshold: float | None = None,
-                         clamp: float | None = None, smpl: Mapping | None = None) -> Path:
+                         clamp: float | None = None, smpl: Mapping | None = None,
+                         rows: Mapping[str, np.ndarray] | None = None, meta_extra: Mapping | None = None) -> Path:
     """Write a segment's per-frame arrays in format version 2 (see the module docstring).
 
     Args:
@@ -139,6 +146,9 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
         cameras: view -> (K (3, 3), world_to_cam (T, 4, 4), image_size (h, w)).
         labels: (T, ceil(V / 8)) uint8 bit-packed contact labels; signed: (T, V) float16 m.
         smpl: the fitted SMPL rows (see :func:`write_smpl_arrays`), or None.
+        rows: further rows, name -> (T, ...) array; each must be a row of
+            :data:`trumans_vision.rendered_format.ROWS` (stored in its dtype, its shape checked).
+        meta_extra: keys added to ``meta.json`` (e.g. the annotation record).
     Returns the ``arrays`` folder.
     """
     d = Path(seg_dir) / "arrays"
@@ -169,10 +179,41 @@ def write_segment_arrays(seg_dir: str | Path, *, frame_ids: np.ndarray, frames: 
                     contact_clamp=float(clamp))
     if smpl is not None:
         meta["smpl"] = _write_smpl(d, smpl, T)
+    _write_rows(d, rows or {}, T, meta.get("num_vertices"))
+    meta.update(meta_extra or {})
+    _write_meta(d, meta)
+    return d
+
+
+def add_segment_rows(seg_dir: str | Path, rows: Mapping[str, np.ndarray], meta_extra: Mapping) -> Path:
+    """Add ``rows`` (checked as in :func:`write_segment_arrays`) to a complete segment's ``arrays``, then
+    rewrite its ``meta.json`` with ``meta_extra`` merged in (last: until then the segment reads as before).
+    The result equals :func:`write_segment_arrays` called with the same rows and keys."""
+    d = Path(seg_dir) / "arrays"
+    meta = SegmentArrays(seg_dir).meta
+    _write_rows(d, rows, int(meta["num_frames"]), meta.get("num_vertices"))
+    _write_meta(d, {**meta, **dict(meta_extra)})
+    return d
+
+
+def _write_meta(d: Path, meta: Mapping) -> None:
     from .atomic import atomic_write_text
 
     atomic_write_text(d / "meta.json", json.dumps(meta, indent=1, sort_keys=True) + "\n")
-    return d
+
+
+def _write_rows(d: Path, rows: Mapping[str, np.ndarray], T: int, num_vertices) -> None:
+    from trumans_vision.rendered_format import row_spec
+
+    for name in sorted(rows):
+        spec = row_spec(name)
+        a = np.asarray(rows[name])
+        dims = {"V": num_vertices, "V8": None if num_vertices is None else -(-int(num_vertices) // 8)}
+        want = (T,) + tuple(dims.get(x, x) if isinstance(x, str) else x for x in spec.shape)
+        ok = a.ndim == len(want) and all(not isinstance(w, int) or w == g for w, g in zip(want, a.shape))
+        if not ok:
+            raise UsageError(f"rows[{name!r}]: expected shape {want}, got {a.shape}")
+        write_npy(d / f"{name}.npy", a.astype(spec.dtype, copy=False))
 
 
 def _write_smpl(d: Path, smpl: Mapping, T: int) -> dict:
@@ -187,14 +228,13 @@ def _write_smpl(d: Path, smpl: Mapping, T: int) -> dict:
     pelvis = np.asarray(smpl["pelvis_rest"], np.float64)
     if fit.shape != (T, 2) or pelvis.shape != (T, 3):
         raise UsageError(f"smpl: expected fit_mm ({T}, 2) and pelvis_rest ({T}, 3), got {fit.shape} and {pelvis.shape}")
-    write_npy(d / "smpl.body.npy", np.concatenate(cols, axis=1))
-    write_npy(d / "smpl.pelvis_rest.npy", pelvis)
-    write_npy(d / "smpl.fit_mm.npy", fit)
+    rows = {"smpl.body": np.concatenate(cols, axis=1), "smpl.pelvis_rest": pelvis, "smpl.fit_mm": fit}
     meta = {"body_blocks": blocks, "gender": str(smpl.get("gender", "neutral")), "num_vertices": 6890,
             "correspondence": str(smpl.get("correspondence", "")), "contact": smpl.get("labels") is not None}
     if smpl.get("labels") is not None:
-        write_npy(d / "smpl.contact.labels.npy", np.asarray(smpl["labels"], np.uint8))
-        write_npy(d / "smpl.contact.signed.npy", np.asarray(smpl["signed"], np.float16))
+        rows["smpl.contact.labels"] = np.asarray(smpl["labels"], np.uint8)
+        rows["smpl.contact.signed"] = np.asarray(smpl["signed"], np.float16)
+    _write_rows(d, rows, T, None)  # rows of trumans_vision.rendered_format.ROWS, checked there
     return meta
 
 
