@@ -1,6 +1,7 @@
 """Smoke run of every shipped recipe on synthetic data, written to docs/RESULTS.md.
 
-What it does: synthesises a small TRUMANS release, renders one segment (follow view, rgb + contact),
+What it does: synthesises a small TRUMANS release, renders one segment (follow view, rgb + contact, the
+SMPL fit),
 writes synthetic 3DPW, RICH and DAMON folders in their official layouts
 (:mod:`trumans_vision.synthetic.peers`), trains each shipped recipe for ``--steps`` steps on CPU through
 the real CLI (small images, small batches), evaluates each checkpoint under the recipe's protocol with
@@ -27,7 +28,8 @@ from pathlib import Path
 
 SHORT = ["--set", "image_size=64", "--set", "train.num_workers=0", "--set", "train.log_every=1",
          "--set", "train.ckpt_every=0", "--set", "train.lr=1e-3", "--set", "eval.batch_size=8", "--no-progress"]
-BATCH = {"mesh_3dpw": 3, "mesh_3dpw_trumans_2to1": 3, "mesh_3dpw_trumans_1to1": 4}
+BATCH = {"mesh_3dpw": 3, "mesh_3dpw_trumans_2to1": 3, "mesh_3dpw_trumans_1to1": 4,  # 2:1 needs a multiple of 3
+         "contact_rich_trumans_2to1": 3, "contact_damon_trumans_2to1": 3}
 PAPER = {
     ("3dpw", "3dpw-official"): "Table 4 (virtual-marker estimator, 3DPW test): 3DPW 101.3 / 88.2 / 54.4 mm "
     "(MPVE / MPJPE / PA-MPJPE); + TRUMANS 2:1 88.8 / 77.2 / 46.4; 1:1 MPVE 78.5, MPJPE 78.5 (PA-MPJPE not recorded "
@@ -48,7 +50,7 @@ def build_data(out: Path) -> dict[str, Path]:
         rel = synth_release(out / "Data_release", frames=40, seed=0, overwrite=True)
         seg = rel.segments[0]["name"]
         run_cli(["render", str(rel.root), str(roots["trumans"]), "--views", "follow", "--modalities", "rgb",
-                 "--contact", "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"])
+                 "--contact", "--smpl-fit", "--every", "8", "--scale", "0.25", "--segments", seg, "--quiet"])
     if not roots["rich"].is_dir():
         write_rich(roots["rich"], "train")
         write_rich(roots["rich"], "test", seed=3)

@@ -3,19 +3,27 @@
 One tar member group per sample, keyed ``<segment>/<view>/<frame_id:06d>`` (dots in names become
 ``_``, since WebDataset splits the extension at the first dot)::
 
-    <key>.jpg          the rgb file, byte for byte
+    <key>.jpg          the rgb file, byte for byte (a render without rgb: the follow view's video frame,
+                       JPEG-encoded at the job's quality)
     <key>.depth.exr    the depth EXR, byte for byte           (when rendered)
     <key>.seg.png      the 16-bit instance PNG, byte for byte  (when rendered)
     <key>.normal.exr   the normal EXR, byte for byte           (when rendered)
     <key>.json         {"segment", "view", "row", "frame", "instances"}
     <key>.npz          K (3, 3) float32, world_to_cam (4, 4) float32, world-frame ``body.<block>`` rows,
-                       pelvis_rest (3,), gender, num_vertices, ``contact.labels`` bits + ``contact.signed``
+                       pelvis_rest (3,), gender, num_vertices, ``contact.labels`` bits + ``contact.signed``,
+                       the view's annotation rows ``ann.<field>`` (when the render has them)
 
     <out>/shard-000000.tar ...      shards of at most ``shard_size`` bytes plus the tar record padding
                                     (< 10 KiB); a sample never straddles two, a bigger one gets its own
     <out>/index.npy                 (N, 1 + 2 M) int64: shard number, then (offset, size) per member
-    <out>/shards.json               format, the rendered manifest, views, members, instance tables, shards
-                                    (name, size, first sample, count); written last = the pack is complete
+    <out>/shards.json               format, source folder, the rendered manifest, views, members, instance
+                                    tables, shards (name, size, first sample, count); written last = the pack
+                                    is complete
+
+Every frame file is verified before it is packed (:func:`trumans_vision.io.integrity.image_problem`:
+JPEG end marker, PNG ``IEND``, EXR chunk table; no decode): a damaged one stops the pack with a
+DataError naming it. ``shards.json`` records the rendered folder (``source``), so a decode error read
+back from a shard names the member and the frame file it was packed from.
 
 Samples are in ``TrumansFrames(root, views=<all>)`` order, so ``TrumansFrames(out, ...)`` serves the
 same samples from the shards (:class:`~trumans_vision.loaders.trumans_store.ShardSource`). Every file is
@@ -34,6 +42,7 @@ from pathlib import Path
 import numpy as np
 
 from trumans_vision._checks import DataError, UsageError
+from trumans_vision.io.integrity import image_problem
 
 from .trumans_store import MEMBER_OF, SHARDS_FORMAT, FileSource, row_to_npz
 
@@ -78,14 +87,34 @@ def _key(seg: str, view: str, fid: int) -> str:
     return f"{seg.replace('.', '_')}/{view.replace('.', '_')}/{int(fid):06d}"
 
 
+def _jpeg_bytes(image) -> bytes:
+    """(3, H, W) uint8 RGB -> JPEG bytes at the format's quality (what the job writes for rgb)."""
+    import cv2
+
+    from trumans_vision.rendered_format import JPEG_QUALITY
+
+    ok, buf = cv2.imencode(".jpg", cv2.cvtColor(np.ascontiguousarray(image.permute(1, 2, 0).numpy()),
+                                                cv2.COLOR_RGB2BGR), [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    if not ok:
+        raise DataError("cannot encode a JPEG member")
+    return buf.tobytes()
+
+
 def _sample_members(ds, src: FileSource, i: int, members: list[str]) -> tuple[str, dict]:
     seg, view, t, fid = ds._index.locate(i)
-    row = src.row(seg, view, t, signed=True)
+    row = src.row(seg, view, t, signed=True, smpl=True)
     out = {}
     for m, ext in MEMBER_OF.items():
         if ext in members:
-            with open(src.path(seg, view, m, fid), "rb") as f:
+            if m == "rgb" and ds._video_root is not None:  # a render without rgb: the video's frame
+                out[ext] = _jpeg_bytes(ds.image(seg, view, t, fid))
+                continue
+            path = src.path(seg, view, m, fid)
+            with open(path, "rb") as f:
                 out[ext] = f.read()
+            reason = image_problem(out[ext])  # structure only: microseconds, no decode
+            if reason:
+                raise DataError(f"{path}: {reason}; nothing of it was packed (render the segment again)")
     out["json"] = json.dumps({"segment": seg, "view": view, "row": t, "frame": fid,
                               "instances": row.instances}, sort_keys=True).encode()
     out["npz"] = row_to_npz(row)
@@ -138,9 +167,9 @@ def pack_rendered(root: str | Path, out: str | Path, *, shard_size: int | str = 
     TrumansFrames(root, views=(), modalities=())  # validates the folder (one-line errors)
     man = json.loads((root / "manifest.json").read_text())  # with the frame ids, for the shard index
     mods = [m for m in man["modalities"] if m in MEMBER_OF]
-    if "rgb" not in mods:
-        raise DataError(f"{root / 'manifest.json'}: no rgb rendered; nothing to pack")
+    # without rgb the image comes from the source release's video (or a one-line error on how to get it)
     ds = TrumansFrames(root, views=tuple(man["views"]), modalities=tuple(mods))
+    mods = ["rgb"] + [m for m in mods if m != "rgb"]
     src = ds._source
     members = [MEMBER_OF[m] for m in mods] + ["json", "npz"]
     out.mkdir(parents=True, exist_ok=True)
@@ -198,7 +227,8 @@ def pack_rendered(root: str | Path, out: str | Path, *, shard_size: int | str = 
     pman = dict(man)
     pman["modalities"] = mods
     instances = {s: {v: src.instances(s, v) for v in man["views"]} for s in sorted(man["segments"])}
-    info = {"format": SHARDS_FORMAT, "version": 1, "manifest": pman, "views": list(man["views"]),
+    info = {"format": SHARDS_FORMAT, "version": 1, "source": str(root.resolve()), "manifest": pman,
+            "views": list(man["views"]),
             "members": members, "num_samples": len(ds), "instances": instances, "shards": shards,
             "key": "<segment>/<view>/<frame_id:06d>"}
     atomic_write_text(out / "shards.json", json.dumps(info, indent=1, sort_keys=True) + "\n")

@@ -27,16 +27,22 @@ from pathlib import Path
 import numpy as np
 
 from trumans_vision._checks import DataError, UsageError
+from trumans_vision.rendered_format import (
+    EXT,
+    FORMAT,
+    MEMBER_OF,
+    SHARDS_FORMAT,
+    SMPLX_BLOCKS,
+    frame_file,
+    frame_path,
+    npz_bytes,
+    row_name,
+)
+from trumans_vision.view_labels import LABEL_FIELDS
 
 __all__ = ["FrameIndex", "Row", "FileSource", "ShardSource", "SMPLX_BLOCKS", "EXT", "MEMBER_OF", "open_source",
            "slim_manifest", "SHARDS_FORMAT", "row_to_npz", "row_from_npz"]
 
-SMPLX_BLOCKS = ("global_orient", "body_pose", "left_hand_pose", "right_hand_pose", "jaw_pose", "expression",
-                "betas", "transl")
-EXT = {"rgb": "jpg", "depth": "exr", "seg": "png", "normal": "exr"}
-# tar member extension per modality in a shard (WebDataset keys: <key>.jpg, <key>.depth.exr, ...)
-MEMBER_OF = {"rgb": "jpg", "depth": "depth.exr", "seg": "seg.png", "normal": "normal.exr"}
-SHARDS_FORMAT = "trumans-vision-shards"
 _LRU = 8  # v1: segments whose .npz archives stay loaded per process
 
 
@@ -98,7 +104,11 @@ class Row:
 
     K (3, 3) float32; world_to_cam (4, 4) float32; body: block -> (n,) float32 world frame;
     pelvis_rest (3,) float64 m; labels (ceil(V/8),) uint8 bit-packed or None; signed (V,) float16 m
-    or None; instances: id (str) -> {"name", "class"}.
+    or None; instances: id (str) -> {"name", "class"}; ann: the view's annotation rows
+    (:data:`trumans_vision.view_labels.LABEL_FIELDS` -> arrays; None for a render made before them). With
+    the SMPL fit (read when asked, else None): smpl_body: block -> (n,) float32 world frame;
+    smpl_pelvis_rest (3,) float64 m; smpl_fit_mm (2,) float32 (mean, max residual mm); smpl_labels (862,)
+    uint8 bit-packed; smpl_signed (6890,) float16 m or None.
     """
 
     K: np.ndarray
@@ -110,24 +120,30 @@ class Row:
     labels: np.ndarray | None
     signed: np.ndarray | None
     instances: dict
+    ann: dict | None = None
+    smpl_body: dict | None = None
+    smpl_pelvis_rest: np.ndarray | None = None
+    smpl_fit_mm: np.ndarray | None = None
+    smpl_labels: np.ndarray | None = None
+    smpl_signed: np.ndarray | None = None
 
 
 def row_to_npz(row: Row) -> bytes:
-    """A row as the ``.npz`` member of a tar shard (uncompressed, no pickles, deterministic bytes)."""
-    import zipfile
-
+    """A row as the ``.npz`` member of a tar shard (:func:`trumans_vision.rendered_format.npz_bytes`:
+    uncompressed, no pickles, deterministic bytes); the annotation rows as ``ann.<field>``."""
     arrays = {"K": row.K, "world_to_cam": row.world_to_cam, "pelvis_rest": row.pelvis_rest,
               "num_vertices": np.int64(row.num_vertices), "gender": np.array(row.gender)}
     arrays.update({f"body.{k}": v for k, v in row.body.items()})
     if row.labels is not None:
         arrays["contact.labels"], arrays["contact.signed"] = row.labels, row.signed
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
-        for name in sorted(arrays):
-            b = io.BytesIO()
-            np.lib.format.write_array(b, np.asanyarray(arrays[name]), allow_pickle=False)
-            zf.writestr(zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0)), b.getvalue())
-    return buf.getvalue()
+    if row.ann is not None:
+        arrays.update({f"ann.{k}": v for k, v in row.ann.items()})
+    if row.smpl_body is not None:  # the SMPL fit, when the rendered folder has it
+        arrays.update({f"smpl.body.{k}": v for k, v in row.smpl_body.items()})
+        arrays["smpl.pelvis_rest"], arrays["smpl.fit_mm"] = row.smpl_pelvis_rest, row.smpl_fit_mm
+        if row.smpl_labels is not None:
+            arrays["smpl.contact.labels"], arrays["smpl.contact.signed"] = row.smpl_labels, row.smpl_signed
+    return npz_bytes(arrays)
 
 
 def row_from_npz(data: bytes, instances: dict, name: str) -> Row:
@@ -137,8 +153,11 @@ def row_from_npz(data: bytes, instances: dict, name: str) -> Row:
     except Exception as e:  # noqa: BLE001 (zip / npy errors of a damaged member)
         raise DataError(f"{name}: not a readable .npz member ({e})") from None
     body = {k[5:]: a[k] for k in sorted(a) if k.startswith("body.")}
+    ann = {f: a[f"ann.{f}"] for f in LABEL_FIELDS} if f"ann.{LABEL_FIELDS[0]}" in a else None
+    smpl = {k[10:]: a[k] for k in sorted(a) if k.startswith("smpl.body.")} or None
     return Row(a["K"], a["world_to_cam"], body, a["pelvis_rest"], str(a["gender"]), int(a["num_vertices"]),
-               a.get("contact.labels"), a.get("contact.signed"), instances)
+               a.get("contact.labels"), a.get("contact.signed"), instances, ann, smpl, a.get("smpl.pelvis_rest"),
+               a.get("smpl.fit_mm"), a.get("smpl.contact.labels"), a.get("smpl.contact.signed"))
 
 
 class FileSource:
@@ -157,7 +176,7 @@ class FileSource:
         return d
 
     def path(self, seg: str, view: str, modality: str, frame_id: int) -> str:
-        return f"{self._root_str}/{seg}/{view}/{modality}/{int(frame_id):06d}.{EXT[modality]}"
+        return frame_path(self._root_str, seg, view, modality, frame_id)
 
     def read(self, seg: str, view: str, t: int, frame_id: int, modality: str) -> str:
         """What the decoders take for a frame file: here its path."""
@@ -182,13 +201,14 @@ class FileSource:
             lru.popitem(last=False)
         return lru[key]
 
-    def row(self, seg: str, view: str, t: int, *, signed: bool = False) -> Row:
-        """Row ``t`` of ``seg`` seen from ``view``; ``signed`` also reads the signed distances."""
+    def row(self, seg: str, view: str, t: int, *, signed: bool = False, smpl: bool = False) -> Row:
+        """Row ``t`` of ``seg`` seen from ``view``; ``signed`` also reads the signed distances, ``smpl`` the
+        fitted SMPL rows (when the segment has them; format version 2)."""
         if self.version >= 2:
-            return self._row_v2(seg, view, t, signed)
+            return self._row_v2(seg, view, t, signed, smpl)
         return self._row_v1(seg, view, t, signed)
 
-    def _row_v2(self, seg: str, view: str, t: int, signed: bool) -> Row:
+    def _row_v2(self, seg: str, view: str, t: int, signed: bool, smpl: bool = False) -> Row:
         from trumans_vision.io.segment_arrays import SegmentArrays
 
         a = self._lru(seg, lambda: SegmentArrays(self.root / seg), size=4096, name="arrays")  # headers only
@@ -197,9 +217,20 @@ class FileSource:
         if self.has_contact:
             labels = a.row("contact.labels", t)
             sd = a.row("contact.signed", t) if signed else None
-        return Row(np.asarray(m["K"][view], np.float32), a.row(f"cam.{view}.world_to_cam", t).astype(np.float32),
-                   a.body_row(t), np.asarray(m["pelvis_rest"], np.float64), m.get("gender", "male"),
-                   int(m.get("num_vertices", 0)), labels, sd, self.instances(seg, view))
+        ann = None
+        if "annotations" in m:
+            ann = {f: a.row(row_name(f"ann.{{view}}.{f}", view), t) for f in LABEL_FIELDS}
+        row = Row(np.asarray(m["K"][view], np.float32), a.row(f"cam.{view}.world_to_cam", t).astype(np.float32),
+                  a.body_row(t), np.asarray(m["pelvis_rest"], np.float64), m.get("gender", "male"),
+                  int(m.get("num_vertices", 0)), labels, sd, self.instances(seg, view), ann)
+        if smpl and a.has_smpl:
+            row.smpl_body = a.smpl_body_row(t)
+            row.smpl_pelvis_rest = a.row("smpl.pelvis_rest", t)
+            row.smpl_fit_mm = a.row("smpl.fit_mm", t)
+            if m["smpl"].get("contact"):
+                row.smpl_labels = a.row("smpl.contact.labels", t)
+                row.smpl_signed = a.row("smpl.contact.signed", t) if signed else None
+        return row
 
     def _row_v1(self, seg: str, view: str, t: int, signed: bool) -> Row:
         from trumans_vision.io import safe_load_npz
@@ -279,14 +310,17 @@ class ShardSource:
         ext = MEMBER_OF[modality]
         if ext not in mem:
             raise DataError(f"{mem['_name']}: no {ext} member (modality {modality} not packed)")
-        return f"{mem['_name']}.{ext}", mem[ext]
+        src = self.info.get("source")  # the rendered folder it was packed from (packs since issue 20)
+        frame = str(frame_file(src or "", seg, view, modality, frame_id))
+        return f"{mem['_name']}.{ext} (packed from {frame})", mem[ext]
 
     def instances(self, seg: str, view: str) -> dict:
         return self.info["instances"][seg][view]
 
-    def row(self, seg: str, view: str, t: int, *, signed: bool = False) -> Row:
+    def row(self, seg: str, view: str, t: int, *, signed: bool = False, smpl: bool = False) -> Row:
         mem = self._members(seg, view, t)
-        return row_from_npz(mem["npz"], self.instances(seg, view), f"{mem['_name']}.npz")
+        return row_from_npz(mem["npz"], self.instances(seg, view),
+                            f"{mem['_name']}.npz (segment {seg}, view {view}, row {t})")
 
 
 def slim_manifest(man: dict) -> dict:
@@ -317,7 +351,7 @@ def open_source(root: Path):
         man = json.loads(man_path.read_text())
     except json.JSONDecodeError:
         raise DataError(f"{man_path}: not a valid manifest (JSON)") from None
-    if man.get("format") != "trumans-vision-rendered":
+    if man.get("format") != FORMAT:
         raise DataError(f"{man_path}: not a trumans-vision rendered dataset (format {man.get('format')!r})")
     if int(man.get("format_version", 0)) not in (1, 2):
         raise DataError(f"{man_path}: format version {man.get('format_version')} not supported (expected 1 or 2)")

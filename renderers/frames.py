@@ -22,22 +22,12 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from .outputs import JPEG_QUALITY, frame_file
+from trumans_vision.rendered_format import MODALITIES, frame_file
+
 from .raster import Fragments
 from .scene import SegmentScene
 
 __all__ = ["SegmentRenderer"]
-
-
-def _write_jpeg(path: Path, rgb: np.ndarray) -> None:
-    import cv2
-
-    from trumans_vision.io import atomic_write
-
-    with atomic_write(path) as tmp:
-        if not cv2.imwrite(str(tmp), cv2.cvtColor(np.ascontiguousarray(rgb), cv2.COLOR_RGB2BGR),
-                           [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY]):
-            raise OSError(f"{path}: cannot write JPEG")
 
 
 class SegmentRenderer:
@@ -92,20 +82,24 @@ class SegmentRenderer:
                                         body_vertices.to(device=dev, dtype=torch.float32)))
 
     # --------------------------------------------------------------------------------------- views
-    def render(self, k: int, fid: int, body_vertices: torch.Tensor, rgb_video=None, appearance=None) -> None:
+    def render(self, k: int, fid: int, body_vertices: torch.Tensor, rgb_video=None, appearance=None) -> dict:
         """Render frame ``k`` (index into the segment's rendered frames, release frame id ``fid``) with the
-        posed body ``body_vertices`` (V, 3) float32 world m, writing the missing modality files;
+        posed body ``body_vertices`` (V, 3) float32 world m, writing the missing modality files (encoders of
+        :data:`trumans_vision.rendered_format.MODALITIES`);
         ``rgb_video``: a callable giving the follow view's video frame (H, W, 3) uint8 RGB, or None;
         ``appearance``: a :class:`~trumans_vision.renderers.appearance.FrameAppearance` for the non-follow
         RGB (None: flat Lambert); depth, seg and normals never depend on it. A view whose missing files the
-        video supplies (the follow view's RGB) is not rasterized."""
+        video supplies (the follow view's RGB) is not rasterized.
+
+        Returns view -> {"depth": (H, W) float32 m, "seg": (H, W) ids} of the maps written now (what the
+        annotation rows are computed from; a map whose file existed is not in it)."""
         from .raster import rasterize
 
         layout = self.sc.layout(k)
         faces, inst, cols = self._soup(layout)
         v_world = self._vertices(layout, k, body_vertices)
         seg = self.sc.segment
-        plans = []
+        plans, maps = [], {}
         for name, cam in self.views.items():
             todo = [m for m in self.modalities if not frame_file(self.out, seg, name, m, fid).is_file()]
             if not todo:
@@ -131,7 +125,11 @@ class SegmentRenderer:
                 if path.parent not in self._dirs:
                     path.parent.mkdir(parents=True, exist_ok=True)
                     self._dirs.add(path.parent)
-                self._write_modality(m, path, images, fr, size, rgb_video)
+                written = self._write_modality(m, path, images, fr, size, rgb_video)
+                if m in ("depth", "seg"):
+                    maps.setdefault(name, {})[m] = written
+            maps.setdefault(name, {})
+        return maps
 
     def _images(self, name, todo, shaded, T, frags, v_cam, faces, inst, cols, appearance) -> dict:
         """The eager path: modality -> host array of one view ("rgb" only when shaded here)."""
@@ -188,25 +186,25 @@ class SegmentRenderer:
                 out[n] = Fragments(*parts)
         return out
 
-    def _write_modality(self, m, path, images, frags, size, rgb_video) -> None:
-        from trumans_vision.io import write_exr, write_png16
-
+    def _write_modality(self, m, path, images, frags, size, rgb_video) -> np.ndarray:
+        """Queue the file of modality ``m``; returns the array written (host)."""
         if m == "rgb":
-            rgb = images.get("rgb")
-            if rgb is None:
-                rgb = rgb_video()
+            a = images.get("rgb")
+            if a is None:
+                a = rgb_video()
                 h, w = size
-                if rgb.shape[:2] != (h, w):
+                if a.shape[:2] != (h, w):
                     import cv2
 
-                    rgb = cv2.resize(rgb, (w, h), interpolation=cv2.INTER_AREA)
-            self._write(_write_jpeg, path, rgb)
+                    a = cv2.resize(a, (w, h), interpolation=cv2.INTER_AREA)
         elif m == "depth":
-            self._write(write_exr, path, frags.depth.cpu().numpy().astype(np.float32))
+            a = frags.depth.cpu().numpy().astype(np.float32)
         elif m == "seg":
-            self._write(write_png16, path, images["seg"].astype(np.uint16))
-        elif m == "normal":
-            self._write(write_exr, path, images["normal"], half=True)
+            a = images["seg"].astype(np.uint16)
+        else:
+            a = images[m]
+        self._write(MODALITIES[m].write, path, a)
+        return a
 
     def _write(self, fn, *args, **kwargs) -> None:
         if self.pool is None:

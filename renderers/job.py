@@ -9,11 +9,16 @@ Writes the versioned on-disk format of ARCHITECTURE.md ("Rendered dataset on dis
     <out>/manifest.json                 format + version, source release, views, modalities, contact
                                         threshold/clamp, every, image size, intrinsics, complete segments
     <out>/manifest.d/<seg>.json         one entry per complete segment (the manifest is their merge)
-    <out>/<seg>/arrays/*.npy, meta.json format version 2 (trumans_vision.io.segment_arrays): one .npy per
+    <out>/<seg>/arrays/*.npy, meta.json format version 2 (trumans_vision.rendered_format.ROWS): one .npy per
                                         array, one frame's rows read alone: contact.labels (T, 1310) uint8
                                         bit-packed, contact.signed (T, 10475) float16 m clamped, body (T, D)
                                         float32 world frame, cam.<view>.world_to_cam (T, 4, 4), frame_ids,
-                                        frames; meta.json: K / image size per view, pelvis_rest, gender
+                                        frames, and per view the annotations (.labels, view_labels):
+                                        ann.<view>.global_orient / transl (camera frame), keypoints2d
+                                        (T, 18, 3), box_seg / box_vertices (T, 4), visible_fraction (T,);
+                                        meta.json: K / image size per view, pelvis_rest, gender, annotations;
+                                        with ``smpl_fit`` also smpl.body (T, 85), smpl.pelvis_rest, smpl.fit_mm
+                                        (T, 2) mm, smpl.contact.labels / .signed (6890 vertices; .smpl_fit)
     <out>/<seg>/<view>/instances.json   instance id -> {"name", "class"}
     <out>/<seg>/<view>/rgb/<frame_id:06d>.jpg     follow: the video frame; other views: Lambert-shaded (flat
                                                   colours, or textures / palettes / room light: .appearance)
@@ -75,7 +80,8 @@ class RunContext:
     """What one run builds once and every segment reads: its settings, the open release, the output folder,
     the manifest header (per-view intrinsics / image sizes added as segments render), the body model (where
     it is, for the cameras) and its copy on the job's device (for posing), the body faces (F, 3) int64, the
-    rest pelvis (3,) float64 m, the writer pool, the progress bar and the static-scene cache."""
+    rest pelvis (3,) float64 m, the writer pool, the progress bar, the static-scene cache and, with
+    ``smpl_fit``, the :class:`~trumans_vision.body.fit.SmplFitter` on the job's device."""
 
     settings: RenderSettings
     release: object
@@ -88,6 +94,7 @@ class RunContext:
     pool: object
     bar: object
     cache: dict = field(default_factory=dict)
+    smpl_fitter: object | None = None
 
 
 def preflight(release, seg, frames, views_needing_video: bool) -> None:
@@ -160,7 +167,13 @@ def render_release(release_root: str | Path, out: str | Path, *, settings: Rende
         import copy
 
         pose_model = copy.deepcopy(body_model).to(s.device)
-    header = job_header(release_root, s, body_model=body_model)
+    fitter = None
+    if s.smpl_fit:
+        from .smpl_fit import smpl_fitter_for, smpl_record
+
+        fitter = smpl_fitter_for(pose_model, s.device)
+    header = job_header(release_root, s, body_model=body_model,
+                        smpl_fit=None if fitter is None else smpl_record(fitter, s.body_chunk))
     check_header(out, header)
     done_dir = out / "manifest.d"
     todo, skipped = [], []
@@ -181,7 +194,7 @@ def render_release(release_root: str | Path, out: str | Path, *, settings: Rende
             run = RunContext(s, rel, out, header, body_model, pose_model,
                              body_faces=body_model.faces.to(torch.int64).cpu().numpy(),
                              pelvis=body_model.rest_joints()[0, 0].detach().cpu().numpy().astype(np.float64),
-                             pool=pool, bar=bar)
+                             pool=pool, bar=bar, smpl_fitter=fitter)
             for seg, frames in plans:
                 written += _render_segment(run, seg, frames)
                 rendered.append(seg.name)
@@ -207,9 +220,12 @@ def _segment_views(run: RunContext, seg, frames, sc) -> dict:
                              scene_mesh=(sc.scene_vertices, sc.scene_faces))
     local = frames - seg.start
     views_k = {}
+    given = run.settings.follow_intrinsics
     for name in run.settings.view_names:
         c = cams[name]
         K, size = np.asarray(c.K, np.float64), tuple(int(x) for x in c.image_size)
+        if name == "follow" and given is not None:  # --intrinsics: measured (calibrate) or given
+            K = np.array(given[0], np.float64)
         if scale != 1.0:
             K = K.copy()
             K[:2] *= scale
@@ -222,6 +238,7 @@ def _render_segment(run: RunContext, seg, frames) -> int:
     """Render one segment's frames, then (all its files written) its contact / body arrays and its
     ``manifest.d`` entry. Returns the number of frames rendered."""
     from .frames import SegmentRenderer
+    from .labels import SegmentLabels
     from .scene import load_segment_scene
 
     s, rel, out, header, pool = run.settings, run.release, run.out, run.header, run.pool
@@ -244,8 +261,17 @@ def _render_segment(run: RunContext, seg, frames) -> int:
     params = rel.body_params(frames)
     video = rel.video(seg.name) if ("follow" in views_k and "rgb" in s.modalities) else None
     renderer = SegmentRenderer(sc, views_k, s.modalities, out, device=s.device, pool=pool, compiled=s.compile)
+    labels = SegmentLabels(out, seg.name, views_k, s.modalities, params, run.pelvis, run.body_model, sc.instances)
     num_vertices, clamp, chunk = run.body_model.num_vertices, s.clamp, s.body_chunk
     signed_all = np.zeros((len(frames), num_vertices), np.float16)
+    smpl = None
+    if run.smpl_fitter is not None:
+        from .smpl_fit import SegmentSmplFit
+
+        smpl = SegmentSmplFit(run.smpl_fitter, len(frames), s.contact)
+
+        def smpl_signed(k, v):
+            return np.clip(renderer.signed_distances(k, v, clamp=clamp), -clamp, clamp)
     try:
         for a in range(0, len(frames), chunk):
             with torch.no_grad():
@@ -253,18 +279,23 @@ def _render_segment(run: RunContext, seg, frames) -> int:
                 for j in range(len(verts)):
                     k = a + j
                     rgb_video = (lambda v=video, f=int(fids[k]): v.read(f)) if video is not None else None
-                    renderer.render(k, int(fids[k]), verts[j], rgb_video,
-                                    None if app is None else app.frame(sc, k))
+                    maps = renderer.render(k, int(fids[k]), verts[j], rgb_video,
+                                           None if app is None else app.frame(sc, k))
+                    for name in views_k:  # the annotation rows, from the maps just rendered (or their files)
+                        labels.frame(k, int(fids[k]), name, **maps.get(name, {}))
                     if s.contact:
                         signed_all[k] = np.clip(renderer.signed_distances(k, verts[j], clamp=clamp), -clamp, clamp)
                     run.bar.update(1)
+            if smpl is not None:
+                smpl.add(a, {k: v[a:a + chunk] for k, v in params.items()}, verts, smpl_signed)
     finally:
         if video is not None:
             video.close()
     pool.flush()  # every frame file of the segment exists before its arrays and entry
     write_segment(seg_dir, views_k, params, frames, fids, signed=signed_all if s.contact else None,
                   threshold=s.threshold, clamp=clamp, num_vertices=num_vertices,
-                  pelvis_rest=run.pelvis, gender=header["gender"])
+                  pelvis_rest=run.pelvis, gender=header["gender"],
+                  smpl=None if smpl is None else smpl.rows(header["gender"]), labels=labels)
     write_segment_entry(out, seg, fids, s.view_names, appearance=None if app is None else app.record())
     merge_manifest(out, header)
     return len(frames)

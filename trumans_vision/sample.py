@@ -2,8 +2,10 @@
 
 A sample is a plain ``dict`` that the default ``torch.utils.data.default_collate`` batches. Every key
 below is always present so datasets that lack a label still batch with ones that have it: a missing
-label is zeros of the right shape and its ``has_*`` flag is ``False``. Arrays must come in their exact
-shape (a (3, 18) keypoint array or a (9,) ``K`` is refused, never reshaped).
+label is zeros of the right shape and its ``has_*`` flag is ``False`` (an absent ``depth`` /
+``segmentation`` map is a read-only expanded view of one zero: a 1080 x 1920 sample without them
+allocates nothing). Arrays must come in their exact shape (a (3, 18) keypoint array or a (9,) ``K`` is
+refused, never reshaped).
 
 Optional keys (:data:`OPTIONAL`: ``normal`` (3, H, W) float32 camera-frame unit normals from
 TrumansFrames when asked for, ``extra`` (dict) from DAMON with ``extras=True``) are too large or too
@@ -114,17 +116,19 @@ def make_sample(
     h, w = int(image.shape[-2]), int(image.shape[-1])
     nv = NUM_VERTICES[body_model]
     gender = (body or {}).get("gender", "neutral") or "neutral"
-    full_body = zero_body(body_model, gender)
-    if body is not None:
-        for k, shape in BODY_SHAPES[body_model].items():
-            if k in body and body[k] is not None:
-                full_body[k] = _f32(body[k], shape, f"body.{k}")
+    full_body = {}
+    for k, shape in BODY_SHAPES[body_model].items():  # a missing block is zeros (zero_body's)
+        v = None if body is None else body.get(k)
+        full_body[k] = torch.zeros(shape, dtype=torch.float32) if v is None else _f32(v, shape, f"body.{k}")
+    full_body["body_model"], full_body["gender"] = body_model, gender
     box = torch.zeros(4) if bbox is None else _f32(bbox, (4,), "bbox")
-    has_box = bool(box[2] > box[0]) and bool(box[3] > box[1])
+    b = box.tolist()
+    has_box = b[2] > b[0] and b[3] > b[1]
     sample = {
         "image": image,
-        "depth": torch.zeros(1, h, w) if depth is None else _f32(depth, (1, h, w), "depth"),
-        "segmentation": torch.zeros(h, w, dtype=torch.int32)
+        # absent maps: zeros as an expanded view of one element (no H x W allocation per sample; read-only)
+        "depth": torch.zeros(()).expand(1, h, w) if depth is None else _f32(depth, (1, h, w), "depth"),
+        "segmentation": torch.zeros((), dtype=torch.int32).expand(h, w)
         if segmentation is None
         else torch.as_tensor(segmentation).to(torch.int32),
         "K": _f32(K, (3, 3), "K"),
@@ -159,12 +163,15 @@ def _expect(cond: bool, key: str, want: str, got) -> None:
 
 def _tensor(sample: Mapping, key: str, shape: tuple, dtype: torch.dtype, where: str = "") -> torch.Tensor:
     name = where or key
-    x = sample[key] if not where else sample[key]
-    _expect(isinstance(x, torch.Tensor), name, "a tensor", type(x).__name__)
-    _expect(x.dtype == dtype, name, f"dtype {str(dtype)[6:]}", str(x.dtype)[6:])
-    ok = len(x.shape) == len(shape) and all(s is None or s == g for s, g in zip(shape, x.shape))
-    want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
-    _expect(ok, name, f"shape {want}", tuple(x.shape))
+    x = sample[key]
+    if not isinstance(x, torch.Tensor):
+        _expect(False, name, "a tensor", type(x).__name__)
+    if x.dtype != dtype:
+        _expect(False, name, f"dtype {str(dtype)[6:]}", str(x.dtype)[6:])
+    got = x.shape
+    if len(got) != len(shape) or not all(s is None or s == g for s, g in zip(shape, got)):  # message only then
+        want = "(" + ", ".join("*" if s is None else str(s) for s in shape) + ("," if len(shape) == 1 else "") + ")"
+        _expect(False, name, f"shape {want}", tuple(got))
     return x
 
 
@@ -193,8 +200,11 @@ def validate_sample(sample: Mapping) -> None:
     for k, shape in BODY_SHAPES[model].items():
         _expect(k in body, f"body.{k}", "the key to be present", "nothing")
         _tensor(body, k, shape, torch.float32, where=f"body.{k}")
-        _expect(bool(torch.isfinite(body[k]).all()) or not bool(sample["has_body"]), f"body.{k}",
-                "finite values", "NaN or inf")
+    if bool(sample["has_body"]):  # one finiteness test for all blocks; the block is named only on failure
+        blocks = [body[k].reshape(-1) for k in BODY_SHAPES[model]]
+        if not bool(torch.isfinite(torch.cat(blocks)).all()):
+            bad = next(k for k in BODY_SHAPES[model] if not bool(torch.isfinite(body[k]).all()))
+            _expect(False, f"body.{bad}", "finite values", "NaN or inf")
     _tensor(sample, "contact", (NUM_VERTICES[model],), torch.float32)
     meta = sample["meta"]
     _expect(isinstance(meta, Mapping), "meta", "a dict", type(meta).__name__)

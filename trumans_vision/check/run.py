@@ -56,11 +56,13 @@ def _flag(x) -> bool:
 
 def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | None = None,
                  bad_frames: Callable[[dict], bool] | None = None, floor: str | None = "auto",
-                 pictures: bool = True, max_size: int | None = 720
+                 pictures: bool = True, max_size: int | None = 720, video_scenes=None
                  ) -> tuple[FrameResult, np.ndarray | None, tuple | None]:
     """Score one sample (and draw its pictures under ``out_dir/frames`` when ``pictures``).
 
     Images larger than ``max_size`` pixels on the long side are checked at that size (K scaled).
+    A sample with a ``damaged`` entry (a frame whose files did not read, from
+    :func:`trumans_vision.check.sources.damaged_sample`) gets only the ``integrity`` score 0.
     Returns the :class:`FrameResult` (without the colour score, which needs the whole set), the
     frame's colour features (6,) for :func:`trumans_vision.check.scores.colour_scores` (None when the
     sample breaks the schema: then only ``schema``, ``finite`` and ``bad_frame`` are scored), and what
@@ -71,6 +73,10 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
     meta = sample.get("meta", {}) or {}
     res = FrameResult(key=key, dataset=str(meta.get("dataset", "")), sequence=str(meta.get("sequence", "")),
                       frame=int(meta.get("frame", -1)), view=str(meta.get("view", "")))
+    res.scores["integrity"] = 0.0 if "damaged" in sample else 1.0  # see sources.damaged_sample
+    if "damaged" in sample:
+        res.notes.append(f"integrity: {sample['damaged']}")
+        return res, None, None
     try:
         validate_sample(sample)
         res.scores["schema"] = 1.0
@@ -94,6 +100,13 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
     if res.scores["schema"] == 0.0:  # shapes cannot be trusted: only the flags above are scored
         res.notes.append("the other scores are skipped: the sample breaks the schema")
         return res, None, None
+
+    fit = sample.get("smpl_fit_mm")
+    if fit is not None:  # TRUMANS with the SMPL fit: (mean, max) mm of the frame's fitted SMPL
+        mean_mm, max_mm = (float(x) for x in np.asarray(fit, np.float64).reshape(2))
+        res.scores["smpl_fit"], res.raw["smpl_fit"] = S.smpl_fit_score(mean_mm)
+        if res.scores["smpl_fit"] < S.SCORES["smpl_fit"].threshold:
+            res.notes.append(f"SMPL fit residual: mean {mean_mm:.1f} mm, max {max_mm:.1f} mm")
 
     image = torch.as_tensor(sample["image"])
     h0, w0 = int(image.shape[-2]), int(image.shape[-1])
@@ -187,6 +200,12 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
         if floor_d is not None:
             soles = cache.sole_vertices(posed.body_model)
             res.scores["contact_floor"], res.raw["contact_floor"] = S.floor_contact(contact, soles, floor_d[soles])
+    if sample.get("video_release") and finite:  # our scene edges against the video frame (.video)
+        from .video import VideoScenes, score_video_alignment
+
+        video_scenes = VideoScenes() if video_scenes is None else video_scenes
+        score_video_alignment(res, sample, img, K, w2c, body_depth if posed is not None else None, video_scenes,
+                              out_dir if pictures else None)
     feats = S.colour_features(img, human if human is not None else (body_mask if body_mask.any() else None))
 
     later = None
@@ -306,8 +325,9 @@ def run_check(samples: Iterable[dict], out_dir: str | Path, *, bad_frames=None, 
     """Check every sample of ``samples`` and write the HTML report under ``out_dir``.
 
     samples: any iterable of schema dicts (:mod:`trumans_vision.sample`); a sample may also carry
-    ``bad_frame`` (bool) and ``world_body`` (a body dict in the world frame, posed and moved by
-    ``world_to_cam`` to check the in-camera body). bad_frames: a set of ``(sequence, frame)`` pairs or
+    ``bad_frame`` (bool), ``world_body`` (a body dict in the world frame, posed and moved by
+    ``world_to_cam`` to check the in-camera body) and ``smpl_fit_mm`` ((mean, max) mm residual of the
+    frame's fitted SMPL, scored as ``smpl_fit``). bad_frames: a set of ``(sequence, frame)`` pairs or
     a callable ``meta -> bool``. floor: ``"auto"`` (world y = 0 for TRUMANS datasets), ``"y0"`` or None.
     contact_views: how many of the worst frames with contact labels also get front and back renders
     of the labelled body (two rasterizations each). max_size: long side (pixels) frames are checked at.
@@ -326,11 +346,15 @@ def run_check(samples: Iterable[dict], out_dir: str | Path, *, bad_frames=None, 
 
         def bad_frames(meta, _listed=listed):
             return (str(meta.get("sequence", "")), int(meta.get("frame", -1))) in _listed
+    from .video import VideoScenes
+
     cache = BodyCache(model_path=model_path, device=device)
+    scenes = VideoScenes()
     frames, feats, heap = [], [], []
     for i, sample in enumerate(tqdm(samples, total=total, disable=not progress, desc="check", unit="frame")):
         r, f, later = check_sample(sample, f"{i:06d}", cache, out_dir=out_dir, bad_frames=bad_frames,
-                                   floor=floor, pictures=pictures and write, max_size=max_size)
+                                   floor=floor, pictures=pictures and write, max_size=max_size,
+                                   video_scenes=scenes)
         frames.append(r)
         feats.append(f)
         if later is not None and contact_views > 0:  # keep the worst frames' bodies for their views

@@ -8,19 +8,22 @@ exits 2 (``--debug`` shows the traceback). Bad input is exactly: a
 one of its file-system siblings (``FileExistsError``, ``NotADirectoryError``, ``IsADirectoryError``,
 ``PermissionError``: the path the user gave is unusable). Every check in the package raises one of
 those. Anything else (a plain ``ValueError`` from numpy or torch, ``TypeError``, ``KeyError``, ...) is
-a bug: it is not caught, so Python shows the traceback (exit 1).
+a bug: it is not caught, so Python shows the traceback (exit 1). Warnings print as one line each
+(``Category: message``, no source line; :mod:`trumans_vision.warning_format`).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import importlib
 import importlib.util
 import sys
 
 from .. import __version__
 
-COMMANDS = ("demo", "synth", "render", "migrate", "pack", "export-coco", "check", "train", "eval", "models", "info")
+COMMANDS = ("demo", "synth", "render", "migrate", "pack", "export-coco", "check", "train", "eval", "calibrate",
+            "models", "info")
 
 _PATH_ERRORS = (FileNotFoundError, FileExistsError, NotADirectoryError, IsADirectoryError, PermissionError)
 
@@ -60,8 +63,11 @@ def main(argv: list[str] | None = None) -> int:
     if getattr(args, "_run", None) is None:
         parser.print_help()
         return 0 if args.command is None else 2
-    try:
-        return int(args._run(args) or 0)
+    from ..warning_format import one_line_warnings
+
+    try:  # warnings as one line each (trumans_vision.warning_format); --debug keeps Python's format
+        with one_line_warnings() if not args.debug else contextlib.nullcontext():
+            return int(args._run(args) or 0)
     except KeyboardInterrupt:
         print("trumans-vision: interrupted", file=sys.stderr)
         return 130
