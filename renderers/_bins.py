@@ -91,13 +91,51 @@ def _next_pow2(x: torch.Tensor) -> torch.Tensor:
     return lut.index_select(0, x)
 
 
-def _edges(X: torch.Tensor, Y: torch.Tensor):
+def edges(X: torch.Tensor, Y: torch.Tensor):
     """Edge functions E = A px + B py + C of ccw triangles given as (3, T) coordinates; the -1 bias of
     edges that are not top-left is folded into C so that inside is ``E >= 0``."""
     xi, yi, xj, yj = X, Y, X.roll(-1, 0), Y.roll(-1, 0)
     dx, dy = xj - xi, yj - yi
     top_left = ((dy == 0) & (dx > 0)) | (dy < 0)
     return yi - yj, dx, xi * yj - yi * xj - (~top_left).to(X.dtype)
+
+
+def screen_boxes(X: torch.Tensor, Y: torch.Tensor, height: int, width: int):
+    """Screen triangles X, Y (3, N) int64 (snapped subpixel) -> counter-clockwise X, Y, their pixel boxes
+    lo_x, hi_x, lo_y, hi_y clamped to the image, ``small`` (unclamped box < TILE: int32-safe windows) and
+    ``ok`` (non-degenerate, box not empty). Shared by the eager and the compiled rasterizer."""
+    area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
+    flip = area < 0
+    X = torch.where(flip, X[[0, 2, 1]], X)
+    Y = torch.where(flip, Y[[0, 2, 1]], Y)
+    lo_x = -((HALF - torch.minimum(torch.minimum(X[0], X[1]), X[2])) >> SUB)
+    hi_x = (torch.maximum(torch.maximum(X[0], X[1]), X[2]) - HALF) >> SUB
+    lo_y = -((HALF - torch.minimum(torch.minimum(Y[0], Y[1]), Y[2])) >> SUB)
+    hi_y = (torch.maximum(torch.maximum(Y[0], Y[1]), Y[2]) - HALF) >> SUB
+    small = ((hi_x - lo_x) < TILE) & ((hi_y - lo_y) < TILE)
+    lo_x, lo_y = lo_x.clamp(min=0), lo_y.clamp(min=0)
+    hi_x, hi_y = hi_x.clamp(max=width - 1), hi_y.clamp(max=height - 1)
+    ok = (area != 0) & (lo_x <= hi_x) & (lo_y <= hi_y)
+    return X, Y, lo_x, hi_x, lo_y, hi_y, small, ok
+
+
+def tile_tests(a, b, c, za, zb, zc, ox, oy):
+    """Per (triangle, tile) pair: edge forms ``a, b, c`` (3, P) int64 and the 1/z plane ``za, zb, zc`` (P,) of
+    the pair's triangle, the tile's first pixel ``ox, oy`` (P,) -> (``ec`` (3, P) edge values at that pixel
+    centre, ``live`` (some pixel centre inside), ``full`` (all inside), ``z0`` 1/z at that pixel, ``zmin``,
+    ``zmax`` 1/z over the tile). Shared by the eager and the compiled rasterizer."""
+    ec = c + a * ((ox << SUB) + HALF) + b * ((oy << SUB) + HALF)
+    da, db = a * ((TILE - 1) << SUB), b * ((TILE - 1) << SUB)
+    emax = ec + da.clamp(min=0) + db.clamp(min=0)
+    emin = ec + da.clamp(max=0) + db.clamp(max=0)
+    live = (emax[0] >= 0) & (emax[1] >= 0) & (emax[2] >= 0)
+    full = (emin[0] >= 0) & (emin[1] >= 0) & (emin[2] >= 0)
+    z0 = zc + za * ox + zb * oy                                             # 1/z at the tile's first pixel
+    zr1 = z0 + zb * (TILE - 1)
+    zc1 = za * (TILE - 1)
+    zmax = torch.maximum(torch.maximum(z0, z0 + zc1), torch.maximum(zr1, zr1 + zc1))
+    zmin = torch.minimum(torch.minimum(z0, z0 + zc1), torch.minimum(zr1, zr1 + zc1))
+    return ec, live, full, z0, zmin, zmax
 
 
 def _scatter_windows(zflat, sc, A, B, C, z0, za, zb, fk, ox, oy, size, ntx, int64_edges, size_x=None, zoff=None):
@@ -160,7 +198,7 @@ def raster_small(zflat, sc, X, Y, ox, oy, zpl, fk, sizes, counts, ntx):
     # vertices relative to the window corner in subpixel units: small, exact in int32
     xl = (X - (ox << SUB)).to(torch.int32)
     yl = (Y - (oy << SUB)).to(torch.int32)
-    A, B, C = _edges(xl, yl)
+    A, B, C = edges(xl, yl)
     C += A * HALF + B * HALF                                # E at the first pixel centre of the window
     z0 = zpl[2] + zpl[0] * ox + zpl[1] * oy
     st = 0
@@ -178,7 +216,7 @@ def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx, fresh
     """Large triangles (same arguments as :func:`raster_small`, boxes given by lo/hi pixel bounds);
     ``fresh``: the buffer holds only background (nothing drawn yet)."""
     dev = X.device
-    A, B, C = _edges(X, Y)                                                  # (3, T) int64
+    A, B, C = edges(X, Y)                                                  # (3, T) int64
     t0x, t0y = lo_x >> 4, lo_y >> 4
     ntx_t = (hi_x >> 4) - t0x + 1
     cnt = ntx_t * ((hi_y >> 4) - t0y + 1)
@@ -189,20 +227,10 @@ def raster_large(ztiles, sc, X, Y, lo_x, hi_x, lo_y, hi_y, zpl, fkey, ntx, fresh
     ty = t0y.index_select(0, tri) + k // ntx_p
     ox, oy = tx * TILE, ty * TILE
     a, b, c = take(tri, A, B, C)                                            # (3, P)
-    # E at the tile's first pixel centre, and the extreme values over the tile's pixel centres
-    ec = c + a * ((ox << SUB) + HALF) + b * ((oy << SUB) + HALF)
-    da, db = a * ((TILE - 1) << SUB), b * ((TILE - 1) << SUB)
-    emax = ec + da.clamp(min=0) + db.clamp(min=0)
-    emin = ec + da.clamp(max=0) + db.clamp(max=0)
-    live = (emax[0] >= 0) & (emax[1] >= 0) & (emax[2] >= 0)
-    full = (emin[0] >= 0) & (emin[1] >= 0) & (emin[2] >= 0)
     zp = zpl.index_select(1, tri)
-    z0 = zp[2] + zp[0] * ox + zp[1] * oy                                    # 1/z at the tile's first pixel
+    # E at the tile's first pixel centre, coverage over the tile's pixel centres, the 1/z range
+    ec, live, full, z0, zmin, zmax = tile_tests(a, b, c, zp[0], zp[1], zp[2], ox, oy)
     # occlusion: a pair whose nearest point is behind the farthest point of a tile-filling pair is hidden
-    zr1 = z0 + zp[1] * (TILE - 1)
-    zc1 = zp[0] * (TILE - 1)
-    zmax = torch.maximum(torch.maximum(z0, z0 + zc1), torch.maximum(zr1, zr1 + zc1))
-    zmin = torch.minimum(torch.minimum(z0, z0 + zc1), torch.minimum(zr1, zr1 + zc1))
     tid = ty * ntx + tx
     occ = torch.zeros(ztiles.shape[0], dtype=zmin.dtype, device=dev)
     occ.scatter_reduce_(0, tid[full], zmin[full], "amax")

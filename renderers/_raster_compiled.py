@@ -30,7 +30,7 @@ from __future__ import annotations
 
 import torch
 
-from ._bins import HALF, LOW32, RECT_MIN_SAVING, SUB, TILE
+from ._bins import HALF, LOW32, RECT_MIN_SAVING, SUB, TILE, edges, screen_boxes, tile_tests
 from ._clip import clip_planes, clip_triangles
 from .compiling import kernel
 
@@ -66,19 +66,8 @@ def _cross(a, b):
 def _classify(X: torch.Tensor, Y: torch.Tensor, height: int, width: int):
     """Screen triangles X, Y (3, N) int64 (snapped) -> counter-clockwise X, Y, pixel box (4, N) = (lo_x, hi_x,
     lo_y, hi_y) clamped to the image, ``small`` (unclamped box < TILE) and ``ok`` (non-degenerate, box not
-    empty). The same operations as ``raster._draw``."""
-    area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
-    flip = area < 0
-    X = torch.where(flip, X[[0, 2, 1]], X)
-    Y = torch.where(flip, Y[[0, 2, 1]], Y)
-    lo_x = -((HALF - torch.minimum(torch.minimum(X[0], X[1]), X[2])) >> SUB)
-    hi_x = (torch.maximum(torch.maximum(X[0], X[1]), X[2]) - HALF) >> SUB
-    lo_y = -((HALF - torch.minimum(torch.minimum(Y[0], Y[1]), Y[2])) >> SUB)
-    hi_y = (torch.maximum(torch.maximum(Y[0], Y[1]), Y[2]) - HALF) >> SUB
-    small = ((hi_x - lo_x) < TILE) & ((hi_y - lo_y) < TILE)
-    lo_x, lo_y = lo_x.clamp(min=0), lo_y.clamp(min=0)
-    hi_x, hi_y = hi_x.clamp(max=width - 1), hi_y.clamp(max=height - 1)
-    ok = (area != 0) & (lo_x <= hi_x) & (lo_y <= hi_y)
+    empty). The same operations as ``raster._draw`` (:func:`._bins.screen_boxes`)."""
+    X, Y, lo_x, hi_x, lo_y, hi_y, small, ok = screen_boxes(X, Y, height, width)
     return X, Y, torch.stack([lo_x, hi_x, lo_y, hi_y]), small, ok
 
 
@@ -176,10 +165,7 @@ def _large_pairs(tri, X, Y, box, img, gid, zplane, nf: int, ntx: int, nt: int):
     """Per (triangle, tile) pair of the large triangles (pair p: triangle ``tri[p]``, its k-th box tile):
     edge forms at the tile's first pixel centre, 1/z there and its steps, the tile id (image * nt + tile),
     ``live`` (some edge-inside point), ``full`` (all inside), the tile's 1/z range; as ``_bins.raster_large``."""
-    xi, yi, xj, yj = X, Y, X.roll(-1, 0), Y.roll(-1, 0)
-    dx, dy = xj - xi, yj - yi
-    top_left = ((dy == 0) & (dx > 0)) | (dy < 0)
-    A, B, C = yi - yj, dx, xi * yj - yi * xj - (~top_left).to(torch.int64)
+    A, B, C = edges(X, Y)
     t0x, t0y = box[0] >> 4, box[2] >> 4
     ntx_t = (box[1] >> 4) - t0x + 1
     cnt = ntx_t * ((box[3] >> 4) - t0y + 1)
@@ -190,19 +176,9 @@ def _large_pairs(tri, X, Y, box, img, gid, zplane, nf: int, ntx: int, nt: int):
     ty = t0y[tri] + k // ntp
     ox, oy = tx * TILE, ty * TILE
     a, b, c = A[:, tri], B[:, tri], C[:, tri]
-    ec = c + a * ((ox << SUB) + HALF) + b * ((oy << SUB) + HALF)
-    da, db = a * ((TILE - 1) << SUB), b * ((TILE - 1) << SUB)
-    emax = ec + da.clamp(min=0) + db.clamp(min=0)
-    emin = ec + da.clamp(max=0) + db.clamp(max=0)
-    live = (emax[0] >= 0) & (emax[1] >= 0) & (emax[2] >= 0)
-    full = (emin[0] >= 0) & (emin[1] >= 0) & (emin[2] >= 0)
     im, g = img[tri], gid[tri]
     za, zb, zc = zplane[0][g], zplane[1][g], zplane[2][g]
-    z0 = zc + za * ox + zb * oy
-    zr1 = z0 + zb * (TILE - 1)
-    zc1 = za * (TILE - 1)
-    zmax = torch.maximum(torch.maximum(z0, z0 + zc1), torch.maximum(zr1, zr1 + zc1))
-    zmin = torch.minimum(torch.minimum(z0, z0 + zc1), torch.minimum(zr1, zr1 + zc1))
+    ec, live, full, z0, zmin, zmax = tile_tests(a, b, c, za, zb, zc, ox, oy)
     tid = im * nt + ty * ntx + tx
     return a, b, ec, z0, za, zb, LOW32 - (g - im * nf + 1), tid, live, full, zmin, zmax
 

@@ -26,7 +26,7 @@ import torch
 
 from trumans_vision._checks import UsageError, check_choice, check_dtype, check_shape
 
-from ._bins import HALF, LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, small_classes, take
+from ._bins import LOW32, SUB, TILE, TT, Scratch, raster_large, raster_small, screen_boxes, small_classes, take
 from ._clip import clip_planes, clip_triangles
 
 __all__ = ["Fragments", "rasterize", "interpolate", "pixel_face_rows", "gather_channels"]
@@ -237,18 +237,7 @@ def _draw(ws, X, Y, fid, zplane, height, width):
     """Depth-test screen triangles X, Y (3, N) (snapped subpixel ints) of faces ``fid`` into ``ws.zbuf``."""
     if fid.numel() == 0:
         return
-    area = (X[1] - X[0]) * (Y[2] - Y[0]) - (Y[1] - Y[0]) * (X[2] - X[0])
-    flip = area < 0
-    X = torch.where(flip, X[[0, 2, 1]], X)
-    Y = torch.where(flip, Y[[0, 2, 1]], Y)
-    lo_x = -((HALF - torch.minimum(torch.minimum(X[0], X[1]), X[2])) >> SUB)
-    hi_x = (torch.maximum(torch.maximum(X[0], X[1]), X[2]) - HALF) >> SUB
-    lo_y = -((HALF - torch.minimum(torch.minimum(Y[0], Y[1]), Y[2])) >> SUB)
-    hi_y = (torch.maximum(torch.maximum(Y[0], Y[1]), Y[2]) - HALF) >> SUB
-    small = ((hi_x - lo_x) < TILE) & ((hi_y - lo_y) < TILE)         # unclipped box: int32-safe windows
-    lo_x, lo_y = lo_x.clamp(min=0), lo_y.clamp(min=0)
-    hi_x, hi_y = hi_x.clamp(max=width - 1), hi_y.clamp(max=height - 1)
-    ok = (area != 0) & (lo_x <= hi_x) & (lo_y <= hi_y)
+    X, Y, lo_x, hi_x, lo_y, hi_y, small, ok = screen_boxes(X, Y, height, width)
     # large triangles first: their first layer of full tiles is written without reading the buffer
     lg = torch.nonzero(ok & ~small).squeeze(1)
     if lg.numel():
