@@ -44,12 +44,15 @@ class SegmentLabels:
     ``views``: name -> camera (``K`` (3, 3), ``world_to_cam`` (T, 4, 4), ``image_size`` (H, W)) of the
     segment's rendered frames; ``body``: block -> (T, n) world-frame SMPL-X parameters; ``pelvis_rest``
     (3,) m; ``body_model``: the SMPL-X model the frames were rendered with (posing runs where it is);
-    ``instances``: the instance table; ``out`` / ``segment``: where missing maps are read from.
+    ``instances``: the instance table; ``out`` / ``segment``: where missing maps are read from;
+    ``compiled``: rasterize the body alone with the compiled rasterizer (the same fragments bit for bit; the
+    eager one where no compiler works).
     """
 
     def __init__(self, out: Path, segment: str, views: dict, modalities, body: dict, pelvis_rest, body_model,
-                 instances: dict):
+                 instances: dict, *, compiled: bool = False):
         self.out, self.segment, self.views = Path(out), segment, views
+        self.compiled = bool(compiled)
         self.modalities = tuple(modalities)
         self.body = {k: np.asarray(v, np.float32) for k, v in body.items()}
         self.pelvis = np.asarray(pelvis_rest, np.float64)
@@ -94,7 +97,7 @@ class SegmentLabels:
             K[0, 2] -= x0
             K[1, 2] -= y0
             hw = (y1 - y0, x1 - x0)
-        return int((rasterize(v, self._faces, K, image_size=hw).face_id >= 0).sum())
+        return int((rasterize(v, self._faces, K, image_size=hw, compiled=self.compiled).face_id >= 0).sum())
 
     def frame(self, k: int, fid: int, view: str, *, depth: np.ndarray | None = None,
               seg: np.ndarray | None = None) -> None:
