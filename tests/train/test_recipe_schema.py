@@ -15,6 +15,16 @@ def _train(tmp_path, *args):
                  "--root", f"trumans={tmp_path}", "--no-progress", *args])
 
 
+def _refused(tmp_path, capsys, *args) -> str:
+    """``train`` with ``args`` exits 2 with one stderr line (returned) and starts nothing: no run folder, so
+    no recipe.yaml with the typo, no log, no checkpoint."""
+    assert _train(tmp_path, *args) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1, err
+    assert not (tmp_path / "run").exists()
+    return err
+
+
 @pytest.mark.parametrize("setting, line", [
     ("train.stepz=3", "--set train.stepz=3: unknown key 'train.stepz'; did you mean 'train.steps'?"),
     ("trian.steps=1", "--set trian.steps=1: unknown key 'trian.steps'; did you mean 'train.steps'?"),
@@ -24,10 +34,8 @@ def _train(tmp_path, *args):
     ("train.schedule.decay=3", "unknown key 'train.schedule.decay'; valid train.schedule keys: name, warmup_steps"),
 ])
 def test_unknown_key_is_one_line_naming_the_nearest_and_nothing_starts(tmp_path, capsys, setting, line):
-    assert _train(tmp_path, "--set", setting) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and line in err, err
-    assert not (tmp_path / "run").exists()  # no recipe.yaml with the typo, no log, no checkpoint
+    err = _refused(tmp_path, capsys, "--set", setting)
+    assert line in err, err
 
 
 @pytest.mark.parametrize("setting, line", [
@@ -45,17 +53,13 @@ def test_unknown_key_is_one_line_naming_the_nearest_and_nothing_starts(tmp_path,
     ("ratios=damon:0,trumans:1", "weight of 'damon' must be > 0"),
 ])
 def test_types_and_ranges_are_one_line(tmp_path, capsys, setting, line):
-    assert _train(tmp_path, "--set", setting) == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1 and line in err, err
-    assert not (tmp_path / "run").exists()
+    err = _refused(tmp_path, capsys, "--set", setting)
+    assert line in err, err
 
 
 def test_batch_size_not_a_multiple_of_the_ratios_sum_names_both(tmp_path, capsys):
     """`--set train.batch_size=4` on a 2:1 mix used to give 3 + 1 per batch; now it is refused."""
-    assert _train(tmp_path, "--set", "ratios=damon:2,trumans:1", "--set", "train.batch_size=4") == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1
+    err = _refused(tmp_path, capsys, "--set", "ratios=damon:2,trumans:1", "--set", "train.batch_size=4")
     assert ("recipe train.batch_size: 4 is not a multiple of 3, the sum of the ratios damon:2,trumans:1: "
             "no batch could hold those exact counts; use 3 or 6") in err
     assert not (tmp_path / "run").exists()
@@ -77,9 +81,7 @@ def test_a_multiple_of_the_sum_trains_with_the_exact_counts(tmp_path, capsys):
 
 
 def test_loader_arguments_are_checked_against_the_loader(tmp_path, capsys):
-    assert _train(tmp_path, "--set", "datasets.damon.args.nn=3") == 2
-    err = capsys.readouterr().err.strip()
-    assert len(err.splitlines()) == 1
+    err = _refused(tmp_path, capsys, "--set", "datasets.damon.args.nn=3")
     assert "recipe datasets.damon.args.nn: SchemaSamples takes no argument 'nn'; did you mean 'n'?" in err
 
 
