@@ -261,7 +261,7 @@ def _render_segment(run: RunContext, seg, frames) -> int:
     params = rel.body_params(frames)
     video = rel.video(seg.name) if ("follow" in views_k and "rgb" in s.modalities) else None
     renderer = SegmentRenderer(sc, views_k, s.modalities, out, device=s.device, pool=pool, compiled=s.compile)
-    labels = SegmentLabels(out, seg.name, views_k, s.modalities, params, run.pelvis, run.body_model, sc.instances,
+    labels = SegmentLabels(out, seg.name, views_k, s.modalities, params, run.pelvis, run.pose_model, sc.instances,
                            compiled=renderer.compiled)
     num_vertices, clamp, chunk = run.body_model.num_vertices, s.clamp, s.body_chunk
     signed_all = np.zeros((len(frames), num_vertices), np.float16)
