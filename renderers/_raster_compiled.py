@@ -33,10 +33,9 @@ import torch
 from ._bins import HALF, LOW32, RECT_MIN_SAVING, SUB, TILE, edges, screen_boxes, tile_tests
 from ._clip import clip_planes, clip_triangles
 from .compiling import kernel
+from .raster import GUARD_PIXELS, _cross3, _project
 
 __all__ = ["rasterize_batch"]
-
-GUARD_PIXELS = float(1 << 20)  # as raster.GUARD_PIXELS
 
 
 def _fma(a: torch.Tensor, b: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
@@ -56,10 +55,6 @@ def _fma(a: torch.Tensor, b: torch.Tensor, c: torch.Tensor) -> torch.Tensor:
     bits = s.view(torch.int64)
     odd = torch.where((e != 0) & ((bits & 1) == 0), bits + torch.where((e > 0) == (s > 0), 1, -1), bits)
     return odd.view(torch.float64).float()
-
-
-def _cross(a, b):
-    return a[1] * b[2] - a[2] * b[1], a[2] * b[0] - a[0] * b[2], a[0] * b[1] - a[1] * b[0]
 
 
 # ----------------------------------------------------------------------------------------------- kernels
@@ -83,9 +78,9 @@ def _front(v: torch.Tensor, faces_t: torch.Tensor, K: torch.Tensor, Kinv: torch.
     a, b, c = vt[:, :, faces_t[0]], vt[:, :, faces_t[1]], vt[:, :, faces_t[2]]   # (B, 3, F)
     a, b, c = a.transpose(0, 1), b.transpose(0, 1), c.transpose(0, 1)       # (3, B, F)
     e1, e2 = b - a, c - a
-    n = torch.stack(_cross(e1, e2))
+    n = _cross3(e1, e2)
     An = (a * n).sum(0)                                                     # (B, F)
-    q = torch.stack([n, torch.stack(_cross(e2, a)), torch.stack(_cross(a, e1))])   # (3 forms, 3, B, F)
+    q = torch.stack([n, _cross3(e2, a), _cross3(a, e1)])   # (3 forms, 3, B, F)
     k = Kinv[:, :, :, None]                                                 # (B, 3, 3, 1)
     cu = q[:, 0] * k[:, 0, 0]
     cv = _fma(q[:, 1], k[:, 1, 1], q[:, 0] * k[:, 0, 1])
@@ -146,13 +141,10 @@ def _small_keys(tri, start, lc, X, Y, box, img, gid, zplane, nf: int, pw: int, p
     ox, oy = box[0][tri], box[2][tri]
     px = ((ox + c) << SUB) + HALF
     py = ((oy + r) << SUB) + HALF
-    inside = None
-    for k in range(3):
-        k2 = (k + 1) % 3
-        xi, yi, xj, yj = X[k][tri], Y[k][tri], X[k2][tri], Y[k2][tri]
-        top_left = ((yj - yi == 0) & (xj - xi > 0)) | (yj - yi < 0)
-        e = (yi - yj) * (px - xi) + (xj - xi) * (py - yi) - (~top_left).to(torch.int64)
-        inside = (e >= 0) if inside is None else inside & (e >= 0)
+    A, B, C = edges(X, Y)                                                  # exact int64: the same E values
+    a, b_, c_ = A[:, tri], B[:, tri], C[:, tri]
+    e = a * px + b_ * py + c_                                               # (3, n)
+    inside = (e[0] >= 0) & (e[1] >= 0) & (e[2] >= 0)
     b, g = img[tri], gid[tri]
     za, zb, zc = zplane[0][g], zplane[1][g], zplane[2][g]
     z0 = zc + za * ox + zb * oy
@@ -256,13 +248,6 @@ class _Buffers:
             nty, ntx = (height + TILE - 1) // TILE + 1, (width + TILE - 1) // TILE + 1
             buf = cls._cache[key] = torch.empty(nb, nty * TILE, ntx * TILE, dtype=torch.int64, device=device)
         return buf
-
-
-def _project(p: torch.Tensor, K: torch.Tensor) -> torch.Tensor:
-    z = p[..., 2]
-    u = (p[..., 0] * K[0, 0] + p[..., 1] * K[0, 1]) / z + K[0, 2]
-    w = (p[..., 1] * K[1, 1]) / z + K[1, 2]
-    return torch.stack([u, w], -1)
 
 
 def rasterize_batch(verts: torch.Tensor, faces: torch.Tensor, faces_t: torch.Tensor, Ks: torch.Tensor, height: int,
