@@ -111,12 +111,6 @@ def bbox_from_points(uv, image_hw, *, pad: float = 0.0) -> np.ndarray:
     return clip_box(raw_box(uv, pad=pad), image_hw)
 
 
-def keypoints_bbox(kp, image_hw, pad: float = 0.15) -> np.ndarray:
-    """Box around COCO-18 keypoints (18, 3) with confidence > 0."""
-    kp = np.asarray(kp).reshape(-1, 3)
-    return bbox_from_points(kp[kp[:, 2] > 0, :2], image_hw, pad=pad)
-
-
 # ---------------------------------------------------------------------------------------------------
 # body models (created lazily, once per process / DataLoader worker)
 # ---------------------------------------------------------------------------------------------------
@@ -125,19 +119,6 @@ def body_model(kind: str, gender: str = "neutral", model_path: str | None = None
     from trumans_vision.body import shared_body_model
 
     return shared_body_model(kind, gender, model_path)
-
-
-def _batch(body: Mapping) -> dict:
-    return {k: torch.as_tensor(np.asarray(v), dtype=torch.float32).reshape(1, -1)
-            for k, v in body.items() if k not in ("body_model", "gender")}
-
-
-def pose_body(kind: str, gender: str, body: Mapping, model_path: str | None = None):
-    """Posed (vertices (V, 3), joints (J, 3)) float64 numpy for one body dict (smplx argument names)."""
-    bm = body_model(kind, gender, model_path)
-    with torch.no_grad():
-        out = bm(_batch(body))
-    return out.vertices[0].double().numpy(), out.joints[0].double().numpy()
 
 
 def pose_bodies(kind: str, gender: str, bodies, model_path: str | None = None, chunk: int = 256) -> np.ndarray:

@@ -15,7 +15,7 @@ from torch.utils.data import Dataset
 from trumans_vision._checks import DataError, check_choice
 from trumans_vision.body import rest_pelvis
 from trumans_vision.io import read_rgb
-from trumans_vision.sample import make_sample
+from trumans_vision.sample import NUM_VERTICES, make_sample
 
 from ._peer_common import (
     GENDER_NAMES,
@@ -327,7 +327,7 @@ class RICH(Dataset):
         calibs = {c: self._calibrations(c) for c in sorted({s.split("_")[0] for s in seqs})}
         rows, bodies, genders, contact, has_contact = [], [], [], [], []
         cam_bodies: dict[tuple, list] = {}  # (gender) -> [(row index, camera-frame SMPL-X body)]
-        nv = 10475 if self.body_model == "smplx" else 6890
+        nv = NUM_VERTICES[self.body_model]
         for seq, frame, subj, cams in listing:
             calib = calibs[seq.split("_")[0]]
             body, gender = self._body(seq, frame, subj)

@@ -291,19 +291,13 @@ class TrumansFrames(Dataset):
         return shared_body_model("smplx", self.manifest.get("gender", "male"), self.model_path,
                                  flat_hand_mean=self.flat_hand_mean)
 
-    def _pose(self, params: dict):
-        """Posed SMPL-X (vertices (V, 3), joints (J, 3), float64, camera frame) of camera-frame ``params``."""
-        bm = self._body_model_x()
-        with torch.no_grad():
-            out = bm({k: torch.from_numpy(np.asarray(v, np.float32))[None] for k, v in params.items()
-                      if k != "gender"})
-        return out.vertices[0].numpy().astype(np.float64), out.joints[0].numpy().astype(np.float64)
-
     def posed_vertices(self, i: int) -> np.ndarray:
         """(V, 3) float64 metres: sample ``i``'s SMPL-X vertices in its camera frame, posed as rendered."""
         seg, view, t, _ = self._index.locate(int(i) % len(self))
         row = self._source.row(seg, view, t, signed=False)
-        return self._pose(self._body(row, row.world_to_cam))[0]
+        from trumans_vision.view_labels import pose_in_camera
+
+        return pose_in_camera(self._body_model_x(), self._body(row, row.world_to_cam))[0]
 
     def path(self, seg: str, view: str, modality: str, frame_id: int) -> str:
         """Path (str) of one rendered file (rendered folders only)."""
@@ -317,22 +311,15 @@ class TrumansFrames(Dataset):
         """World-frame parameters of the row in the camera ``T_wc``: the stored ``ann.<view>`` camera-frame
         ``global_orient`` / ``transl`` when the render has them, else
         :func:`trumans_vision.view_labels.camera_params` (what the job stored them from). ``smpl``: the
-        row's fitted SMPL body, moved by :func:`trumans_vision.geometry.move_body_to_camera` about SMPL's
-        rest pelvis (float64)."""
-        if smpl:
-            from trumans_vision.geometry import move_body_to_camera
+        row's fitted SMPL body, moved the same way about SMPL's rest pelvis."""
+        from trumans_vision.view_labels import camera_params
 
-            body, j0 = row.smpl_body, np.asarray(row.smpl_pelvis_rest, np.float64)
-            params = {k: np.asarray(body[k], np.float32) for k in SMPLX_BLOCKS if k in body}
-            f64 = lambda x: torch.from_numpy(np.asarray(x, np.float64))  # noqa: E731
-            go, tr = move_body_to_camera(f64(params["global_orient"]), f64(params["transl"]), f64(T_wc), f64(j0))
-            params["global_orient"], params["transl"] = go.numpy().astype(np.float32), tr.numpy().astype(np.float32)
+        if smpl:
+            params = camera_params(row.smpl_body, T_wc, row.smpl_pelvis_rest)
         elif row.ann is not None:
             params = {k: np.asarray(row.body[k], np.float32) for k in SMPLX_BLOCKS if k in row.body}
             params["global_orient"], params["transl"] = row.ann["global_orient"], row.ann["transl"]
         else:
-            from trumans_vision.view_labels import camera_params
-
             params = camera_params(row.body, T_wc, row.pelvis_rest)
         params["gender"] = row.gender if row.gender in ("neutral", "male", "female") else "neutral"
         return params
@@ -394,13 +381,13 @@ class TrumansFrames(Dataset):
         return torch.from_numpy(frames[key]).permute(2, 0, 1)
 
     def _labels(self, row: Row, params: dict, where, hw, depth, seg_np) -> tuple:
-        """(keypoints2d or None, box or None, posed or None) of the sample: the stored rows, or (a render made
-        before them) computed here the way the job computes them (:mod:`trumans_vision.view_labels`)."""
+        """(keypoints2d or None, box or None) of the sample: the stored rows, or (a render made before them)
+        computed here the way the job computes them (:mod:`trumans_vision.view_labels`)."""
         use_seg = "seg" in self.manifest["modalities"] and self.bbox_mode in ("auto", "segmentation")
         if row.ann is not None:
             box = row.ann["box_seg"] if use_seg else row.ann["box_vertices"]
             box = None if np.isnan(box).any() else box
-            return (row.ann["keypoints2d"] if self.keypoints else None), box, None
+            return (row.ann["keypoints2d"] if self.keypoints else None), box
         from trumans_vision.view_labels import frame_labels, human_ids, pose_in_camera, seg_box
 
         if use_seg and seg_np is None:
@@ -419,7 +406,7 @@ class TrumansFrames(Dataset):
             from trumans_vision.view_labels import vertex_box
 
             box = vertex_box(posed[0], row.K, hw)
-        return kp, box, posed
+        return kp, box
 
     def __getitem__(self, i: int) -> dict:
         from trumans_vision.sample import make_sample
@@ -447,7 +434,7 @@ class TrumansFrames(Dataset):
                 contact = (np.asarray(row.signed, np.float32) < self.contact_threshold).astype(np.float32)
             if self._contact_source is not None:
                 contact = self._contact_transfer().labels(torch.from_numpy(contact)).numpy().astype(np.float32)
-        kp, box, _ = self._labels(row, params, (seg, view, t, fid), tuple(image.shape[-2:]), depth_np, seg_np)
+        kp, box = self._labels(row, params, (seg, view, t, fid), tuple(image.shape[-2:]), depth_np, seg_np)
         if fitted:
             if row.smpl_body is None:
                 raise DataError(f"{self.root / seg / 'arrays'}: no fitted SMPL rows although the manifest says "
