@@ -91,7 +91,7 @@ def _load_base(base: Path) -> dict:
 def write_replica(base: Path, b: dict, out: Path, n_seg: int, rows: int, version: int) -> None:
     """``n_seg`` segments of ``rows`` rows tiled from the base (frame files linked later, on demand)."""
     from trumans_vision.io.segment_arrays import write_segment_arrays
-    from trumans_vision.renderers.outputs import save_npz
+    from trumans_vision.rendered_format import save_npz
     T0 = len(b["frame_ids"])
     tile = np.arange(rows) % T0
     fids = np.arange(rows, dtype=np.int64)
@@ -225,7 +225,7 @@ def bench_loader(args, work: Path) -> None:
 
 def write_index_manifest(root: Path, n_samples: int, rows: int, version: int) -> None:
     """A manifest of ``n_samples`` samples (one view) and, for v1, the small per-segment cameras files."""
-    from trumans_vision.renderers.outputs import save_npz
+    from trumans_vision.rendered_format import save_npz
     n_seg = -(-n_samples // rows)
     K = [[300.0, 0, 162], [0, 300.0, 121], [0, 0, 1]]
     man = {"format": "trumans-vision-rendered", "format_version": version, "views": ["follow"],

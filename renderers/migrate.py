@@ -30,8 +30,6 @@ from .manifest import read_manifest, write_json
 
 __all__ = ["migrate", "migrate_to_v2", "add_annotations", "add_smpl_fits", "MigrateSummary"]
 
-_BLOCKS = SMPLX_BLOCKS
-
 
 @dataclass
 class MigrateSummary:
@@ -64,7 +62,7 @@ def _migrate_segment(seg_dir: Path, views, man: dict) -> None:
         kw = dict(labels=c["labels"], signed=c["signed"], num_vertices=int(c["num_vertices"]),
                   threshold=float(man["contact_threshold"]), clamp=float(man["contact_clamp"]))
     write_segment_arrays(seg_dir, frame_ids=b["frame_ids"], frames=b["frames"],
-                         body={k: np.asarray(b[k], np.float32) for k in _BLOCKS if k in b},
+                         body={k: np.asarray(b[k], np.float32) for k in SMPLX_BLOCKS if k in b},
                          pelvis_rest=np.asarray(b["pelvis_rest"], np.float64), cameras=cams,
                          gender=str(b.get("gender", np.array("male"))), **kw)
 
@@ -101,21 +99,16 @@ def migrate_to_v2(root: str | Path, *, progress: bool = True) -> MigrateSummary:
     return MigrateSummary(root, migrated, skipped, removed)
 
 
-@dataclass
-class _Camera:
-    K: np.ndarray
-    world_to_cam: np.ndarray
-    image_size: tuple
-
-
 def _annotate_segment(root: Path, seg: str, man: dict, body_model) -> None:
+    from trumans_vision.cameras import Cameras
     from trumans_vision.io.segment_arrays import SegmentArrays, add_segment_rows
 
     from .labels import SegmentLabels, annotation_record
 
     a = SegmentArrays(root / seg)
     m = a.meta
-    views = {v: _Camera(np.asarray(m["K"][v], np.float64), a.array(f"cam.{v}.world_to_cam").read(),
+    frames = a.array("frames").read()
+    views = {v: Cameras(v, np.asarray(m["K"][v], np.float64), a.array(f"cam.{v}.world_to_cam").read(), frames,
                         tuple(int(x) for x in m["image_size"][v])) for v in man["views"]}
     full = a.array("body").read()
     body = {k: full[:, i:j] for k, (i, j) in m["body_blocks"].items()}

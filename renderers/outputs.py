@@ -11,12 +11,11 @@ from pathlib import Path
 import numpy as np
 
 from trumans_vision.contact.sdf import pack_labels
-from trumans_vision.rendered_format import JPEG_QUALITY, frame_file, save_npz
 from trumans_vision.rendered_format import MODALITIES as _FORMAT_MODALITIES
 
 from .manifest import write_json
 
-__all__ = ["MODALITIES", "JPEG_QUALITY", "frame_file", "save_npz", "write_view_files",
+__all__ = ["MODALITIES", "write_view_files",
            "write_segment", "smpl_with_labels", "remove_stale_temporaries"]
 
 MODALITIES = tuple(_FORMAT_MODALITIES)  # ("rgb", "depth", "seg", "normal"): the names the job accepts
