@@ -19,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .edges import GeometryEdges, VideoEdges, orientation_bin
-from .fit import BORDER
+from .fit import _inside
 
 __all__ = ["Alignment", "frame_alignment", "MIN_POINTS", "MIN_BEST_AGREEMENT"]
 
@@ -49,11 +49,6 @@ class Alignment:
 
 def _warp(uv: np.ndarray, s: float, du: float, dv: float, c: np.ndarray) -> np.ndarray:
     return (uv - c) * s + c + np.array([du, dv])
-
-
-def _inside(uv, size):
-    H, W = size
-    return (uv[:, 0] >= BORDER) & (uv[:, 0] <= W - BORDER) & (uv[:, 1] >= BORDER) & (uv[:, 1] <= H - BORDER)
 
 
 def _lookup_binned(dts: np.ndarray, b: np.ndarray, uv: np.ndarray) -> np.ndarray:

@@ -27,8 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["GeometryEdges", "VideoEdges", "geometry_edges", "video_edges", "orientation_bin", "CREASE", "OCCLUSION",
-           "ORIENTATION_BINS"]
+__all__ = ["GeometryEdges", "VideoEdges", "geometry_edges", "video_edges", "orientation_bin", "dilate", "CREASE",
+           "OCCLUSION", "ORIENTATION_BINS"]
 
 CREASE, OCCLUSION = 1, 2
 
@@ -75,7 +75,8 @@ class VideoEdges:
         return tuple(self.dt.shape)
 
 
-def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
+def dilate(mask: np.ndarray, r: int) -> np.ndarray:
+    """(H, W) bool ``mask`` grown by a disc of radius ``r`` px (OpenCV's elliptical kernel)."""
     import cv2
 
     if r <= 0 or not mask.any():
@@ -136,7 +137,7 @@ def geometry_edges(fragments, vertices_cam: np.ndarray, faces: np.ndarray, K: np
     H, W = ids.shape
     keep = np.ones((H, W), bool)
     if masked_pixels is not None:
-        keep = ~_dilate(np.asarray(masked_pixels, bool), int(np.ceil(mask_margin * K[0, 0])))
+        keep = ~dilate(np.asarray(masked_pixels, bool), int(np.ceil(mask_margin * K[0, 0])))
     allowed = keep & ((ids == 0) | (interpolate(table[:, _COUNTS:], None, fragments, per="face")[..., 0].numpy() > 0))
     pa, pb = [], []
     for di, dj in ((0, 1), (1, 0)):                                     # right and lower neighbours

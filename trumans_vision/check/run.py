@@ -10,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from trumans_vision.calibrate.edges import dilate
+
 from . import scores as S
 from .bodies import COCO18_FROM_BODY, BodyCache, body_views, pose_body, render_depth
 from .results import FrameResult, Report
@@ -185,7 +187,7 @@ def check_sample(sample: dict, key: str, cache: BodyCache, *, out_dir: Path | No
         surf = np.zeros((0, 3))
         if depth is not None:
             free = depth > 0
-            free &= ~human if human is not None else ~_dilate(body_mask, 3)
+            free &= ~human if human is not None else ~dilate(body_mask, 3)
             vv, uu = np.nonzero(free)
             step = max(1, int(np.ceil(len(uu) / 40000)))
             uu, vv = uu[::step], vv[::step]
@@ -257,13 +259,6 @@ def _seen(v: np.ndarray, K: np.ndarray, body_depth: np.ndarray, depth: np.ndarra
     if depth is not None:
         vis &= ~_observed_nearer(v, K, depth, tol)
     return vis
-
-
-def _dilate(mask: np.ndarray, r: int) -> np.ndarray:
-    import cv2
-
-    k = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * r + 1, 2 * r + 1))
-    return cv2.dilate(mask.astype(np.uint8), k).astype(bool)
 
 
 def _draw(res: FrameResult, out_dir: Path, img, posed, body_mask, body_depth, depth, seg, kp, K, contact) -> None:
