@@ -20,7 +20,7 @@ import difflib
 import math
 from collections.abc import Callable, Mapping
 
-from trumans_vision._checks import UsageError
+from trumans_vision._checks import UsageError, check_choice
 
 __all__ = ["SCHEMA", "FREE", "check_key", "check_values", "valid_keys"]
 
@@ -71,8 +71,7 @@ def _choice(*choices, optional: bool = False):
     def check(key, v):
         if v is None and optional:
             return v
-        if v not in choices:
-            raise UsageError(f"recipe {key}: expected one of {', '.join(map(str, choices))}; got {v!r}")
+        check_choice(f"recipe {key}", v, choices)
         return v
     return check
 

@@ -23,20 +23,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def _video_K(args: argparse.Namespace):
     """The video camera's K from --video-fov / --video-principal (None: the release's default)."""
-    from trumans_vision._checks import UsageError
-    from trumans_vision.cameras import DEFAULT_FOV_X_DEG, intrinsics_from_fov
+    from trumans_vision._checks import DataError, UsageError
+    from trumans_vision.cameras import DEFAULT_FOV_X_DEG, DEFAULT_IMAGE_SIZE, intrinsics_from_fov
+    from trumans_vision.intrinsics import check_K
 
     if args.video_fov is None and args.video_principal is None:
         return None
-    K = intrinsics_from_fov(DEFAULT_FOV_X_DEG if args.video_fov is None else args.video_fov, 648, 484)
+    h, w = DEFAULT_IMAGE_SIZE
+    K = intrinsics_from_fov(DEFAULT_FOV_X_DEG if args.video_fov is None else args.video_fov, w, h)
     if args.video_principal is not None:
         try:
             K[0, 2], K[1, 2] = (float(x) for x in str(args.video_principal).split(","))
         except ValueError:
             raise UsageError(f"--video-principal: expected CX,CY in pixels, got {args.video_principal!r}") from None
-        if not (0 < K[0, 2] < 648 and 0 < K[1, 2] < 484):
-            raise UsageError(f"--video-principal: expected a point inside the 648x484 image, got "
-                             f"{args.video_principal}")
+        try:
+            check_K(K, "--video-principal", DEFAULT_IMAGE_SIZE)
+        except DataError as e:
+            raise UsageError(str(e)) from None
     return K
 
 

@@ -33,7 +33,7 @@ from pathlib import Path
 
 import numpy as np
 
-from trumans_vision._checks import UsageError
+from trumans_vision._checks import DataError, UsageError
 
 from . import shapes as sc
 from .arrays import write_frame_arrays
@@ -108,15 +108,15 @@ def synth_release(out: str | Path, *, frames: int = DEFAULT_FRAMES, seed: int = 
 
 
 def _video_intrinsics(K) -> np.ndarray | None:
-    """``video_K`` checked: None, or a finite (3, 3) pinhole K (positive focal lengths, last row 0 0 1)."""
+    """``video_K`` checked (:func:`trumans_vision.intrinsics.check_K`): None, or a (3, 3) pinhole K."""
     if K is None:
         return None
-    K = np.asarray(K, dtype=np.float64)
-    if K.shape != (3, 3) or not np.isfinite(K).all() or K[0, 0] <= 0 or K[1, 1] <= 0 \
-            or not np.allclose(K[2], [0, 0, 1]) or K[1, 0] != 0 or K[0, 1] != 0:
-        raise UsageError(f"video_K: expected a (3, 3) pinhole K [[fx,0,cx],[0,fy,cy],[0,0,1]] with fx, fy > 0, "
-                         f"got {K.tolist() if K.size <= 9 else K.shape}")
-    return K
+    from trumans_vision.intrinsics import check_K
+
+    try:
+        return check_K(K, "video_K")
+    except DataError as e:
+        raise UsageError(str(e)) from None
 
 
 def _synth_atomic(out: Path, *, overwrite: bool, **kw) -> SynthRelease:
