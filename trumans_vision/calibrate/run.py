@@ -182,11 +182,12 @@ def _confidence(rel, data, theta, usable: list, frames: list, fixed_aspect: bool
     and per-scene estimates -> (per_frame rows, spread dict, per_scene dict)."""
     per_frame, est = [], []
     for i, f in enumerate(usable):
-        th, st = F.icp(data, theta, radii=(1.5,), fixed_aspect=fixed_aspect, frames=[i])
+        # the frame alone (its points in the same order): each refinement maps its own points, not all frames'
+        th, st = F.icp(data.subset([i]), theta, radii=(1.5,), fixed_aspect=fixed_aspect)
         row = {"segment": f.segment, "scene": f.scene, "frame": f.frame, "frame_id": f.frame_id,
-               "edge_length": round(f.edge_length, 3), "inliers": int(st.inliers[i])}
-        if st.inliers[i] >= MIN_FRAME_INLIERS and np.linalg.cond(st.normal_matrix) < MAX_CONDITION:
-            row.update(_theta_dict(th), residual_px=float(st.rms[i]))
+               "edge_length": round(f.edge_length, 3), "inliers": int(st.inliers[0])}
+        if st.inliers[0] >= MIN_FRAME_INLIERS and np.linalg.cond(st.normal_matrix) < MAX_CONDITION:
+            row.update(_theta_dict(th), residual_px=float(st.rms[0]))
             est.append(th)
         per_frame.append(row)
     per_frame += [{"segment": f.segment, "scene": f.scene, "frame": f.frame, "frame_id": f.frame_id,
