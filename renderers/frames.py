@@ -158,9 +158,12 @@ class SegmentRenderer:
 
         if not shaded and "normal" not in todo:                          # segmentation at most: one gather
             return {"seg": segmentation_image(inst, frags).cpu().numpy()} if "seg" in todo else {}
+        textured = shaded and appearance is not None
         try:
-            rgb, seg_img, normal = flat_view(frags, v_cam, faces, cols, inst)
-            if shaded and appearance is not None:
+            rgb = seg_img = normal = None
+            if not textured or "seg" in todo or "normal" in todo:               # the flat kernel's outputs wanted
+                rgb, seg_img, normal = flat_view(frags, v_cam, faces, cols, inst)
+            if textured:
                 rgb = appearance.shade(frags, v_cam, faces, self._K[name], T[:3, :3], compiled=True).permute(1, 2, 0)
         except CompileUnavailable:
             self.compiled = False
